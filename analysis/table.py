@@ -1,0 +1,375 @@
+"""The trajectory table: the one contract that tracking, simulation and analysis speak.
+
+A trajectory table is a :class:`pandas.DataFrame` with one row per particle per frame,
+sorted by ``(particle, frame)``:
+
+========== ======= ==========================================================
+column     dtype   meaning
+========== ======= ==========================================================
+particle   int64   trajectory label, unique within the table
+frame      int64   sampling index; uniform sampling, gaps allowed
+x, y       float64 position in ``attrs["length_unit"]`` (unwrapped)
+t          float64 optional: time in ``attrs["time_unit"]`` (required when the
+                   frames are not uniformly spaced in time, e.g. log sampling)
+theta      float64 optional: heading (simulations)
+realization int64  optional: disorder realisation of a simulation
+========== ======= ==========================================================
+
+plus any detection columns (``mass``, ``size``, ``ecc``, ``signal``, ``ep``). Table-level
+metadata lives in ``df.attrs`` (see :data:`META_KEYS`) and survives a Parquet round trip
+(:func:`write_table`, :func:`read_table`).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Iterable, Mapping
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from rollers_core import InputError, __version__, atomic_output
+
+REQUIRED_COLUMNS = ("particle", "frame", "x", "y")
+LENGTH_UNITS = ("um", "px", "l")
+TIME_UNITS = ("s", "frame", "l/v0")
+META_KEYS = (
+    "length_unit",
+    "time_unit",
+    "dt",
+    "uniform",
+    "pixel_size",
+    "fps",
+    "window",
+    "source",
+    "params",
+    "version",
+)
+_PARQUET_META_KEY = b"rollers"
+
+
+def make_table(
+    data: pd.DataFrame,
+    *,
+    length_unit: str,
+    time_unit: str,
+    dt: float,
+    uniform: bool = True,
+    pixel_size: float | None = None,
+    fps: float | None = None,
+    window: tuple[float, float, float, float] | None = None,
+    source: str | None = None,
+    params: Mapping[str, Any] | None = None,
+) -> pd.DataFrame:
+    """Build a validated trajectory table from any DataFrame (trackpy's output included).
+
+    The input is copied, its key columns cast to the contract's dtypes, sorted by
+    ``(particle, frame)`` and checked by :func:`validate_table`.
+
+    Parameters
+    ----------
+    data : DataFrame
+        Must hold ``particle``, ``frame``, ``x``, ``y``; other columns are kept.
+    length_unit : {"um", "px", "l"}
+        Unit of ``x`` and ``y`` (``"l"`` is the interaction range of the model).
+    time_unit : {"s", "frame", "l/v0"}
+        Unit of ``t`` and of ``dt``.
+    dt : float
+        Time between consecutive frames, in ``time_unit``. For log-sampled tables
+        (``uniform=False``) it is the integration output step and ``t`` is authoritative.
+    uniform : bool
+        Whether frame ``k`` is at time ``k * dt``. False for log-spaced simulation output,
+        which then needs a ``t`` column.
+    pixel_size, fps : float, optional
+        Camera calibration (um per px, frames per s) when the table came from a movie.
+    window : (xmin, xmax, ymin, ymax), optional
+        Observation region in ``length_unit``.
+    source : str, optional
+        Where the table came from (movie path, "simulate", ...).
+    params : mapping, optional
+        Everything needed to make the table again; must be JSON-serialisable.
+
+    Returns
+    -------
+    DataFrame
+        The trajectory table with ``attrs`` filled.
+    """
+    if not isinstance(data, pd.DataFrame):
+        raise InputError(
+            f"a trajectory table must be a pandas DataFrame, got {type(data).__name__}"
+        )
+    _check_columns(data)
+    table = data.copy()
+    table["particle"] = _as_int64(table["particle"], "particle")
+    table["frame"] = _as_int64(table["frame"], "frame")
+    for column in ("x", "y", "t", "theta"):
+        if column in table:
+            table[column] = table[column].astype(np.float64)
+    if "realization" in table:
+        table["realization"] = _as_int64(table["realization"], "realization")
+    table = table.sort_values(["particle", "frame"], kind="stable").reset_index(drop=True)
+    table.attrs = {
+        "length_unit": length_unit,
+        "time_unit": time_unit,
+        "dt": float(dt),
+        "uniform": bool(uniform),
+        "pixel_size": None if pixel_size is None else float(pixel_size),
+        "fps": None if fps is None else float(fps),
+        "window": None if window is None else [float(v) for v in window],
+        "source": source,
+        "params": dict(params) if params is not None else {},
+        "version": __version__,
+    }
+    return validate_table(table)
+
+
+def validate_table(table: pd.DataFrame) -> pd.DataFrame:
+    """Check that ``table`` honours the contract; return it unchanged if it does.
+
+    Raises
+    ------
+    InputError
+        Naming the first column and problem found: a missing column, a non-integer
+        ``particle``/``frame``, NaN or infinite positions, duplicate ``(particle, frame)``,
+        frames not increasing within a particle, unknown units, a non-positive ``dt``,
+        or a non-uniform table without ``t``.
+    """
+    if not isinstance(table, pd.DataFrame):
+        raise InputError(
+            f"a trajectory table must be a pandas DataFrame, got {type(table).__name__}"
+        )
+    _check_columns(table)
+    _check_meta(table.attrs)
+    for column in ("particle", "frame"):
+        if not pd.api.types.is_integer_dtype(table[column]):
+            raise InputError(f"column '{column}' must be integer, got dtype {table[column].dtype}")
+    for column in ("x", "y", "t"):
+        if column in table:
+            values = table[column].to_numpy(dtype=np.float64)
+            bad = ~np.isfinite(values)
+            if bad.any():
+                row = int(np.argmax(bad))
+                raise InputError(
+                    f"column '{column}' holds {int(bad.sum())} NaN/infinite value(s), first at "
+                    f"row {row} (particle {table['particle'].iat[row]}, "
+                    f"frame {table['frame'].iat[row]})"
+                )
+    _check_order(table)
+    if not table.attrs["uniform"] and "t" not in table:
+        raise InputError("a table whose frames are not uniform in time needs a 't' column")
+    return table
+
+
+def table_meta(table: pd.DataFrame) -> dict[str, Any]:
+    """Return the validated metadata of ``table`` (a copy of ``table.attrs``)."""
+    _check_meta(table.attrs)
+    return dict(table.attrs)
+
+
+def frame_times(table: pd.DataFrame) -> np.ndarray:
+    """Time of each row in the table's time unit: ``t`` if present, else ``frame * dt``."""
+    if "t" in table:
+        return table["t"].to_numpy(dtype=np.float64)
+    return table["frame"].to_numpy(dtype=np.float64) * float(table.attrs["dt"])
+
+
+def write_table(table: pd.DataFrame, path: str | os.PathLike[str]) -> None:
+    """Write ``table`` to Parquet with its metadata; atomic (no half-written file on error)."""
+    validate_table(table)
+    arrow = pa.Table.from_pandas(table, preserve_index=False)
+    meta = dict(arrow.schema.metadata or {})
+    meta[_PARQUET_META_KEY] = json.dumps(_jsonable(table.attrs)).encode()
+    arrow = arrow.replace_schema_metadata(meta)
+    with atomic_output(path) as tmp:
+        pq.write_table(arrow, tmp)
+
+
+def read_table(path: str | os.PathLike[str]) -> pd.DataFrame:
+    """Read a trajectory table written by :func:`write_table` (metadata restored, validated).
+
+    A Parquet file without our metadata (e.g. written by trackpy or by hand) is an error,
+    since its units cannot be guessed: wrap it with :func:`make_table` instead.
+    """
+    try:
+        arrow = pq.read_table(path)
+    except FileNotFoundError:
+        raise InputError(f"{os.fspath(path)}: no such file") from None
+    except (pa.ArrowInvalid, OSError) as error:
+        raise InputError(f"{os.fspath(path)}: not a readable Parquet file ({error})") from None
+    raw = (arrow.schema.metadata or {}).get(_PARQUET_META_KEY)
+    if raw is None:
+        raise InputError(
+            f"{os.fspath(path)}: Parquet file has no trajectory-table metadata (units unknown); "
+            "build the table with analysis.make_table(df, length_unit=..., time_unit=..., dt=...)"
+        )
+    table = arrow.to_pandas()
+    table.attrs = json.loads(raw.decode())
+    try:
+        return validate_table(table)
+    except InputError as error:
+        raise InputError(f"{os.fspath(path)}: {error}") from None
+
+
+def concat_tables(tables: Iterable[pd.DataFrame], *, key: str = "realization") -> pd.DataFrame:
+    """Concatenate tables (e.g. disorder realisations) into one, relabelling particles.
+
+    Particles are renumbered so that labels stay unique, and a ``key`` column records
+    which input each row came from unless the inputs already carry it. Units, ``dt`` and
+    the sampling flag must agree; the ``params`` of the inputs are kept as a list.
+    """
+    tables = list(tables)
+    if not tables:
+        raise InputError("concat_tables needs at least one table")
+    first = table_meta(tables[0])
+    parts = []
+    offset = 0
+    for index, table in enumerate(tables):
+        meta = table_meta(table)
+        for name in ("length_unit", "time_unit", "uniform"):
+            if meta[name] != first[name]:
+                raise InputError(
+                    f"table {index} has {name}={meta[name]!r}, table 0 has {first[name]!r}"
+                )
+        if not np.isclose(meta["dt"], first["dt"], rtol=1e-12):
+            raise InputError(f"table {index} has dt={meta['dt']!r}, table 0 has {first['dt']!r}")
+        part = table.copy()
+        part.attrs = {}
+        codes, _ = pd.factorize(part["particle"], sort=True)
+        part["particle"] = codes.astype(np.int64) + offset
+        offset += int(codes.max()) + 1 if len(codes) else 0
+        if key not in part:
+            part[key] = np.int64(index)
+        parts.append(part)
+    joined = pd.concat(parts, ignore_index=True)
+    joined.attrs = dict(first)
+    joined.attrs["params"] = {"concatenated": [t.attrs.get("params", {}) for t in tables]}
+    return validate_table(joined)
+
+
+def cut_window(
+    table: pd.DataFrame,
+    *,
+    frames: tuple[int, int] | None = None,
+    x: tuple[float, float] | None = None,
+    y: tuple[float, float] | None = None,
+) -> pd.DataFrame:
+    """Keep the rows with ``frames[0] <= frame < frames[1]`` and position inside ``x``, ``y``.
+
+    Positions leaving a spatial window leave gaps in their trajectory; the statistics of
+    this package are gap-aware. The table's ``window`` metadata is narrowed accordingly.
+    """
+    validate_table(table)
+    keep = np.ones(len(table), dtype=bool)
+    if frames is not None:
+        keep &= (table["frame"] >= frames[0]).to_numpy() & (table["frame"] < frames[1]).to_numpy()
+    for column, bounds in (("x", x), ("y", y)):
+        if bounds is not None:
+            if bounds[1] <= bounds[0]:
+                raise InputError(
+                    f"{column} window must be (low, high) with low < high, got {bounds}"
+                )
+            values = table[column].to_numpy()
+            keep &= (values >= bounds[0]) & (values < bounds[1])
+    cut = table.loc[keep].reset_index(drop=True)
+    cut.attrs = dict(table.attrs)
+    if x is not None or y is not None:
+        old = table.attrs.get("window") or [-np.inf, np.inf, -np.inf, np.inf]
+        xb = x if x is not None else (old[0], old[1])
+        yb = y if y is not None else (old[2], old[3])
+        cut.attrs["window"] = [
+            float(max(old[0], xb[0])),
+            float(min(old[1], xb[1])),
+            float(max(old[2], yb[0])),
+            float(min(old[3], yb[1])),
+        ]
+    return cut
+
+
+def _check_columns(table: pd.DataFrame) -> None:
+    missing = [c for c in REQUIRED_COLUMNS if c not in table.columns]
+    if missing:
+        raise InputError(
+            f"trajectory table is missing column(s) {missing}; it needs {list(REQUIRED_COLUMNS)}"
+        )
+
+
+def _check_meta(attrs: Mapping[str, Any]) -> None:
+    for name in ("length_unit", "time_unit", "dt", "uniform"):
+        if name not in attrs:
+            raise InputError(
+                f"trajectory table has no '{name}' metadata; build it with analysis.make_table"
+            )
+    if attrs["length_unit"] not in LENGTH_UNITS:
+        raise InputError(
+            f"unknown length_unit {attrs['length_unit']!r}; expected one of {list(LENGTH_UNITS)}"
+        )
+    if attrs["time_unit"] not in TIME_UNITS:
+        raise InputError(
+            f"unknown time_unit {attrs['time_unit']!r}; expected one of {list(TIME_UNITS)}"
+        )
+    dt = attrs["dt"]
+    if not isinstance(dt, int | float) or not np.isfinite(dt) or dt <= 0:
+        raise InputError(f"dt must be a positive number, got {dt!r}")
+    for name in ("pixel_size", "fps"):
+        value = attrs.get(name)
+        if value is not None and (not np.isfinite(value) or value <= 0):
+            raise InputError(f"{name} must be a positive number, got {value!r}")
+
+
+def _check_order(table: pd.DataFrame) -> None:
+    particle = table["particle"].to_numpy()
+    frame = table["frame"].to_numpy()
+    if len(particle) < 2:
+        return
+    dp = np.diff(particle)
+    if (dp < 0).any():
+        row = int(np.argmax(dp < 0)) + 1
+        raise InputError(f"column 'particle' is not sorted (row {row}); use analysis.make_table")
+    same = dp == 0
+    df = np.diff(frame)
+    if (same & (df == 0)).any():
+        row = int(np.argmax(same & (df == 0))) + 1
+        raise InputError(
+            f"duplicate (particle, frame) = ({particle[row]}, {frame[row]}) at row {row}"
+        )
+    if (same & (df < 0)).any():
+        row = int(np.argmax(same & (df < 0))) + 1
+        raise InputError(
+            f"column 'frame' is not increasing within particle {particle[row]} (row {row})"
+        )
+    if "t" in table:
+        dt = np.diff(table["t"].to_numpy())
+        if (same & (dt <= 0)).any():
+            row = int(np.argmax(same & (dt <= 0))) + 1
+            raise InputError(
+                f"column 't' is not increasing with frame within particle {particle[row]} "
+                f"(row {row})"
+            )
+
+
+def _as_int64(series: pd.Series, name: str) -> pd.Series:
+    values = series.to_numpy()
+    if pd.api.types.is_integer_dtype(values):
+        return series.astype(np.int64)
+    as_float = np.asarray(values, dtype=np.float64)
+    if not np.isfinite(as_float).all():
+        raise InputError(f"column '{name}' holds NaN; labels and frames must be integers")
+    if not np.array_equal(as_float, np.round(as_float)):
+        raise InputError(f"column '{name}' holds non-integer values; expected integers")
+    return pd.Series(as_float.astype(np.int64), index=series.index, name=name)
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, Mapping):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    return value

@@ -1,0 +1,1 @@
+"""Command line of the roller toolkit: thin wrappers that compose the four packages."""

@@ -1,0 +1,5 @@
+import sys
+
+from rollers.cli import main
+
+sys.exit(main())

@@ -1,0 +1,1 @@
+"""Subcommands of ``rollers``; each module defines ``register(subparsers)``."""

@@ -1,0 +1,13 @@
+#!/usr/bin/env bash
+# Install the toolkit with its test extras into .venv, lint, and run the default test suite.
+# Extra arguments go to pytest (e.g. `bash scripts/test.sh -m slow` for the long physics runs).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+if [ ! -x .venv/bin/python ]; then
+  python3 -m venv .venv
+fi
+.venv/bin/python -m pip install -q --upgrade pip >/dev/null 2>&1 || true
+.venv/bin/python -m pip install -q -e '.[test]' 2>&1 | grep -v -E '^(WARNING: Location|  )' || true
+.venv/bin/python -c "import analysis, lattice, simulate, tracking, rollers" # install check
+.venv/bin/ruff check .
+.venv/bin/python -m pytest "$@"

@@ -1,0 +1,1 @@
+"""Simulation of rollers among posts (paper eqs. 1-2) and synthetic movies."""

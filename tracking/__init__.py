@@ -1,0 +1,1 @@
+"""Movies and the rollers in them: readers, Crocker-Grier detection, linking."""
