@@ -6,5 +6,13 @@ Bottom of the dependency graph: imports nothing of the toolkit but ``rollers_cor
 
 from lattice.core import Lattice, load_lattice, save_lattice
 from lattice.generate import poisson_lattice, poisson_lattice_reduced
+from lattice.neighbors import CellList
 
-__all__ = ["Lattice", "load_lattice", "poisson_lattice", "poisson_lattice_reduced", "save_lattice"]
+__all__ = [
+    "CellList",
+    "Lattice",
+    "load_lattice",
+    "poisson_lattice",
+    "poisson_lattice_reduced",
+    "save_lattice",
+]
