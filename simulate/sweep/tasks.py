@@ -1,0 +1,190 @@
+"""Task functions of sweeps: simulate at one parameter point, then analyse.
+
+A task function takes the task's parameter dict and returns ``(curves, summary)``: a table
+of curves against time ``t`` and a dict of scalars (see :mod:`simulate.sweep.results`).
+The default, :func:`simulate_and_analyse`, runs the model of paper eqs. 1-2 through
+:func:`simulate.simulate` and measures the MSD and its local exponent alpha(t) of paper
+Figs. 3-5 through the :mod:`analysis` package, so that simulated reference curves and
+experiments go through the same analysis code.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from rollers_core import InputError
+
+ANALYSIS_KEY = "analysis"
+ENGINE_KEY = "engine"
+DEFAULT_BLOCKS = 8
+
+
+def simulate_and_analyse(params: Mapping[str, Any]) -> tuple[pd.DataFrame, dict[str, Any]]:
+    """Simulate one parameter point and return its MSD and alpha(t) (paper Figs. 3-5).
+
+    Parameters
+    ----------
+    params : mapping
+        The fields of :class:`simulate.SimParams` (``B``, ``rho_pi_l2``, ``b``, ``B_hc``,
+        ``D``, ``box``, ``n_particles``, ``n_realizations``, ``t_max``, ``dt_out``,
+        ``points_per_decade``, ``placement``, ``seed``), plus optionally ``engine``
+        (default ``"fast"``) and an ``analysis`` table of options for
+        :func:`analyse_table` (``n_blocks``).
+
+    Returns
+    -------
+    curves : DataFrame
+        ``t``, ``msd``, ``msd_sem``, ``alpha``, ``alpha_sem``, ``n`` (see
+        :func:`analyse_table`), in reduced units (length l, time l/v0).
+    summary : dict
+        Sizes, late-time alpha and MSD, and the simulation's wall time.
+    """
+    import time
+
+    from simulate import simulate
+
+    sim_params, engine, options = _split_params(params)
+    started = time.perf_counter()
+    table = simulate(sim_params, engine=engine, progress=False)
+    simulation_s = time.perf_counter() - started
+    curves, summary = analyse_table(table, **options)
+    summary["simulation_s"] = simulation_s
+    summary["engine"] = engine
+    return curves, summary
+
+
+def _validate(params: Mapping[str, Any]) -> None:
+    _split_params(params)
+
+
+simulate_and_analyse.validate_params = _validate  # type: ignore[attr-defined]
+
+
+def _split_params(params: Mapping[str, Any]) -> tuple[Any, str, dict[str, Any]]:
+    from simulate import SimParams
+
+    values = dict(params)
+    engine = str(values.pop(ENGINE_KEY, "fast"))
+    options = values.pop(ANALYSIS_KEY, {})
+    if not isinstance(options, Mapping):
+        raise InputError(f"params.{ANALYSIS_KEY} must be a table, got {options!r}")
+    unknown_options = sorted(set(options) - {"n_blocks"})
+    if unknown_options:
+        raise InputError(f"unknown analysis option(s) {unknown_options}; expected ['n_blocks']")
+    fields = {f.name for f in dataclasses.fields(SimParams)}
+    unknown = sorted(set(values) - fields)
+    if unknown:
+        raise InputError(
+            f"unknown simulation parameter(s) {unknown}; expected some of {sorted(fields)} "
+            f"or '{ENGINE_KEY}', '{ANALYSIS_KEY}'"
+        )
+    try:
+        sim_params = SimParams(**values)
+    except TypeError as error:
+        raise InputError(f"simulation parameters: {error}") from None
+    return sim_params, engine, dict(options)
+
+
+def analyse_table(
+    table: pd.DataFrame, *, n_blocks: int = DEFAULT_BLOCKS
+) -> tuple[pd.DataFrame, dict[str, Any]]:
+    """MSD from the origin and its local exponent, with jackknife errors (paper Figs. 3-5).
+
+    The particles are split into blocks: the disorder realisations when there are at
+    least two (independent samples of the lattice), otherwise ``n_blocks`` groups of
+    particles of the one lattice (errors then ignore the lattice-to-lattice spread, and
+    the summary says so). The MSD is the particle average of |r(t) - r(0)|^2
+    (:func:`analysis.msd_from_origin`, the estimator of log-sampled simulations);
+    alpha(t) = d log MSD / d log t is :func:`analysis.local_exponent` of it. Errors are
+    leave-one-block-out jackknife standard errors.
+
+    Parameters
+    ----------
+    table : DataFrame
+        A trajectory table (log-sampled or uniform, with ``t``).
+    n_blocks : int
+        Number of particle blocks when the table has one realisation.
+
+    Returns
+    -------
+    curves : DataFrame
+        ``t`` (> 0), ``msd``, ``msd_sem``, ``alpha``, ``alpha_sem``, ``n`` (particles).
+    summary : dict
+        ``n_particles``, ``n_realizations``, ``n_blocks``, ``error_blocks``,
+        ``t_last``, ``msd_last``, ``alpha_last`` (mean alpha over the last decade).
+    """
+    from analysis import local_exponent, msd_from_origin
+
+    labels, kind = _block_labels(table, n_blocks)
+    times, sums, counts = None, [], []
+    for label in np.unique(labels):
+        block = table.loc[labels == label]
+        block.attrs = dict(table.attrs)
+        msd = msd_from_origin(block)
+        msd = msd[msd["t"] > 0]
+        if times is None:
+            times = msd["t"].to_numpy(dtype=float)
+        elif len(msd) != len(times) or not np.allclose(msd["t"], times, rtol=1e-9):
+            raise InputError("sweep analysis: the blocks of particles are sampled at different t")
+        sums.append(msd["msd"].to_numpy(dtype=float) * msd["n"].to_numpy(dtype=float))
+        counts.append(msd["n"].to_numpy(dtype=float))
+    sums_arr, counts_arr = np.array(sums), np.array(counts)
+    msd_mean = sums_arr.sum(axis=0) / counts_arr.sum(axis=0)
+    alpha = np.asarray(local_exponent(times, msd_mean), dtype=float)
+    msd_sem, alpha_sem = _jackknife(times, sums_arr, counts_arr, local_exponent)
+    curves = pd.DataFrame(
+        {
+            "t": times,
+            "msd": msd_mean,
+            "msd_sem": msd_sem,
+            "alpha": alpha,
+            "alpha_sem": alpha_sem,
+            "n": counts_arr.sum(axis=0),
+        }
+    )
+    return curves, _summary(table, curves, len(sums), kind)
+
+
+def _block_labels(table: pd.DataFrame, n_blocks: int) -> tuple[np.ndarray, str]:
+    if "realization" in table and table["realization"].nunique() >= 2:
+        return table["realization"].to_numpy(), "realizations"
+    n_particles = table["particle"].nunique()
+    n_groups = max(1, min(int(n_blocks), n_particles))
+    codes = pd.factorize(table["particle"], sort=True)[0]
+    return codes % n_groups, "particles"
+
+
+def _jackknife(
+    times: np.ndarray, sums: np.ndarray, counts: np.ndarray, local_exponent: Any
+) -> tuple[np.ndarray, np.ndarray]:
+    n_blocks = len(sums)
+    if n_blocks < 2:
+        nan = np.full(len(times), np.nan)
+        return nan, nan.copy()
+    total_sum, total_count = sums.sum(axis=0), counts.sum(axis=0)
+    msd_loo = (total_sum - sums) / (total_count - counts)
+    alpha_loo = np.array([local_exponent(times, m) for m in msd_loo], dtype=float)
+    factor = (n_blocks - 1) / n_blocks
+    msd_sem = np.sqrt(factor * ((msd_loo - msd_loo.mean(axis=0)) ** 2).sum(axis=0))
+    alpha_sem = np.sqrt(factor * ((alpha_loo - alpha_loo.mean(axis=0)) ** 2).sum(axis=0))
+    return msd_sem, alpha_sem
+
+
+def _summary(table: pd.DataFrame, curves: pd.DataFrame, n_blocks: int, kind: str) -> dict:
+    t = curves["t"].to_numpy()
+    last_decade = t >= t[-1] / 10
+    n_real = int(table["realization"].nunique()) if "realization" in table else 1
+    return {
+        "n_particles": int(table["particle"].nunique()),
+        "n_realizations": n_real,
+        "n_blocks": int(n_blocks),
+        "error_blocks": kind,
+        "t_last": float(t[-1]),
+        "msd_last": float(curves["msd"].iloc[-1]),
+        "alpha_last": float(np.nanmean(curves["alpha"].to_numpy()[last_decade])),
+    }
