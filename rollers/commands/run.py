@@ -1,0 +1,61 @@
+"""``rollers run EXPERIMENT.toml --out DIR``: movies to the paper's figures and a report."""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+
+from rollers.experiment import COMPARE_SOURCES, load_experiment
+from rollers.pipeline.runner import check_out_dir, run_experiment
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``run`` subcommand."""
+    parser = subparsers.add_parser(
+        "run",
+        help="track, segment, analyse and compare an experiment; write an HTML report",
+        description=(
+            "Run the whole pipeline on an experiment description (a TOML file or a folder "
+            "of them): tracking -> post segmentation -> analysis -> comparison with the "
+            "model -> report. Each stage is cached in DIR/cache; a rerun recomputes only "
+            "what a change affects, and an interrupted run resumes where it stopped. "
+            "Ends by printing the path of the report."
+        ),
+    )
+    parser.add_argument("experiment", help="experiment TOML file, or a folder of TOML files")
+    parser.add_argument("--out", required=True, help="output folder (cache, report, summary)")
+    parser.add_argument(
+        "--compare",
+        choices=COMPARE_SOURCES,
+        default=None,
+        help="model curves from the bundled reference ('reference') or simulated on the "
+        "spot ('simulate'); default: the experiment's [compare] source",
+    )
+    parser.add_argument(
+        "--no-compare", action="store_true", help="skip the comparison with the model"
+    )
+    parser.add_argument("--quiet", action="store_true", help="no progress bars")
+    parser.set_defaults(func=run_command)
+
+
+def run_command(args: argparse.Namespace) -> int:
+    """Check everything, run the pipeline and print the report's path."""
+    out = check_out_dir(args.out)
+    experiment = load_experiment(args.experiment)
+    result = run_experiment(
+        experiment,
+        out,
+        compare_source=args.compare,
+        skip_compare=args.no_compare,
+        progress=not args.quiet,
+        command="rollers " + " ".join(shlex.quote(a) for a in sys.argv[1:]),
+    )
+    computed = len(result.computed)
+    print(
+        f"{computed} stage(s) computed, {len(result.stages) - computed} from cache; "
+        f"summary: {result.summary}",
+        file=sys.stderr,
+    )
+    print(result.report.resolve())
+    return 0

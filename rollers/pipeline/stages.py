@@ -1,0 +1,233 @@
+"""Stage adapters: thin calls into tracking, lattice, analysis and simulate.
+
+Each ``*_acquisition`` function reads its inputs, calls the owning package's public
+function and writes its outputs into the (private, temporary) folder the cache gives it.
+No physics lives here: this module only composes the four packages, converts nothing
+but file formats, and records what it did.
+
+Files per stage folder:
+
+- track: ``tracks.parquet`` (trajectory table in um and s)
+- segment: ``lattice.parquet`` (posts in um) and ``background.npy`` (image segmented)
+- analyze: ``summary.json`` (numbers with errors and units) and ``curves.npz``
+- compare: ``compare.json`` (model parameters) and ``curves.npz`` (model, experiment units)
+"""
+
+from __future__ import annotations
+
+import inspect
+import json
+import os
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rollers_core import InputError
+
+#: Versions of the stage outputs; bump one to invalidate its cached outputs.
+VERSIONS = {"track": "1", "segment": "1", "analyze": "1", "compare": "1"}
+
+
+# --------------------------------------------------------------------------- probing
+
+
+def movie_frame_shape(path: str | os.PathLike[str]) -> tuple[int, int]:
+    """Frame shape ``(rows, columns)`` of a movie, read from its header."""
+    from tracking.io import open_movie
+
+    movie = open_movie(path)
+    try:
+        return tuple(int(v) for v in movie.shape[:2])  # type: ignore[return-value]
+    finally:
+        movie.close()
+
+
+def image_shape(path: str | os.PathLike[str]) -> tuple[int, int]:
+    """Shape ``(rows, columns)`` of a still picture (TIFF, PNG, JPEG...), header only."""
+    name = os.fspath(path)
+    try:
+        if name.lower().endswith((".tif", ".tiff")):
+            import tifffile
+
+            with tifffile.TiffFile(name) as tif:
+                shape = tif.pages[0].shape
+        else:
+            from PIL import Image
+
+            with Image.open(name) as picture:
+                shape = (picture.height, picture.width)
+    except (OSError, ValueError) as error:
+        raise InputError(f"{name}: cannot read the post image ({error})") from None
+    return int(shape[0]), int(shape[1])
+
+
+def read_image(path: str | os.PathLike[str]) -> np.ndarray:
+    """A still picture as a 2-D float array (colour converted to grey)."""
+    from tracking.io import to_grey
+
+    name = os.fspath(path)
+    try:
+        if name.lower().endswith((".tif", ".tiff")):
+            import tifffile
+
+            image = tifffile.imread(name, key=0)
+        else:
+            from PIL import Image
+
+            with Image.open(name) as picture:
+                image = np.asarray(picture)
+    except (OSError, ValueError) as error:
+        raise InputError(f"{name}: cannot read the post image ({error})") from None
+    return np.asarray(to_grey(image, name=name), dtype=np.float64)
+
+
+def detection_function() -> Callable[..., Any]:
+    """The function whose keywords ``[detection]`` overrides (tracking.track_movie)."""
+    try:
+        from tracking import track_movie
+    except ImportError:
+        return _accept_anything
+    return track_movie
+
+
+def segmentation_function() -> Callable[..., Any]:
+    """The function whose keywords ``[segmentation]`` overrides (post segmentation)."""
+    try:
+        from lattice.segment import segment_posts
+    except ImportError:
+        return _accept_anything
+    return segment_posts
+
+
+def _accept_anything(**kwargs: Any) -> None:  # pragma: no cover - placeholder signature
+    """Stand-in while a package's function is missing: any keyword passes validation."""
+
+
+def call_with_supported(function: Callable[..., Any], *args: Any, **kwargs: Any) -> Any:
+    """Call ``function`` with the keyword arguments it accepts (drop the others).
+
+    Lets the pipeline pass optional extras (``progress``, ``frames``) to functions that
+    may or may not take them; user overrides are validated earlier, so nothing the user
+    wrote is dropped silently.
+    """
+    try:
+        parameters = inspect.signature(function).parameters
+    except (TypeError, ValueError):
+        return function(*args, **kwargs)
+    if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in parameters.values()):
+        return function(*args, **kwargs)
+    return function(*args, **{k: v for k, v in kwargs.items() if k in parameters})
+
+
+# --------------------------------------------------------------------------- stages
+
+
+def track_acquisition(acquisition: Any, folder: Path, *, progress: bool = True) -> dict[str, Any]:
+    """Track the movie (tracking.track_movie) and write ``tracks.parquet`` in um and s."""
+    from analysis.table import write_table
+    from tracking import track_movie
+
+    extras = {"progress": progress}
+    if acquisition.frames is not None:
+        extras["frames"] = acquisition.frames
+    table = call_with_supported(
+        track_movie,
+        acquisition.movie,
+        pixel_size_um=acquisition.pixel_size_um,
+        fps=acquisition.fps,
+        **extras,
+        **acquisition.detection,
+    )
+    write_table(table, folder / "tracks.parquet")
+    return {
+        "n_rows": len(table),
+        "n_particles": int(table["particle"].nunique()),
+        "n_frames": int(table["frame"].nunique()) if len(table) else 0,
+    }
+
+
+def segment_acquisition(acquisition: Any, folder: Path, *, progress: bool = True) -> dict[str, Any]:
+    """Segment the posts (lattice.segment) from the picture or the movie's background."""
+    from lattice.segment import movie_background, segment_posts
+
+    from lattice.core import save_lattice
+
+    if acquisition.posts is not None:
+        image = read_image(acquisition.posts)
+    else:
+        from tracking.io import open_movie
+
+        movie = open_movie(acquisition.movie)
+        try:
+            image = call_with_supported(
+                movie_background, movie, frames=acquisition.frames, progress=progress
+            )
+        finally:
+            movie.close()
+    np.save(folder / "background.npy", np.asarray(image, dtype=np.float32))
+    lattice = call_with_supported(
+        segment_posts,
+        image,
+        pixel_size_um=acquisition.pixel_size_um,
+        radius_um=acquisition.post_radius_um,
+        **acquisition.segmentation,
+    )
+    save_lattice(lattice, folder / "lattice.parquet")
+    return {"n_posts": lattice.n, "rho_pi_b2": _finite(lattice.rho_pi_b2)}
+
+
+def analyze_acquisition(
+    acquisition: Any,
+    track_folder: Path,
+    segment_folder: Path,
+    folder: Path,
+    *,
+    settings: Mapping[str, Any],
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Compute every statistic of the paper (analysis.summarize + the curves)."""
+    from rollers.pipeline import analysis_adapter
+
+    return analysis_adapter.analyze_to_folder(
+        acquisition, track_folder, segment_folder, folder, settings=settings, progress=progress
+    )
+
+
+def compare_acquisition(
+    acquisition: Any,
+    analyze_folder: Path,
+    folder: Path,
+    *,
+    settings: Mapping[str, Any],
+    progress: bool = True,
+) -> dict[str, Any]:
+    """The matching simulation (rollers.compare) written beside the experiment's curves."""
+    from rollers.compare import compare_to_folder
+
+    return compare_to_folder(analyze_folder, folder, settings=settings, progress=progress)
+
+
+def build_report(
+    experiment: Any,
+    per_movie: Mapping[str, Mapping[str, Any]],
+    out: Path,
+    *,
+    records: list[Any],
+    command: str = "",
+    progress: bool = True,
+) -> tuple[Path, Path]:
+    """Gather every stage output into ``report.html`` and ``summary.json``."""
+    from rollers.pipeline.assemble import assemble_report
+
+    return assemble_report(experiment, per_movie, out, records=records, command=command)
+
+
+def read_json(path: Path) -> dict[str, Any]:
+    """Read a JSON file written by a stage."""
+    return json.loads(Path(path).read_text())
+
+
+def _finite(value: float) -> float | None:
+    return float(value) if value is not None and np.isfinite(value) else None
