@@ -32,7 +32,8 @@ def simulate_and_analyse(params: Mapping[str, Any]) -> tuple[pd.DataFrame, dict[
     params : mapping
         The fields of :class:`simulate.SimParams` (``B``, ``rho_pi_l2``, ``b``, ``B_hc``,
         ``D``, ``box``, ``n_particles``, ``n_realizations``, ``t_max``, ``dt_out``,
-        ``points_per_decade``, ``placement``, ``seed``), plus optionally ``engine``
+        ``points_per_decade``, ``placement``, ``seed``...; giving ``points_per_decade``
+        without ``dt_out`` means log sampling, as TOML has no null), plus optionally ``engine``
         (default ``"fast"``) and an ``analysis`` table of options for
         :func:`analyse_table` (``n_blocks``).
 
@@ -76,6 +77,8 @@ def _split_params(params: Mapping[str, Any]) -> tuple[Any, str, dict[str, Any]]:
     unknown_options = sorted(set(options) - {"n_blocks"})
     if unknown_options:
         raise InputError(f"unknown analysis option(s) {unknown_options}; expected ['n_blocks']")
+    if "points_per_decade" in values and "dt_out" not in values:
+        values["dt_out"] = None  # TOML has no null: log sampling implies no uniform step
     fields = {f.name for f in dataclasses.fields(SimParams)}
     unknown = sorted(set(values) - fields)
     if unknown:
