@@ -479,7 +479,20 @@ def _keyword_names(function: Callable[..., Any]) -> set[str] | None:
         return None
     if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in parameters):
         return None
-    reserved = {"path", "movie", "image", "pixel_size_um", "fps", "progress", "self"}
+    # Set from [camera] and [sample] or by the pipeline itself, never as overrides.
+    reserved = {
+        "path",
+        "movie",
+        "image",
+        "frames",
+        "pixel_size_um",
+        "fps",
+        "post_radius_um",
+        "roller_radius_um",
+        "interaction_range_um",
+        "progress",
+        "self",
+    }
     return {
         p.name
         for p in parameters

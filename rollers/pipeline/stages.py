@@ -149,10 +149,15 @@ def track_acquisition(acquisition: Any, folder: Path, *, progress: bool = True) 
 
 
 def segment_acquisition(acquisition: Any, folder: Path, *, progress: bool = True) -> dict[str, Any]:
-    """Segment the posts (lattice.segment) from the picture or the movie's background."""
-    from lattice.segment import movie_background, segment_posts
+    """Segment the posts (lattice.segment.segment_posts) from the picture or the movie.
 
+    Without a post picture, the movie's still background (temporal median, which removes
+    the moving rollers) is segmented instead. Writes ``lattice.parquet`` (posts in um),
+    ``segmentation.json`` (both density estimates, fit diagnostics) and ``background.npy``
+    (the image segmented, for the report's trajectory figures).
+    """
     from lattice.core import save_lattice
+    from lattice.segment import background_from_frames, segment_posts
 
     if acquisition.posts is not None:
         image = read_image(acquisition.posts)
@@ -161,21 +166,43 @@ def segment_acquisition(acquisition: Any, folder: Path, *, progress: bool = True
 
         movie = open_movie(acquisition.movie)
         try:
-            image = call_with_supported(
-                movie_background, movie, frames=acquisition.frames, progress=progress
-            )
+            frames = _FrameRange(movie, acquisition.frames)
+            image = background_from_frames(frames, method="median")
         finally:
             movie.close()
     np.save(folder / "background.npy", np.asarray(image, dtype=np.float32))
-    lattice = call_with_supported(
-        segment_posts,
+    segmentation = segment_posts(
         image,
-        pixel_size_um=acquisition.pixel_size_um,
-        radius_um=acquisition.post_radius_um,
+        acquisition.pixel_size_um,
+        acquisition.post_radius_um,
+        interaction_range_um=acquisition.interaction_range_um,
         **acquisition.segmentation,
     )
-    save_lattice(lattice, folder / "lattice.parquet")
-    return {"n_posts": lattice.n, "rho_pi_b2": _finite(lattice.rho_pi_b2)}
+    save_lattice(segmentation.lattice, folder / "lattice.parquet")
+    summary = {**segmentation.summary(), "info": segmentation.info}
+    (folder / "segmentation.json").write_text(json.dumps(summary, indent=1, default=_plain))
+    return {"n_posts": segmentation.lattice.n, "rho_pi_b2": _finite(segmentation.rho_pi_b2)}
+
+
+class _FrameRange:
+    """Frames ``start <= k < stop`` of a movie, indexable (for the background median)."""
+
+    def __init__(self, movie: Any, frames: tuple[int, int] | None):
+        start, stop = frames if frames is not None else (0, len(movie))
+        self.movie = movie
+        self.start = int(start)
+        self.stop = min(int(stop), len(movie))
+
+    def __len__(self) -> int:
+        return max(0, self.stop - self.start)
+
+    def __getitem__(self, index: int) -> np.ndarray:
+        if not 0 <= index < len(self):
+            raise IndexError(index)
+        return self.movie[self.start + index]
+
+    def __iter__(self):
+        return (self[i] for i in range(len(self)))
 
 
 def analyze_acquisition(
@@ -227,6 +254,14 @@ def build_report(
 def read_json(path: Path) -> dict[str, Any]:
     """Read a JSON file written by a stage."""
     return json.loads(Path(path).read_text())
+
+
+def _plain(value: Any) -> Any:
+    if hasattr(value, "tolist"):
+        return value.tolist()
+    if hasattr(value, "item"):
+        return value.item()
+    return str(value)
 
 
 def _finite(value: float) -> float | None:
