@@ -1,0 +1,502 @@
+"""numba kernels of the two engines (paper eqs. 1-2 in reduced units, v0 = l = 1).
+
+Heading equation (paper eq. 2 with B(r) a step, plus the optional hard core)::
+
+    dtheta/dt = sum_j [B 1(d_j < 1) + B_hc 1(d_j < b)] sin(theta - phi_j) + sqrt(2 D) xi
+
+with ``sin(theta - phi_j) = (sin(theta) dx_j - cos(theta) dy_j) / d_j`` and
+``(dx_j, dy_j) = r_j - r`` (no atan2 needed).
+
+* Reference engine: forward Euler with the paper's adaptive step (appendix
+  "Simulations"), ``dt = dt_scale 1e-3/B min[1, 1/|sum_j u_j.v|]``, clipped so that
+  output times are hit exactly.
+* Fast engine: outside every interaction disc the motion is a straight line, and the next
+  disc entry is solved exactly (ray-disc intersection over the cell list). Inside one or
+  several discs, Dormand-Prince 5(4) with error control integrates the smooth ODE of the
+  current set of active discs; because the torque is a step function of distance, every
+  crossing of a disc (radius 1) or core (radius b) boundary is an event: it is bracketed
+  on the step (cubic Hermite interpolant, with a curvature bound that also catches grazes
+  inside a step), located to ~1e-14 by Illinois iterations on true RK sub-steps, and the
+  integration restarts there with the new active set. With noise, the heading receives
+  exact Gaussian increments of variance ``2 D noise_dt`` at multiples of ``noise_dt``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from lattice.neighbors import neighbors_within
+from simulate._rng import standard_normal
+
+SKIN = 0.6  # Verlet-list skin (in l): candidates are obstacles within 1 + SKIN
+H_MAX = 0.5 * SKIN  # longest RK step; the list is rebuilt after moving SKIN / 2
+N_SAMPLES = 16  # Hermite samples per step when a boundary may be crossed or grazed
+
+# Dormand-Prince 5(4) tableau (Dormand & Prince 1980; Hairer, Norsett & Wanner, Table 5.2)
+A21 = 1.0 / 5.0
+A31, A32 = 3.0 / 40.0, 9.0 / 40.0
+A41, A42, A43 = 44.0 / 45.0, -56.0 / 15.0, 32.0 / 9.0
+A51, A52, A53, A54 = 19372.0 / 6561.0, -25360.0 / 2187.0, 64448.0 / 6561.0, -212.0 / 729.0
+A61, A62, A63 = 9017.0 / 3168.0, -355.0 / 33.0, 46732.0 / 5247.0
+A64, A65 = 49.0 / 176.0, -5103.0 / 18656.0
+B1, B3, B4, B5, B6 = 35.0 / 384.0, 500.0 / 1113.0, 125.0 / 192.0, -2187.0 / 6784.0, 11.0 / 84.0
+E1, E3, E4 = 71.0 / 57600.0, -71.0 / 16695.0, 71.0 / 1920.0
+E5, E6, E7 = -17253.0 / 339200.0, 22.0 / 525.0, -1.0 / 40.0
+
+
+@numba.njit(cache=True, nogil=True)
+def _torque(x, y, th, ccx, ccy, in_l, in_b, n, strength_l, strength_b):
+    """Angular velocity from the active discs and cores (paper eq. 2)."""
+    s = math.sin(th)
+    c = math.cos(th)
+    w = 0.0
+    for k in range(n):
+        if in_l[k]:
+            dx = ccx[k] - x
+            dy = ccy[k] - y
+            d = math.sqrt(dx * dx + dy * dy)
+            if d > 0.0:
+                strength = strength_l + strength_b if in_b[k] else strength_l
+                w += strength * (s * dx - c * dy) / d
+    return w
+
+
+@numba.njit(cache=True, nogil=True)
+def _dp_step(x, y, th, w1, h, ccx, ccy, in_l, in_b, n, bl, bb):
+    """One Dormand-Prince 5(4) step; returns the 5th-order state, its torque, the error."""
+    c1, s1 = math.cos(th), math.sin(th)
+    x2 = x + h * A21 * c1
+    y2 = y + h * A21 * s1
+    t2 = th + h * A21 * w1
+    c2, s2 = math.cos(t2), math.sin(t2)
+    w2 = _torque(x2, y2, t2, ccx, ccy, in_l, in_b, n, bl, bb)
+    x3 = x + h * (A31 * c1 + A32 * c2)
+    y3 = y + h * (A31 * s1 + A32 * s2)
+    t3 = th + h * (A31 * w1 + A32 * w2)
+    c3, s3 = math.cos(t3), math.sin(t3)
+    w3 = _torque(x3, y3, t3, ccx, ccy, in_l, in_b, n, bl, bb)
+    x4 = x + h * (A41 * c1 + A42 * c2 + A43 * c3)
+    y4 = y + h * (A41 * s1 + A42 * s2 + A43 * s3)
+    t4 = th + h * (A41 * w1 + A42 * w2 + A43 * w3)
+    c4, s4 = math.cos(t4), math.sin(t4)
+    w4 = _torque(x4, y4, t4, ccx, ccy, in_l, in_b, n, bl, bb)
+    x5 = x + h * (A51 * c1 + A52 * c2 + A53 * c3 + A54 * c4)
+    y5 = y + h * (A51 * s1 + A52 * s2 + A53 * s3 + A54 * s4)
+    t5 = th + h * (A51 * w1 + A52 * w2 + A53 * w3 + A54 * w4)
+    c5, s5 = math.cos(t5), math.sin(t5)
+    w5 = _torque(x5, y5, t5, ccx, ccy, in_l, in_b, n, bl, bb)
+    x6 = x + h * (A61 * c1 + A62 * c2 + A63 * c3 + A64 * c4 + A65 * c5)
+    y6 = y + h * (A61 * s1 + A62 * s2 + A63 * s3 + A64 * s4 + A65 * s5)
+    t6 = th + h * (A61 * w1 + A62 * w2 + A63 * w3 + A64 * w4 + A65 * w5)
+    c6, s6 = math.cos(t6), math.sin(t6)
+    w6 = _torque(x6, y6, t6, ccx, ccy, in_l, in_b, n, bl, bb)
+    x7 = x + h * (B1 * c1 + B3 * c3 + B4 * c4 + B5 * c5 + B6 * c6)
+    y7 = y + h * (B1 * s1 + B3 * s3 + B4 * s4 + B5 * s5 + B6 * s6)
+    t7 = th + h * (B1 * w1 + B3 * w3 + B4 * w4 + B5 * w5 + B6 * w6)
+    c7, s7 = math.cos(t7), math.sin(t7)
+    w7 = _torque(x7, y7, t7, ccx, ccy, in_l, in_b, n, bl, bb)
+    ex = h * (E1 * c1 + E3 * c3 + E4 * c4 + E5 * c5 + E6 * c6 + E7 * c7)
+    ey = h * (E1 * s1 + E3 * s3 + E4 * s4 + E5 * s5 + E6 * s6 + E7 * s7)
+    et = h * (E1 * w1 + E3 * w3 + E4 * w4 + E5 * w5 + E6 * w6 + E7 * w7)
+    err = max(abs(ex), abs(ey), abs(et))
+    return x7, y7, t7, w7, err
+
+
+@numba.njit(cache=True, nogil=True)
+def _hermite(s, p0, m0, p1, m1, h):
+    """Cubic Hermite interpolant at ``s`` in [0, 1] of a step of length ``h``."""
+    s2 = s * s
+    s3 = s2 * s
+    return (
+        (2.0 * s3 - 3.0 * s2 + 1.0) * p0
+        + (s3 - 2.0 * s2 + s) * h * m0
+        + (-2.0 * s3 + 3.0 * s2) * p1
+        + (s3 - s2) * h * m1
+    )
+
+
+@numba.njit(cache=True, nogil=True)
+def _is_post(g, inside):
+    """Whether ``g = d^2 - R^2`` lies on the far side of a boundary for that flag."""
+    return g > 0.0 if inside else g < 0.0
+
+
+@numba.njit(cache=True, nogil=True)
+def _hermite_g(s, x0, y0, th0, x1, y1, th1, h, cx, cy, r2):
+    xs = _hermite(s, x0, math.cos(th0), x1, math.cos(th1), h)
+    ys = _hermite(s, y0, math.sin(th0), y1, math.sin(th1), h)
+    return (xs - cx) ** 2 + (ys - cy) ** 2 - r2
+
+
+@numba.njit(cache=True, nogil=True)
+def _scan_crossing(x0, y0, th0, x1, y1, th1, h, cx, cy, r2, inside):
+    """First crossing of one boundary on the Hermite path: ``(s_cross, s_post)`` or (2, 2)."""
+    s_prev = 0.0
+    for i in range(1, N_SAMPLES + 1):
+        s = i / N_SAMPLES
+        if _is_post(_hermite_g(s, x0, y0, th0, x1, y1, th1, h, cx, cy, r2), inside):
+            lo, hi = s_prev, s
+            for _ in range(40):
+                mid = 0.5 * (lo + hi)
+                if _is_post(_hermite_g(mid, x0, y0, th0, x1, y1, th1, h, cx, cy, r2), inside):
+                    hi = mid
+                else:
+                    lo = mid
+            return hi, s
+        s_prev = s
+    return 2.0, 2.0
+
+
+@numba.njit(cache=True, nogil=True)
+def _earliest_event(x0, y0, th0, x1, y1, th1, h, kappa, ccx, ccy, in_l, in_b, n, b2):
+    """Earliest boundary crossing in a step: ``(s_cross, s_post, k, which)``; k = -1 if none.
+
+    ``which`` is 0 for the interaction disc (radius 1) and 1 for the hard core (radius b).
+    ``s_cross = 0`` flags a boundary already crossed at the start (flag out of date).
+    A boundary that the chord of the step misses by less than the curvature bound
+    ``kappa h^2 / 8`` (path length h, curvature <= kappa) is searched for a graze.
+    """
+    delta = 0.125 * kappa * h * h + 1e-13
+    best_s, best_post, best_k, best_w = 2.0, 2.0, -1, -1
+    ux, uy = x1 - x0, y1 - y0
+    chord2 = ux * ux + uy * uy
+    n_radii = 2 if b2 > 0.0 else 1
+    for k in range(n):
+        cx, cy = ccx[k], ccy[k]
+        d0sq = (x0 - cx) ** 2 + (y0 - cy) ** 2
+        d1sq = (x1 - cx) ** 2 + (y1 - cy) ** 2
+        for which in range(n_radii):
+            r2 = 1.0 if which == 0 else b2
+            inside = in_l[k] if which == 0 else in_b[k]
+            if _is_post(d0sq - r2, inside):
+                return 0.0, 0.0, k, which
+            search = _is_post(d1sq - r2, inside)
+            radius = math.sqrt(r2)
+            if not search and not inside:
+                u = 0.0
+                if chord2 > 0.0:
+                    u = min(1.0, max(0.0, ((cx - x0) * ux + (cy - y0) * uy) / chord2))
+                dmin2 = (x0 + u * ux - cx) ** 2 + (y0 + u * uy - cy) ** 2
+                search = dmin2 < (radius + delta) ** 2
+            elif not search:
+                search = max(d0sq, d1sq) > (radius - delta) ** 2
+            if search:
+                s_cross, s_post = _scan_crossing(x0, y0, th0, x1, y1, th1, h, cx, cy, r2, inside)
+                if s_cross < best_s:
+                    best_s, best_post, best_k, best_w = s_cross, s_post, k, which
+    return best_s, best_post, best_k, best_w
+
+
+@numba.njit(cache=True, nogil=True)
+def _g_after(x, y, th, w1, tau, ccx, ccy, in_l, in_b, n, bl, bb, k, r2):
+    xs, ys, ts, _, _ = _dp_step(x, y, th, w1, tau, ccx, ccy, in_l, in_b, n, bl, bb)
+    return (xs - ccx[k]) ** 2 + (ys - ccy[k]) ** 2 - r2, xs, ys, ts
+
+
+@numba.njit(cache=True, nogil=True)
+def _locate_event(x, y, th, w1, h, s_post, s_end_post, ccx, ccy, in_l, in_b, n, bl, bb, k, r2, inside):
+    """Locate a boundary crossing on true RK sub-steps (Illinois). Returns
+    ``(tau, x, y, th, found)``: the state just past the boundary, or, when the Hermite
+    estimate was a false graze, the state at the estimate with ``found`` False."""
+    g_lo = (x - ccx[k]) ** 2 + (y - ccy[k]) ** 2 - r2
+    lo = 0.0
+    hi = h
+    tau = s_post * h
+    g, xs, ys, ts = _g_after(x, y, th, w1, tau, ccx, ccy, in_l, in_b, n, bl, bb, k, r2)
+    if _is_post(g, inside):
+        hi, g_hi, xh, yh, th_h = tau, g, xs, ys, ts
+    elif s_end_post:
+        lo, g_lo = tau, g
+        g_hi, xh, yh, th_h = _g_after(x, y, th, w1, h, ccx, ccy, in_l, in_b, n, bl, bb, k, r2)
+    else:
+        return tau, xs, ys, ts, False
+    side = 0
+    for _ in range(60):
+        if hi - lo <= 1e-14:
+            break
+        tau = hi - g_hi * (hi - lo) / (g_hi - g_lo)
+        if not (lo < tau < hi):
+            tau = 0.5 * (lo + hi)
+        g, xs, ys, ts = _g_after(x, y, th, w1, tau, ccx, ccy, in_l, in_b, n, bl, bb, k, r2)
+        if _is_post(g, inside):
+            hi, g_hi, xh, yh, th_h = tau, g, xs, ys, ts
+            if side == 1:
+                g_lo *= 0.5
+            side = 1
+        else:
+            lo, g_lo = tau, g
+            if side == -1:
+                g_hi *= 0.5
+            side = -1
+    return hi, xh, yh, th_h, True
+
+
+@numba.njit(cache=True, nogil=True)
+def _build_list(x, y, carry, n_old, centers, lx, ly, nx, ny, cstart, cobst, b2, qidx, qdisp,
+                cid, ccx, ccy, in_l, in_b, oid, oin_l, oin_b):
+    """Verlet list of obstacles within 1 + SKIN of (x, y); flags carried over by id."""
+    if carry:
+        for o in range(n_old):
+            oid[o] = cid[o]
+            oin_l[o] = in_l[o]
+            oin_b[o] = in_b[o]
+    m = neighbors_within(x, y, 1.0 + SKIN, centers, lx, ly, nx, ny, cstart, cobst, qidx, qdisp)
+    for q in range(m):
+        cid[q] = qidx[q]
+        ccx[q] = x + qdisp[q, 0]
+        ccy[q] = y + qdisp[q, 1]
+        found = False
+        if carry:
+            for o in range(n_old):
+                if oid[o] == cid[q]:
+                    in_l[q] = oin_l[o]
+                    in_b[q] = oin_b[o]
+                    found = True
+                    break
+        if not found:
+            d2 = qdisp[q, 0] ** 2 + qdisp[q, 1] ** 2
+            in_l[q] = d2 < 1.0
+            in_b[q] = b2 > 0.0 and d2 < b2
+    return m
+
+
+@numba.njit(cache=True, nogil=True)
+def _first_entry(x, y, c, s, s_max, centers, lx, ly, nx, ny, cstart, cobst, qidx, qdisp):
+    """Exact straight-flight distance to the first interaction disc entered, within s_max.
+
+    The ray is cut in chunks of one cell side; obstacles whose disc meets a chunk have
+    their centre within half a chunk + 1 of its middle. Returns ``(s, j)`` or (inf, -1).
+    """
+    chunk = min(lx / nx, ly / ny)
+    best = math.inf
+    best_j = -1
+    s0 = 0.0
+    while s0 < s_max:
+        mid = s0 + 0.5 * chunk
+        m = neighbors_within(
+            x + mid * c, y + mid * s, 0.5 * chunk + 1.0, centers, lx, ly, nx, ny, cstart, cobst,
+            qidx, qdisp,
+        )
+        for q in range(m):
+            rx = qdisp[q, 0] + mid * c
+            ry = qdisp[q, 1] + mid * s
+            proj = rx * c + ry * s
+            if proj <= 0.0:
+                continue  # moving away: a disc just left, or behind
+            dist2 = rx * rx + ry * ry
+            perp2 = dist2 - proj * proj
+            if perp2 >= 1.0:
+                continue
+            # entry root of |r + s v - c| = 1 in the cancellation-free form
+            s_hit = max(0.0, (dist2 - 1.0) / (proj + math.sqrt(1.0 - perp2)))
+            if s_hit < best:
+                best = s_hit
+                best_j = qidx[q]
+        if best <= s0 + chunk:
+            break
+        s0 += chunk
+    if best > s_max:
+        return math.inf, -1
+    return best, best_j
+
+
+@numba.njit(cache=True, nogil=True)
+def _count_active(in_l, n):
+    count = 0
+    for k in range(n):
+        if in_l[k]:
+            count += 1
+    return count
+
+
+@numba.njit(cache=True, nogil=True)
+def _kappa(in_l, in_b, n, bl, bb):
+    total = 0.0
+    for k in range(n):
+        if in_l[k]:
+            total += bl + bb if in_b[k] else bl
+    return total
+
+
+@numba.njit(cache=True, nogil=True)
+def fast_particle(p, x, y, th, centers, lx, ly, nx, ny, cstart, cobst, bl, bb, b, D, noise_dt,
+                  tol, times, rng, out, progress, stats, cap):
+    """Fast engine for one particle; writes ``out[p, k] = (x, y, theta)`` at ``times[k]``."""
+    qidx = np.empty(cap, dtype=np.int64)
+    qdisp = np.empty((cap, 2))
+    cid = np.empty(cap, dtype=np.int64)
+    oid = np.empty(cap, dtype=np.int64)
+    ccx = np.empty(cap)
+    ccy = np.empty(cap)
+    in_l = np.zeros(cap, dtype=np.bool_)
+    in_b = np.zeros(cap, dtype=np.bool_)
+    oin_l = np.zeros(cap, dtype=np.bool_)
+    oin_b = np.zeros(cap, dtype=np.bool_)
+    b2 = b * b if b > 0.0 else 0.0
+    n_out = times.shape[0]
+    kick_sigma = math.sqrt(2.0 * D * noise_dt)
+    kick = 1
+    next_kick = noise_dt if D > 0.0 else math.inf
+    t = 0.0
+    io = 0
+    n = _build_list(x, y, False, 0, centers, lx, ly, nx, ny, cstart, cobst, b2, qidx, qdisp,
+                    cid, ccx, ccy, in_l, in_b, oid, oin_l, oin_b)
+    list_x, list_y = x, y
+    n_active = _count_active(in_l, n)
+    h = min(H_MAX, 0.1 / (bl + bb))
+    w1 = 0.0
+    w1_valid = False
+    while io < n_out:
+        t_out = times[io]
+        t_stop = min(t_out, next_kick)
+        if t >= t_stop:
+            if t >= t_out:
+                out[p, io, 0] = x
+                out[p, io, 1] = y
+                out[p, io, 2] = th
+                io += 1
+                progress[p] = io
+            if t >= next_kick:
+                th += kick_sigma * standard_normal(rng)
+                kick += 1
+                next_kick = kick * noise_dt
+                w1_valid = False
+            continue
+        if n_active == 0:
+            c, s = math.cos(th), math.sin(th)
+            s_max = t_stop - t
+            s_hit, j = _first_entry(x, y, c, s, s_max, centers, lx, ly, nx, ny, cstart, cobst,
+                                    qidx, qdisp)
+            stats[p, 3] += 1
+            if j < 0:
+                x += s_max * c
+                y += s_max * s
+                t = t_stop
+                continue
+            x += s_hit * c
+            y += s_hit * s
+            t = t_stop if s_hit >= s_max else t + s_hit
+            n = _build_list(x, y, False, 0, centers, lx, ly, nx, ny, cstart, cobst, b2, qidx,
+                            qdisp, cid, ccx, ccy, in_l, in_b, oid, oin_l, oin_b)
+            list_x, list_y = x, y
+            for k in range(n):
+                if cid[k] == j:
+                    in_l[k] = True
+            n_active = _count_active(in_l, n)
+            w1_valid = False
+            stats[p, 2] += 1
+            continue
+        if (x - list_x) ** 2 + (y - list_y) ** 2 > (0.5 * SKIN) ** 2:
+            n = _build_list(x, y, True, n, centers, lx, ly, nx, ny, cstart, cobst, b2, qidx,
+                            qdisp, cid, ccx, ccy, in_l, in_b, oid, oin_l, oin_b)
+            list_x, list_y = x, y
+        if not w1_valid:
+            w1 = _torque(x, y, th, ccx, ccy, in_l, in_b, n, bl, bb)
+            w1_valid = True
+        remaining = t_stop - t
+        h_try = min(h, H_MAX)
+        last = h_try >= remaining
+        if last:
+            h_try = remaining
+        while True:
+            x1, y1, th1, w7, err = _dp_step(x, y, th, w1, h_try, ccx, ccy, in_l, in_b, n, bl, bb)
+            ratio = err / tol
+            if ratio <= 1.0 or h_try < 1e-13:
+                break
+            h_try *= max(0.2, 0.9 * ratio**-0.2)
+            last = False
+            stats[p, 1] += 1
+        stats[p, 0] += 1
+        grow = 5.0 if ratio == 0.0 else min(5.0, 0.9 * ratio**-0.2)
+        if not last:
+            h = h_try * grow
+        kappa = _kappa(in_l, in_b, n, bl, bb)
+        s_cross, s_post, k, which = _earliest_event(x, y, th, x1, y1, th1, h_try, kappa, ccx, ccy,
+                                                    in_l, in_b, n, b2)
+        if k < 0:
+            x, y, th, w1 = x1, y1, th1, w7
+            t = t_stop if last else t + h_try
+            continue
+        stats[p, 2] += 1
+        r2 = 1.0 if which == 0 else b2
+        inside = in_l[k] if which == 0 else in_b[k]
+        found = True
+        if s_cross > 0.0:
+            end_post = _is_post((x1 - ccx[k]) ** 2 + (y1 - ccy[k]) ** 2 - r2, inside)
+            tau, x, y, th, found = _locate_event(x, y, th, w1, h_try, s_post, end_post, ccx, ccy,
+                                                 in_l, in_b, n, bl, bb, k, r2, inside)
+            t = t_stop if (last and tau >= h_try) else t + tau
+        if found:
+            if which == 0:
+                in_l[k] = not in_l[k]
+            else:
+                in_b[k] = not in_b[k]
+            n_active = _count_active(in_l, n)
+        w1_valid = False
+
+
+@numba.njit(cache=True, nogil=True)
+def reference_particle(p, x, y, th, centers, lx, ly, nx, ny, cstart, cobst, bl, bb, b, D,
+                       dt_scale, times, rng, out, progress, stats, cap):
+    """The paper's forward Euler (appendix "Simulations") for one particle."""
+    qidx = np.empty(cap, dtype=np.int64)
+    qdisp = np.empty((cap, 2))
+    b2 = b * b if b > 0.0 else 0.0
+    base = 1e-3 / bl * dt_scale
+    n_out = times.shape[0]
+    t = 0.0
+    io = 0
+    while io < n_out:
+        t_out = times[io]
+        if t >= t_out:
+            out[p, io, 0] = x
+            out[p, io, 1] = y
+            out[p, io, 2] = th
+            io += 1
+            progress[p] = io
+            continue
+        m = neighbors_within(x, y, 1.0, centers, lx, ly, nx, ny, cstart, cobst, qidx, qdisp)
+        c, s = math.cos(th), math.sin(th)
+        alignment = 0.0
+        w = 0.0
+        for q in range(m):
+            dx, dy = qdisp[q, 0], qdisp[q, 1]
+            d2 = dx * dx + dy * dy
+            d = math.sqrt(d2)
+            if d > 0.0:
+                alignment += (c * dx + s * dy) / d
+                strength = bl + bb if d2 < b2 else bl
+                w += strength * (s * dx - c * dy) / d
+        dt = base / abs(alignment) if abs(alignment) > 1.0 else base
+        last = t + dt >= t_out
+        if last:
+            dt = t_out - t
+        dth = dt * w
+        if D > 0.0:
+            dth += math.sqrt(2.0 * D * dt) * standard_normal(rng)
+        x += dt * c
+        y += dt * s
+        th += dth
+        t = t_out if last else t + dt
+        stats[p, 0] += 1
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def run_fast(x0, y0, th0, rng_states, centers, lx, ly, nx, ny, cstart, cobst, bl, bb, b, D,
+             noise_dt, tol, times, out, progress, stats, cap):
+    """Fast engine over all particles in parallel (``numba.prange``)."""
+    for p in numba.prange(x0.shape[0]):
+        fast_particle(p, x0[p], y0[p], th0[p], centers, lx, ly, nx, ny, cstart, cobst, bl, bb,
+                      b, D, noise_dt, tol, times, rng_states[p], out, progress, stats, cap)
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def run_reference(x0, y0, th0, rng_states, centers, lx, ly, nx, ny, cstart, cobst, bl, bb, b,
+                  D, dt_scale, times, out, progress, stats, cap):
+    """Reference engine over all particles in parallel (``numba.prange``)."""
+    for p in numba.prange(x0.shape[0]):
+        reference_particle(p, x0[p], y0[p], th0[p], centers, lx, ly, nx, ny, cstart, cobst, bl,
+                           bb, b, D, dt_scale, times, rng_states[p], out, progress, stats, cap)

@@ -1,0 +1,317 @@
+"""Running the model: ensembles as trajectory tables, and trajectories from given starts.
+
+:func:`simulate` is the entry point (parameters -> trajectory table);
+:func:`simulate_trajectories` is the lower level (a lattice and start states -> arrays),
+used for controlled set-ups (single obstacle, channels, tilings, benchmarks).
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numba
+import numpy as np
+import pandas as pd
+from scipy.spatial import cKDTree
+from tqdm.auto import tqdm
+
+from analysis.table import make_table
+from lattice import Lattice, poisson_lattice
+from lattice.neighbors import build_cells
+from rollers_core import InputError, __version__
+from simulate import _kernels
+from simulate.params import SimParams
+
+ENGINES = ("fast", "reference")
+
+
+@dataclass
+class Trajectories:
+    """Output of :func:`simulate_trajectories`, in reduced units (l, l/v0).
+
+    Attributes
+    ----------
+    t : ndarray, shape (n_times,)
+    x, y, theta : ndarray, shape (n_particles, n_times)
+        Unwrapped positions and the heading (radians, continuous, not folded).
+    stats : dict
+        Work done: ``steps`` (accepted integration steps), ``rejected``, ``events``
+        (boundary crossings and disc entries), ``flights`` (exact straight flights),
+        ``seconds`` (wall time of the kernel).
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    theta: np.ndarray
+    stats: dict[str, Any] = field(default_factory=dict)
+
+
+def simulate_trajectories(
+    lattice: Lattice,
+    start_xy: np.ndarray,
+    start_theta: np.ndarray,
+    times: np.ndarray,
+    *,
+    B: float,
+    B_hc: float = 100.0,
+    D: float = 0.0,
+    engine: str = "fast",
+    seed: int | np.random.SeedSequence = 0,
+    tol: float = 1e-9,
+    noise_dt: float = 0.01,
+    dt_scale: float = 1.0,
+    progress: bool = False,
+    threads: int | None = None,
+) -> Trajectories:
+    """Integrate paper eqs. 1-2 for rollers started at given states among given obstacles.
+
+    Parameters
+    ----------
+    lattice : Lattice
+        Periodic obstacle set; lengths are divided by ``lattice.l`` (reduced units), the
+        hard core is ``lattice.b``. Box sides must be at least 4 l.
+    start_xy : array, shape (n, 2)
+        Start positions in the lattice's length unit (any real values, unwrapped).
+    start_theta : array, shape (n,)
+        Start headings, radians.
+    times : array, shape (n_times,)
+        Increasing output times in ``l / v0``, the first >= 0 (the state at ``t = 0`` is
+        the start state).
+    B, B_hc, D : float
+        Torque strengths ``B l/v0`` and ``B_hc l/v0``; rotational diffusivity ``D l/v0``.
+    engine : {"fast", "reference"}
+        See :mod:`simulate._kernels`.
+    seed : int or SeedSequence
+        Noise streams (one per particle, independent of the thread count).
+    tol : float
+        Fast engine: absolute local error tolerance per step.
+    noise_dt : float
+        Fast engine: grid of the Gaussian heading increments when ``D > 0``.
+    dt_scale : float
+        Reference engine: multiplier of the paper's time step.
+    progress : bool
+        Show a tqdm bar (output points written, over all particles).
+    threads : int, optional
+        numba threads (default: all cores).
+
+    Returns
+    -------
+    Trajectories
+    """
+    if engine not in ENGINES:
+        raise InputError(f"engine must be one of {list(ENGINES)}, got {engine!r}")
+    if lattice.box is None:
+        raise InputError("the simulator needs a periodic lattice (a box, not a window)")
+    scale = 1.0 / lattice.l
+    lx, ly = lattice.box[0] * scale, lattice.box[1] * scale
+    if min(lx, ly) < 4.0:
+        raise InputError(f"box sides must be >= 4 l for the neighbour search, got {lx:g}, {ly:g}")
+    start = np.ascontiguousarray(np.asarray(start_xy, dtype=np.float64).reshape(-1, 2) * scale)
+    heading = np.ascontiguousarray(np.asarray(start_theta, dtype=np.float64).reshape(-1))
+    if heading.shape[0] != start.shape[0]:
+        raise InputError(f"{start.shape[0]} start positions but {heading.shape[0]} headings")
+    times = np.ascontiguousarray(np.asarray(times, dtype=np.float64).reshape(-1))
+    if times.size == 0 or times[0] < 0 or (np.diff(times) <= 0).any():
+        raise InputError("output times must be non-empty, >= 0 and strictly increasing")
+    b = 0.0 if lattice.b is None else lattice.b * scale
+    centers = np.ascontiguousarray(np.mod(lattice.centers * scale, [lx, ly]))
+    nx, ny, cstart, cobst = build_cells(centers, lx, ly, 1.0)
+    occupancy = int(np.diff(cstart).max()) if centers.shape[0] else 0
+    cap = max(8, min(centers.shape[0], occupancy * 25) + 8)
+    n_p = start.shape[0]
+    rng_states = _rng_states(seed, n_p)
+    out = np.zeros((n_p, times.shape[0], 3))
+    written = np.zeros(n_p, dtype=np.int64)
+    counters = np.zeros((n_p, 4), dtype=np.int64)
+    common = (centers, lx, ly, nx, ny, cstart, cobst, float(B), float(B_hc), b, float(D))
+    if engine == "fast":
+        kernel = _kernels.run_fast
+        extra = (float(noise_dt), float(tol))
+    else:
+        kernel = _kernels.run_reference
+        extra = (float(dt_scale),)
+    args = (start[:, 0].copy(), start[:, 1].copy(), heading, rng_states, *common, *extra, times)
+    seconds = _run_with_progress(
+        kernel, (*args, out, written, counters, cap), written, n_p * times.shape[0], progress,
+        threads,
+    )
+    stats = {
+        "steps": int(counters[:, 0].sum()),
+        "rejected": int(counters[:, 1].sum()),
+        "events": int(counters[:, 2].sum()),
+        "flights": int(counters[:, 3].sum()),
+        "seconds": seconds,
+    }
+    return Trajectories(
+        t=times, x=out[:, :, 0] / scale, y=out[:, :, 1] / scale, theta=out[:, :, 2], stats=stats
+    )
+
+
+def simulate(
+    params: SimParams, engine: str = "fast", progress: bool = True, threads: int | None = None
+) -> pd.DataFrame:
+    """Simulate an ensemble of rollers among Poisson posts (paper section "Numerical
+    simulations") and return its trajectory table.
+
+    Parameters
+    ----------
+    params : SimParams
+        Model, ensemble, sampling and seed (reduced units: length l, time l/v0).
+    engine : {"fast", "reference"}
+        Integration engine (see :mod:`simulate._kernels`); "fast" is the default.
+    progress : bool
+        Show a tqdm progress bar.
+    threads : int, optional
+        numba threads (default: all cores).
+
+    Returns
+    -------
+    DataFrame
+        Trajectory table (:func:`analysis.make_table`): ``particle``, ``frame``, ``x``,
+        ``y`` (unwrapped, in l), ``t`` (l/v0), ``theta`` (rad, continuous) and
+        ``realization``; ``attrs["params"]`` holds ``params.to_dict()`` plus ``engine``, so
+        ``simulate(SimParams.from_dict(p), engine=p["engine"])`` remakes it.
+
+    Notes
+    -----
+    Realisation ``r`` draws its obstacles, starts and noise from child ``r`` of
+    ``numpy.random.SeedSequence(seed)``; particle labels are ``r * n_particles + i``.
+    """
+    if not isinstance(params, SimParams):
+        raise InputError(f"params must be a SimParams, got {type(params).__name__}")
+    if engine not in ENGINES:
+        raise InputError(f"engine must be one of {list(ENGINES)}, got {engine!r}")
+    times = params.output_times()
+    frames = []
+    children = np.random.SeedSequence(params.seed).spawn(params.n_realizations)
+    bar = tqdm(
+        total=params.n_realizations, desc="realisations", unit="real", disable=not progress
+    )
+    for realization, child in enumerate(children):
+        lattice_seed, start_seed, noise_seed = child.spawn(3)
+        lattice = poisson_lattice(
+            rho_pi_l2=params.rho_pi_l2,
+            box=params.box,
+            l=1.0,
+            b=params.b,
+            seed=np.random.default_rng(lattice_seed),
+        )
+        start_xy, start_theta = initial_states(
+            lattice, params.n_particles, params.placement, np.random.default_rng(start_seed)
+        )
+        traj = simulate_trajectories(
+            lattice,
+            start_xy,
+            start_theta,
+            times,
+            B=params.B,
+            B_hc=params.B_hc,
+            D=params.D,
+            engine=engine,
+            seed=noise_seed,
+            tol=params.tol,
+            noise_dt=params.noise_dt,
+            dt_scale=params.dt_scale,
+            progress=progress and params.n_realizations == 1,
+            threads=threads,
+        )
+        frames.append(_frame(traj, realization, params.n_particles))
+        bar.update(1)
+    bar.close()
+    data = pd.concat(frames, ignore_index=True)
+    return make_table(
+        data,
+        length_unit="l",
+        time_unit="l/v0",
+        dt=params.dt_out if params.uniform else params.log_t_min,
+        uniform=params.uniform,
+        source="simulate",
+        params={**params.to_dict(), "engine": engine, "version": __version__},
+    )
+
+
+def initial_states(
+    lattice: Lattice, n: int, placement: str, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray]:
+    """Uniform start positions and headings.
+
+    ``placement="outside"`` rejects positions inside any hard core (radius ``b``), or
+    inside any interaction disc (radius ``l``) when the lattice has no hard core;
+    ``"anywhere"`` keeps every position. Headings are uniform on [0, 2 pi).
+    """
+    lx, ly = lattice.box  # type: ignore[misc]
+    if placement == "anywhere" or lattice.n == 0:
+        xy = rng.random((n, 2)) * [lx, ly]
+        return xy, rng.random(n) * 2 * math.pi
+    if placement != "outside":
+        raise InputError(f"placement must be 'outside' or 'anywhere', got {placement!r}")
+    radius = lattice.l if lattice.b is None else lattice.b
+    tree = cKDTree(np.mod(lattice.centers, [lx, ly]), boxsize=[lx, ly])
+    free = math.exp(-lattice.rho * math.pi * radius**2)
+    kept: list[np.ndarray] = []
+    n_kept = 0
+    for _ in range(10_000):
+        batch = rng.random((max(64, int(2 * (n - n_kept) / max(free, 1e-6))), 2)) * [lx, ly]
+        distance, _ = tree.query(batch, k=1)
+        good = batch[distance > radius]
+        kept.append(good)
+        n_kept += good.shape[0]
+        if n_kept >= n:
+            break
+    else:
+        raise InputError("could not place rollers outside the obstacles; use 'anywhere'")
+    xy = np.concatenate(kept)[:n]
+    return xy, rng.random(n) * 2 * math.pi
+
+
+def _frame(traj: Trajectories, realization: int, n_particles: int) -> pd.DataFrame:
+    n_p, n_t = traj.x.shape
+    return pd.DataFrame(
+        {
+            "particle": np.repeat(np.arange(n_p) + realization * n_particles, n_t),
+            "frame": np.tile(np.arange(n_t), n_p),
+            "x": traj.x.reshape(-1),
+            "y": traj.y.reshape(-1),
+            "t": np.tile(traj.t, n_p),
+            "theta": traj.theta.reshape(-1),
+            "realization": np.full(n_p * n_t, realization, dtype=np.int64),
+        }
+    )
+
+
+def _rng_states(seed: int | np.random.SeedSequence, n: int) -> np.ndarray:
+    sequence = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
+    return sequence.generate_state(max(n, 1), dtype=np.uint64)[:n].reshape(n, 1).copy()
+
+
+def _run_with_progress(kernel, args, written, total, progress, threads) -> float:
+    """Run a nogil numba kernel in a worker thread while the main thread shows progress."""
+    failure: list[BaseException] = []
+
+    def work() -> None:
+        try:
+            if threads is not None:
+                numba.set_num_threads(int(threads))
+            kernel(*args)
+        except BaseException as error:  # re-raised in the caller's thread
+            failure.append(error)
+
+    start = time.perf_counter()
+    if not progress:
+        work()
+    else:
+        worker = threading.Thread(target=work, daemon=True)
+        with tqdm(total=total, desc="simulate", unit="pt", unit_scale=True) as bar:
+            worker.start()
+            while worker.is_alive():
+                worker.join(0.25)
+                bar.update(int(written.sum()) - bar.n)
+            bar.update(int(written.sum()) - bar.n)
+    if failure:
+        raise failure[0]
+    return time.perf_counter() - start
