@@ -1,1 +1,57 @@
-"""Movies and the rollers in them: readers, Crocker-Grier detection, linking."""
+"""Movies and the rollers in them: readers, Crocker-Grier detection, linking.
+
+- :func:`open_movie` reads TIFF stacks, folders of PNG/TIFF frames and AVI/MP4 videos;
+- :func:`locate` / :func:`locate_frames` detect rollers with trackpy's algorithm, either
+  through :func:`trackpy.locate` (``engine="trackpy"``) or a fast OpenCV path giving the
+  same features (``engine="fast"``), over chunks of frames on several processes;
+- :func:`link_features` links them (trackpy.link) into the trajectory table in um and s;
+- :func:`track_movie` does all of it; :func:`annotate_frame` draws one frame's features.
+"""
+
+from tracking.detect import (
+    COLUMNS,
+    ENGINES,
+    TRACKPY_DEFAULTS,
+    default_diameter,
+    detection_params,
+    locate,
+    locate_frames,
+    suggest_minmass,
+)
+from tracking.io import (
+    ArrayMovie,
+    FolderMovie,
+    Movie,
+    TiffMovie,
+    VideoMovie,
+    natural_key,
+    open_movie,
+    to_grey,
+)
+from tracking.link import default_search_range, expected_step_px, link_features
+from tracking.pipeline import annotate_frame, auto_minmass, track_movie
+
+__all__ = [
+    "COLUMNS",
+    "ENGINES",
+    "TRACKPY_DEFAULTS",
+    "ArrayMovie",
+    "FolderMovie",
+    "Movie",
+    "TiffMovie",
+    "VideoMovie",
+    "annotate_frame",
+    "auto_minmass",
+    "default_diameter",
+    "default_search_range",
+    "detection_params",
+    "expected_step_px",
+    "link_features",
+    "locate",
+    "locate_frames",
+    "natural_key",
+    "open_movie",
+    "suggest_minmass",
+    "to_grey",
+    "track_movie",
+]

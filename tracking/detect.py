@@ -1,0 +1,728 @@
+"""Crocker-Grier feature detection with trackpy's meaning of every parameter.
+
+Two engines behind :func:`locate`:
+
+- ``engine="trackpy"`` calls :func:`trackpy.locate` itself;
+- ``engine="fast"`` runs the same pipeline (Crocker & Grier 1996, as trackpy 0.7 implements
+  it) with OpenCV for the full-frame steps -- the band-pass (Gaussian low-pass with zero
+  padding minus a boxcar with edge replication, truncated to integers per axis as scipy
+  does for integer images), the percentile threshold (from a histogram, with numpy's
+  linear interpolation), the grey dilation (``cv2.dilate`` with scipy's origin for even
+  sizes) and the background noise estimate -- and trackpy's own functions for the rest:
+  :func:`trackpy.refine.refine_com` (numba), :func:`trackpy.find.where_close`,
+  :func:`trackpy.preprocessing.convert_to_int`, :func:`trackpy.masks.gaussian_kernel`.
+
+Both return trackpy's columns ``y, x, mass, size, ecc, signal, raw_mass, ep, frame``.
+:func:`locate_frames` runs either engine over a whole movie in chunks on several processes,
+streaming, with bounded memory.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import multiprocessing
+import os
+import warnings
+from collections.abc import Iterable, Iterator, Sequence
+from concurrent.futures import Future, ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
+from typing import Any
+
+import numba
+import numpy as np
+import pandas as pd
+from tqdm.auto import tqdm
+
+from rollers_core import InputError, check_positive
+from tracking.io import Movie, open_movie
+
+COLUMNS = ["y", "x", "mass", "size", "ecc", "signal", "raw_mass", "ep", "frame"]
+ENGINES = ("fast", "trackpy")
+#: Parameters of :func:`trackpy.locate` that :func:`locate` passes on, with trackpy's defaults.
+TRACKPY_DEFAULTS: dict[str, Any] = {
+    "minmass": None,
+    "maxsize": None,
+    "separation": None,
+    "noise_size": 1,
+    "smoothing_size": None,
+    "threshold": None,
+    "invert": False,
+    "percentile": 64,
+    "topn": None,
+    "preprocess": True,
+    "max_iterations": 10,
+    "characterize": True,
+}
+
+
+def default_diameter(roller_diameter_um: float, pixel_size_um: float) -> int:
+    """Feature diameter for trackpy: the smallest odd number of pixels >= roller + 2 px.
+
+    trackpy advises erring on the large side: the mask must hold the whole blurred disc
+    (its edge blur adds about a pixel on each side), otherwise the centroid is pulled
+    towards pixel centres. For the reference experiment (4.8 um at 1.15 um/px, 4.2 px)
+    this gives 7.
+    """
+    size_px = check_positive("roller_diameter_um", roller_diameter_um) / check_positive(
+        "pixel_size_um", pixel_size_um
+    )
+    diameter = math.ceil(size_px + 2.0)
+    return diameter if diameter % 2 else diameter + 1
+
+
+def detection_params(
+    *,
+    diameter: int | None = None,
+    roller_diameter_um: float = 4.8,
+    pixel_size_um: float | None = None,
+    **overrides: Any,
+) -> dict[str, Any]:
+    """Every parameter of :func:`locate`, with the defaults filled in.
+
+    ``diameter`` (px, odd) wins; otherwise it is derived from the roller diameter and the
+    pixel size by :func:`default_diameter`. Other keys are trackpy's (see
+    :data:`TRACKPY_DEFAULTS`); unknown keys are an error.
+    """
+    unknown = sorted(set(overrides) - set(TRACKPY_DEFAULTS))
+    if unknown:
+        raise InputError(
+            f"unknown detection parameter(s) {unknown}; expected {sorted(TRACKPY_DEFAULTS)}"
+        )
+    if diameter is None:
+        if pixel_size_um is None:
+            raise InputError("give the feature diameter in px, or pixel_size_um to derive it")
+        diameter = default_diameter(roller_diameter_um, pixel_size_um)
+    params = {"diameter": _odd_diameter(diameter), **TRACKPY_DEFAULTS}
+    params.update({k: v for k, v in overrides.items() if v is not None or k in ("minmass",)})
+    return params
+
+
+def locate(
+    frame: np.ndarray,
+    diameter: int,
+    *,
+    engine: str = "fast",
+    frame_no: int = 0,
+    precision: str = "float64",
+    **params: Any,
+) -> pd.DataFrame:
+    """Locate the rollers in one frame (Crocker-Grier, trackpy's parameters and columns).
+
+    Parameters
+    ----------
+    frame : ndarray, shape (height, width)
+        Grey image, integer or float (see :func:`trackpy.locate`).
+    diameter : int
+        Odd feature diameter in px.
+    engine : {"fast", "trackpy"}
+        ``"trackpy"`` calls :func:`trackpy.locate`; ``"fast"`` gives the same features
+        (within floating-point rounding of the band-pass) several times faster.
+    frame_no : int
+        Written to the ``frame`` column.
+    precision : {"float32", "float64"}
+        Arithmetic of the fast engine's Gaussian low-pass. float64 reproduces trackpy's
+        band-pass to ~1e-13 (identical features in practice); float32 is faster and moves
+        positions by ~1e-5 px.
+    **params
+        trackpy's ``minmass, maxsize, separation, noise_size, smoothing_size, threshold,
+        invert, percentile, topn, preprocess, max_iterations, characterize``.
+
+    Returns
+    -------
+    DataFrame
+        Columns ``y, x, mass, size, ecc, signal, raw_mass, ep, frame`` (px, frame).
+    """
+    if engine not in ENGINES:
+        raise InputError(f"engine must be one of {list(ENGINES)}, got {engine!r}")
+    frame = np.asarray(frame)
+    if frame.ndim != 2:
+        raise InputError(f"frame {frame_no}: expected a 2-D grey image, got shape {frame.shape}")
+    if frame.dtype.kind not in "uif":
+        raise InputError(f"frame {frame_no}: pixel type {frame.dtype} is not a number type")
+    full = {**TRACKPY_DEFAULTS, **params}
+    diameter = _odd_diameter(diameter)
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="I am interpreting the image")
+        warnings.filterwarnings("ignore", category=PendingDeprecationWarning)
+        if engine == "trackpy":
+            import trackpy
+
+            found = trackpy.locate(frame, diameter, engine="auto", **full)
+        else:
+            if precision not in ("float32", "float64"):
+                raise InputError(f"precision must be 'float32' or 'float64', got {precision!r}")
+            found = _locate_fast(frame, diameter, precision=precision, **full)
+    found = found.reset_index(drop=True)
+    found["frame"] = np.int64(frame_no)
+    for column in COLUMNS:
+        if column not in found:
+            found[column] = np.nan
+    return found[COLUMNS].astype({c: np.float64 for c in COLUMNS[:-1]})
+
+
+def locate_frames(
+    movie: Movie | str | os.PathLike[str] | np.ndarray,
+    *,
+    diameter: int,
+    frames: Sequence[int] | range | None = None,
+    engine: str = "fast",
+    processes: int = 1,
+    chunk_size: int = 32,
+    progress: bool = True,
+    **params: Any,
+) -> pd.DataFrame:
+    """Locate features in many frames: chunks of frames on ``processes`` worker processes.
+
+    Workers reopen the movie file themselves, so frames never travel between processes;
+    at most ``2 * processes`` chunks are in flight, so memory stays bounded whatever the
+    movie length (the features themselves, a few hundred bytes each, are collected).
+    Every worker uses one OpenCV thread: ``processes`` is the number of cores used.
+
+    Parameters
+    ----------
+    movie : Movie, path or ndarray
+        What :func:`tracking.io.open_movie` opens. In-memory arrays run in this process.
+    diameter : int
+        Odd feature diameter in px.
+    frames : sequence of int, optional
+        Frames to process (default all), in increasing order.
+    engine : {"fast", "trackpy"}
+        See :func:`locate`.
+    processes : int
+        Worker processes (1: everything in this process).
+    chunk_size : int
+        Frames per task.
+    progress : bool
+        Show a progress bar.
+    **params
+        trackpy's detection parameters (see :func:`locate`).
+
+    Returns
+    -------
+    DataFrame
+        All features, trackpy's columns, sorted by frame. A frame without features
+        contributes nothing; a movie without any features gives an empty table and a
+        warning.
+    """
+    own = not isinstance(movie, Movie)
+    movie = open_movie(movie) if own else movie
+    try:
+        frame_list = _frame_list(frames, movie.n_frames)
+        chunks = [frame_list[i : i + chunk_size] for i in range(0, len(frame_list), chunk_size)]
+        processes = max(1, int(processes))
+        if processes > 1 and movie.path == "<array>":
+            processes = 1
+        bar = tqdm(total=len(frame_list), desc="locate", unit="frame", disable=not progress)
+        parts = []
+        with bar:
+            for part in _run_chunks(movie, chunks, diameter, engine, params, processes):
+                parts.append(part)
+                bar.update(int(part.attrs.get("n_frames", 0)))
+    finally:
+        if own:
+            movie.close()
+    features = pd.concat(parts, ignore_index=True) if parts else _empty()
+    if features.empty:
+        warnings.warn(
+            f"{movie.path}: no features found in {len(frame_list)} frame(s); check minmass, "
+            "diameter and invert (try the preview)",
+            UserWarning,
+            stacklevel=2,
+        )
+    return features
+
+
+def suggest_minmass(features: pd.DataFrame) -> float:
+    """A minmass that separates rollers from noise maxima: Otsu's threshold on log(mass).
+
+    Noise and post edges give many faint maxima; rollers form a separate, brighter
+    population in ``log(mass)``. Otsu's method (scikit-image) puts the cut between them.
+    Use features found with ``minmass=0`` on a few frames.
+    """
+    from skimage.filters import threshold_otsu
+
+    mass = features["mass"].to_numpy()
+    mass = mass[np.isfinite(mass) & (mass > 0)]
+    if len(mass) < 2 or np.ptp(np.log(mass)) == 0:
+        return 0.0
+    return float(np.exp(threshold_otsu(np.log(mass))))
+
+
+# --------------------------------------------------------------------------- fast engine
+
+
+def _locate_fast(
+    raw_image: np.ndarray,
+    diameter: int,
+    *,
+    minmass,
+    maxsize,
+    separation,
+    noise_size,
+    smoothing_size,
+    threshold,
+    invert,
+    percentile,
+    topn,
+    preprocess,
+    max_iterations,
+    characterize,
+    precision="float64",
+) -> pd.DataFrame:
+    """trackpy.locate's pipeline with the full-frame steps done by OpenCV (see module doc)."""
+    from trackpy.find import where_close
+    from trackpy.preprocessing import invert_image
+    from trackpy.refine import refine_com
+
+    radius = (diameter // 2, diameter // 2)
+    separation = _pair(separation, (diameter + 1, diameter + 1))
+    smoothing_size = _pair(smoothing_size, (diameter, diameter))
+    noise_size = _pair(noise_size, None)
+    is_float = not np.issubdtype(raw_image.dtype, np.integer)
+    if threshold is None:
+        threshold = 1 / 255.0 if is_float else 1
+    if invert:
+        raw_image = invert_image(raw_image)
+    image = (
+        _bandpass_cv(raw_image, noise_size, smoothing_size, threshold, precision)
+        if preprocess
+        else raw_image
+    )
+    scale_factor, image, histogram = _convert_to_int(
+        image, np.uint8 if is_float else raw_image.dtype
+    )
+    margin = tuple(
+        max(r, s // 2 - 1, m // 2)
+        for r, s, m in zip(radius, separation, smoothing_size, strict=True)
+    )
+    coords = _local_maxima_cv(image, separation, percentile, margin, histogram)
+    columns = ["y", "x", "mass", "size", "ecc", "signal", "raw_mass"]
+    if len(coords) == 0:
+        return pd.DataFrame(columns=columns)
+    refined = refine_com(
+        raw_image,
+        image,
+        radius,
+        coords,
+        max_iterations=max_iterations,
+        engine="auto",
+        characterize=characterize,
+    )
+    # A candidate at or below minmass never removes a brighter one in where_close (the
+    # dimmer of each close pair goes), so dropping it first changes nothing but the cost.
+    refined = refined.loc[refined["mass"].to_numpy() / scale_factor > (minmass or 0)]
+    refined = refined.reset_index(drop=True)
+    if separation[0] > 0 and separation[1] > 0:
+        to_drop = where_close(refined[["y", "x"]], separation, refined["mass"])
+        refined = refined.drop(to_drop, axis=0).reset_index(drop=True)
+    refined["mass"] /= scale_factor
+    if "signal" in refined:
+        refined["signal"] /= scale_factor
+    keep = refined["mass"] > (0 if minmass is None else minmass)
+    if maxsize is not None:
+        keep &= refined["size"] < maxsize
+    refined = refined.loc[keep].copy()
+    if topn is not None and len(refined) > topn:
+        refined = refined.iloc[np.argsort(refined["mass"].to_numpy())[-topn:]]
+    if characterize and len(refined):
+        refined["ep"] = _static_error_cv(image, raw_image, radius, noise_size, refined)
+    return refined
+
+
+def _bandpass_cv(
+    image: np.ndarray, noise_size, smoothing_size, threshold, precision: str = "float64"
+) -> np.ndarray:
+    """trackpy.preprocessing.bandpass with OpenCV filters (same borders, same rounding).
+
+    Low-pass: separable Gaussian (trackpy's kernel) with zero padding, in ``precision``
+    (float64 reproduces scipy to ~1e-13; float32 is faster and differs by ~1e-7 relative).
+    Background: boxcar with edge replication, axis 0 then axis 1; for integer images each
+    pass is truncated to an integer, as scipy does when filtering an integer array in place
+    (box sums of integers are exact in float32, so the truncation is exact too).
+    """
+    import cv2
+    from trackpy.masks import gaussian_kernel
+
+    for size in smoothing_size:
+        if size % 2 == 0:
+            raise InputError(f"smoothing_size must be odd, got {smoothing_size}")
+    if any(n >= s for n, s in zip(noise_size, smoothing_size, strict=True)):
+        raise InputError("noise_size must be smaller than smoothing_size")
+    integer = np.issubdtype(image.dtype, np.integer)
+    source = image if image.dtype in (np.uint8, np.uint16, np.int16) else image.astype(np.float64)
+    depth = cv2.CV_64F if precision == "float64" or not integer else cv2.CV_32F
+    kernels = [gaussian_kernel(s, 4) if s > 0 else np.ones(1) for s in noise_size]
+    if depth == cv2.CV_32F:
+        kernels = [k.astype(np.float32) for k in kernels]
+    lowpass = cv2.sepFilter2D(source, depth, kernels[1], kernels[0], borderType=cv2.BORDER_CONSTANT)
+    if image.dtype in (np.uint8, np.uint16):
+        # Exact integer box sums and floor division (numba): scipy's in-place integer
+        # filtering truncates each pass, which these reproduce bit for bit.
+        vertical = _box_vertical(image, int(smoothing_size[0]))
+        _box_horizontal_subtract(lowpass, vertical, int(smoothing_size[1]), float(threshold))
+        return lowpass
+    box_depth = cv2.CV_32F if integer else cv2.CV_64F
+    background = source
+    for axis, size in enumerate(smoothing_size):
+        if size > 1:
+            ksize = (1, size) if axis == 0 else (size, 1)  # OpenCV sizes are (width, height)
+            background = cv2.boxFilter(
+                background, box_depth, ksize, borderType=cv2.BORDER_REPLICATE
+            )
+            if integer:
+                np.floor(background, out=background)
+    if background is source:
+        background = source.astype(lowpass.dtype)
+    _subtract_threshold(lowpass, background, float(threshold))
+    return lowpass
+
+
+@numba.njit(cache=True, nogil=True)
+def _floor_div(total, size, inverse):  # pragma: no cover - numba
+    """``total // size`` for 0 <= total < 2**52 without an integer division."""
+    q = np.int64(total * inverse)
+    q += (q + 1) * size <= total
+    q -= q * size > total
+    return q
+
+
+@numba.njit(cache=True, nogil=True)
+def _box_vertical(image, size):  # pragma: no cover - numba
+    """Running mean over ``size`` rows (edge rows repeated), truncated to an integer."""
+    height, width = image.shape
+    half = size // 2
+    inverse = 1.0 / size
+    out = np.empty((height, width), np.int32)
+    total = np.zeros(width, np.int64)
+    for d in range(-half, half + 1):
+        row = min(max(d, 0), height - 1)
+        for j in range(width):
+            total[j] += image[row, j]
+    for i in range(height):
+        for j in range(width):
+            out[i, j] = _floor_div(total[j], size, inverse)
+        add = min(i + half + 1, height - 1)
+        sub = max(i - half, 0)
+        for j in range(width):
+            total[j] += np.int64(image[add, j]) - np.int64(image[sub, j])
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _box_horizontal_subtract(lowpass, vertical, size, threshold):  # pragma: no cover
+    """``lowpass -= floor(running mean over size columns of vertical)``, zero below
+    ``threshold`` (np.where's rule in trackpy.bandpass), in place, row by row."""
+    height, width = lowpass.shape
+    half = size // 2
+    inverse = 1.0 / size
+    prefix = np.zeros(width + 2 * half + 1, np.int64)
+    for i in range(height):
+        row = vertical[i]
+        total = 0
+        for k in range(half):
+            total += row[0]
+            prefix[k + 1] = total
+        for k in range(width):
+            total += row[k]
+            prefix[half + k + 1] = total
+        for k in range(half):
+            total += row[width - 1]
+            prefix[half + width + k + 1] = total
+        out = lowpass[i]
+        for j in range(width):
+            value = out[j] - _floor_div(prefix[j + size] - prefix[j], size, inverse)
+            out[j] = value if value >= threshold else 0.0
+
+
+@numba.njit(cache=True, nogil=True)
+def _subtract_threshold(lowpass, background, threshold):  # pragma: no cover - numba
+    """``lowpass -= background``, then zero below ``threshold``: one pass (np.where's rule)."""
+    height, width = lowpass.shape
+    for i in range(height):
+        for j in range(width):
+            value = lowpass[i, j] - background[i, j]
+            lowpass[i, j] = value if value >= threshold else 0.0
+
+
+@numba.njit(cache=True, nogil=True)
+def _scale_to_int(image, scale, out, histogram):  # pragma: no cover - numba
+    """``out = (scale * image).astype(out.dtype)`` for image >= 0 (truncation, as numpy),
+    counting the values into ``histogram`` on the way (for the percentile threshold)."""
+    height, width = image.shape
+    for i in range(height):
+        for j in range(width):
+            out[i, j] = scale * image[i, j]
+            histogram[out[i, j]] += 1
+
+
+def _convert_to_int(image: np.ndarray, dtype: np.dtype):
+    """trackpy.preprocessing.convert_to_int, in one pass for a non-negative band-pass.
+
+    Returns ``(scale_factor, image, histogram)``; the histogram of the 8/16-bit result
+    comes free with the conversion (None when another route was taken).
+    """
+    if np.issubdtype(image.dtype, np.integer):
+        return 1.0, image, None
+    image_min, image_max = (float(v) for v in _min_max(image))
+    if image_min < 0 or np.dtype(dtype) not in (np.uint8, np.uint16):
+        from trackpy.preprocessing import convert_to_int
+
+        return (*convert_to_int(image, dtype), None)
+    scale = 1.0 if image_max == 0 else np.iinfo(dtype).max / image_max
+    out = np.empty(image.shape, dtype)
+    histogram = np.zeros(np.iinfo(dtype).max + 1, np.int64)
+    # numpy multiplies a float32 array by a Python float in float32: do the same.
+    _scale_to_int(image, image.dtype.type(scale), out, histogram)
+    return scale, out, histogram
+
+
+@numba.njit(cache=True, nogil=True)
+def _min_max(image):  # pragma: no cover - numba
+    low = image[0, 0]
+    high = image[0, 0]
+    for value in image.ravel():
+        low = min(low, value)
+        high = max(high, value)
+    return low, high
+
+
+def _local_maxima_cv(
+    image: np.ndarray, separation, percentile, margin, histogram: np.ndarray | None = None
+) -> np.ndarray:
+    """trackpy.find.grey_dilation(precise=False) with cv2.dilate and a histogram percentile."""
+    import cv2
+
+    threshold = _percentile_nonzero(image, percentile, histogram)
+    if np.isnan(threshold):
+        warnings.warn("Image is completely black.", UserWarning, stacklevel=3)
+        return np.empty((0, 2))
+    size = [int(2 * s / np.sqrt(2)) for s in separation]
+    kernel = np.ones(size, np.uint8)
+    # scipy centres even footprints one pixel earlier than OpenCV's default anchor.
+    anchor = ((size[1] - 1) // 2, (size[0] - 1) // 2)
+    if image.dtype in (np.uint8, np.uint16, np.int16, np.float32, np.float64):
+        dilation = cv2.dilate(
+            image, kernel, anchor=anchor, borderType=cv2.BORDER_CONSTANT, borderValue=0
+        )
+    else:
+        from scipy import ndimage
+
+        dilation = ndimage.grey_dilation(image, size, mode="constant")
+    pos = _maxima_positions(image, dilation, threshold, margin)
+    if len(pos) == 0:
+        warnings.warn("Image contains no local maxima.", UserWarning, stacklevel=3)
+    return pos
+
+
+def _maxima_positions(image, dilation, threshold, margin) -> np.ndarray:
+    """(row, col) of pixels equal to their dilation and above ``threshold``, row-major,
+    outside the margins -- ``np.argwhere`` order, as trackpy."""
+    import cv2
+
+    my, mx = int(margin[0]), int(margin[1])
+    height, width = image.shape
+    if height - 2 * my <= 0 or width - 2 * mx <= 0:
+        return np.empty((0, 2), np.int64)
+    inner = image[my : height - my, mx : width - mx]
+    inner_dilation = dilation[my : height - my, mx : width - mx]
+    if image.dtype in (np.uint8, np.uint16, np.int16):
+        # For integer pixels, value > t is value > floor(t): an exact integer comparison.
+        equal = cv2.compare(inner, inner_dilation, cv2.CMP_EQ)
+        above = cv2.compare(inner, float(math.floor(threshold)), cv2.CMP_GT)
+        cv2.bitwise_and(equal, above, dst=equal)
+        points = cv2.findNonZero(equal)
+        if points is None:
+            return np.empty((0, 2), np.int64)
+        points = points.reshape(-1, 2)[:, ::-1].astype(np.int64)
+    else:
+        points = np.argwhere((inner == inner_dilation) & (inner > threshold))
+    points += np.array([my, mx])
+    return points
+
+
+def _percentile_nonzero(
+    image: np.ndarray, percentile: float, histogram: np.ndarray | None = None
+) -> float:
+    """np.percentile of the non-zero pixels (linear interpolation), from a histogram.
+
+    Exact for 8- and 16-bit images: the two order statistics around the virtual index
+    ``q (n - 1)`` are read off the cumulative histogram and interpolated as numpy does.
+    """
+    if image.dtype not in (np.uint8, np.uint16):
+        not_black = image[np.nonzero(image)]
+        return np.nan if len(not_black) == 0 else float(np.percentile(not_black, percentile))
+    if histogram is None:
+        import cv2
+
+        bins = 256 if image.dtype == np.uint8 else 65536
+        histogram = cv2.calcHist([image], [0], None, [bins], [0, bins]).ravel()
+    counts = histogram.astype(np.int64)
+    counts[0] = 0
+    n = int(counts.sum())
+    if n == 0:
+        return np.nan
+    virtual = (percentile / 100) * (n - 1)
+    below = math.floor(virtual)
+    cumulative = np.cumsum(counts)
+    low = float(np.searchsorted(cumulative, below + 1))
+    high = float(np.searchsorted(cumulative, min(below + 2, n)))
+    t = virtual - below
+    return low + t * (high - low) if t < 0.5 else high - (high - low) * (1 - t)
+
+
+def _static_error_cv(image, raw_image, radius, noise_size, refined) -> np.ndarray:
+    """trackpy's ``ep``: background mean/std outside the dilated features (cv2), then
+    trackpy.uncertainty's static-error formula on the background-corrected mass."""
+    import cv2
+    from trackpy.masks import N_binary_mask, binary_mask
+    from trackpy.uncertainty import _static_error
+
+    structure = binary_mask(radius, 2).astype(np.uint8)
+    covered = cv2.dilate(
+        (image > 0).view(np.uint8), structure, borderType=cv2.BORDER_CONSTANT, borderValue=0
+    )
+    background = (covered == 0).view(np.uint8)
+    n_background = int(cv2.countNonZero(background))
+    if n_background == 0:
+        black_level, noise = np.nan, np.nan
+    else:
+        if raw_image.dtype in (np.uint8, np.uint16, np.int16, np.int32, np.float32, np.float64):
+            mean, std = cv2.meanStdDev(raw_image, mask=background)
+            black_level, noise = float(mean[0, 0]), float(std[0, 0])
+        else:
+            values = raw_image[background.view(bool)]
+            black_level, noise = float(values.mean()), float(values.std())
+        if n_background == 1:
+            noise = np.nan
+    mass = refined["raw_mass"].to_numpy() - N_binary_mask(radius, 2) * black_level
+    return np.asarray(_static_error(mass, noise, radius, noise_size))
+
+
+# --------------------------------------------------------------------------- helpers
+
+
+def _odd_diameter(diameter: Any) -> int:
+    try:
+        value = int(diameter)
+    except (TypeError, ValueError):
+        raise InputError(
+            f"diameter must be an odd integer number of pixels, got {diameter!r}"
+        ) from None
+    if value != diameter or value < 3 or value % 2 == 0:
+        raise InputError(f"diameter must be an odd integer >= 3 (px), got {diameter!r}; round up")
+    return value
+
+
+def _pair(value: Any, default: tuple | None) -> tuple:
+    if value is None:
+        return default  # type: ignore[return-value]
+    if np.ndim(value) == 0:
+        return (value, value)
+    return tuple(value)[:2]
+
+
+def _empty() -> pd.DataFrame:
+    return pd.DataFrame(
+        {c: pd.Series(dtype=np.int64 if c == "frame" else np.float64) for c in COLUMNS}
+    )
+
+
+def _frame_list(frames: Iterable[int] | None, n_frames: int) -> list[int]:
+    if frames is None:
+        return list(range(n_frames))
+    frame_list = [int(f) for f in frames]
+    bad = [f for f in frame_list if not 0 <= f < n_frames]
+    if bad:
+        raise InputError(f"frame {bad[0]} is outside the movie (0 <= frame < {n_frames})")
+    if any(b <= a for a, b in itertools.pairwise(frame_list)):
+        raise InputError("frames must be strictly increasing")
+    return frame_list
+
+
+def _locate_chunk(
+    movie: Movie, chunk: list[int], diameter: int, engine: str, params: dict[str, Any]
+) -> pd.DataFrame:
+    parts = []
+    for k in chunk:
+        frame = movie[k]
+        with warnings.catch_warnings():
+            # Frames without maxima are normal (empty field); the caller warns once.
+            warnings.filterwarnings(
+                "ignore",
+                message="(Image contains no|Image is completely"
+                "|All local maxima|No maxima survived)",
+            )
+            found = locate(frame, diameter, engine=engine, frame_no=k, **params)
+        if len(found):
+            parts.append(found)
+    result = pd.concat(parts, ignore_index=True) if parts else _empty()
+    result.attrs["n_frames"] = len(chunk)
+    return result
+
+
+_WORKER_MOVIE: dict[str, Movie] = {}
+
+
+def _worker_chunk(
+    spec: dict[str, Any], chunk: list[int], diameter: int, engine: str, params: dict[str, Any]
+) -> pd.DataFrame:
+    """Run in a worker: open the movie once per process, locate a chunk of frames."""
+    import cv2
+
+    cv2.setNumThreads(1)
+    movie = _WORKER_MOVIE.get(spec["path"])
+    if movie is None:
+        movie = open_movie(spec["path"])
+        _WORKER_MOVIE[spec["path"]] = movie
+    return _locate_chunk(movie, chunk, diameter, engine, params)
+
+
+def _run_chunks(
+    movie: Movie,
+    chunks: list[list[int]],
+    diameter: int,
+    engine: str,
+    params: dict[str, Any],
+    processes: int,
+) -> Iterator[pd.DataFrame]:
+    """Yield the features of each chunk, in order; bounded number of chunks in flight."""
+    import cv2
+
+    if processes == 1:
+        threads = cv2.getNumThreads()
+        cv2.setNumThreads(1)
+        try:
+            for chunk in chunks:
+                yield _locate_chunk(movie, chunk, diameter, engine, params)
+        finally:
+            cv2.setNumThreads(threads)
+        return
+    # Not fork: a forked child of a process whose OpenCV thread pool is running hangs in
+    # its first parallel call. The forkserver starts clean, imports and compiles once
+    # (tracking._worker) and forks the workers from there. As with any multiprocessing,
+    # scripts need the ``if __name__ == "__main__":`` guard.
+    methods = multiprocessing.get_all_start_methods()
+    context = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
+    if "forkserver" in methods:
+        context.set_forkserver_preload(["tracking._worker"])
+    spec = movie.spec
+    in_flight: list[Future] = []
+    with ProcessPoolExecutor(max_workers=processes, mp_context=context) as pool:
+        try:
+            for chunk in chunks:
+                in_flight.append(
+                    pool.submit(_worker_chunk, spec, chunk, diameter, engine, params)
+                )
+                if len(in_flight) >= 2 * processes:
+                    yield in_flight.pop(0).result()
+            while in_flight:
+                yield in_flight.pop(0).result()
+        except BrokenProcessPool:
+            raise InputError(
+                f"{movie.path}: a detection worker died (out of memory, or a script "
+                "without the if __name__ == '__main__': guard); try processes=1"
+            ) from None
+        finally:
+            for future in in_flight:
+                future.cancel()

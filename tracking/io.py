@@ -1,0 +1,351 @@
+"""Movie readers: TIFF stacks, folders of PNG/TIFF frames, AVI/MP4 videos, in-memory arrays.
+
+Every reader knows its frame count, frame shape and dtype before reading a pixel, returns
+grey frames (colour is converted with the ITU-R 601 luma weights, as OpenCV does), streams
+frames in order (``for frame in movie``) or by index (``movie[k]``), and names the file
+and the frame when something is wrong. Readers are cheap to reopen, so that worker
+processes open their own copy from :attr:`Movie.spec`.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rollers_core import InputError
+
+TIFF_SUFFIXES = (".tif", ".tiff")
+VIDEO_SUFFIXES = (".avi", ".mp4", ".mov", ".mkv")
+FRAME_SUFFIXES = (".png", ".tif", ".tiff")
+_LUMA = np.array([0.299, 0.587, 0.114])
+
+
+class Movie:
+    """A sequence of grey frames of one shape and dtype (base class of the readers).
+
+    Attributes
+    ----------
+    path : str
+        The file or folder read ("<array>" for in-memory movies).
+    n_frames : int
+        Number of frames (>= 2).
+    shape : (height, width)
+        Shape of every frame.
+    dtype : numpy.dtype
+        Pixel type of the frames returned.
+    """
+
+    path: str
+    n_frames: int
+    shape: tuple[int, int]
+    dtype: np.dtype
+
+    def __len__(self) -> int:
+        return self.n_frames
+
+    def __getitem__(self, index: int) -> np.ndarray:
+        index = int(index)
+        if index < 0:
+            index += self.n_frames
+        if not 0 <= index < self.n_frames:
+            raise IndexError(f"{self.path}: frame {index} out of range [0, {self.n_frames})")
+        return self._read(index)
+
+    def __iter__(self) -> Iterator[np.ndarray]:
+        return self.iter_frames()
+
+    def iter_frames(self, start: int = 0, stop: int | None = None) -> Iterator[np.ndarray]:
+        """Yield frames ``start <= k < stop`` in order."""
+        stop = self.n_frames if stop is None else min(int(stop), self.n_frames)
+        for index in range(int(start), stop):
+            yield self._read(index)
+
+    @property
+    def spec(self) -> dict[str, Any]:
+        """What :func:`open_movie` needs to open the same movie again (in another process)."""
+        return {"path": self.path}
+
+    def close(self) -> None:
+        """Release the file handles."""
+
+    def __enter__(self) -> Movie:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def _read(self, index: int) -> np.ndarray:
+        raise NotImplementedError
+
+    def __repr__(self) -> str:
+        return (
+            f"{type(self).__name__}({self.path!r}, n_frames={self.n_frames}, "
+            f"shape={self.shape}, dtype={self.dtype})"
+        )
+
+
+def open_movie(path: str | os.PathLike[str] | np.ndarray) -> Movie:
+    """Open a movie for reading, choosing the reader from what ``path`` is.
+
+    Parameters
+    ----------
+    path : path-like or ndarray
+        A TIFF stack (``.tif``/``.tiff``, multi-page or BigTIFF), a folder of PNG or TIFF
+        frames (sorted naturally: ``f2`` before ``f10``), a video (``.avi``, ``.mp4``,
+        ...) read through OpenCV, or an array of shape ``(n, height, width)``.
+
+    Returns
+    -------
+    Movie
+        With ``n_frames``, ``shape`` and ``dtype`` known.
+
+    Raises
+    ------
+    InputError
+        Missing or unreadable file, unknown format, fewer than two frames.
+    """
+    if isinstance(path, np.ndarray):
+        return ArrayMovie(path)
+    name = os.fspath(path)
+    if not os.path.exists(name):
+        raise InputError(f"{name}: no such file or folder")
+    if os.path.isdir(name):
+        return FolderMovie(name)
+    suffix = Path(name).suffix.lower()
+    if suffix in TIFF_SUFFIXES:
+        return TiffMovie(name)
+    if suffix in VIDEO_SUFFIXES:
+        return VideoMovie(name)
+    raise InputError(
+        f"{name}: unknown movie format {suffix!r}; expected a TIFF stack "
+        f"{list(TIFF_SUFFIXES)}, a video {list(VIDEO_SUFFIXES)} or a folder of frames"
+    )
+
+
+def natural_key(name: str) -> list[Any]:
+    """Sort key that orders embedded numbers by value (``frame2`` before ``frame10``)."""
+    return [int(part) if part.isdigit() else part.lower() for part in re.split(r"(\d+)", name)]
+
+
+def to_grey(frame: np.ndarray, *, name: str = "frame") -> np.ndarray:
+    """Return ``frame`` as a 2-D grey image (RGB/RGBA luma, channel-last), dtype kept."""
+    if frame.ndim == 2:
+        return frame
+    if frame.ndim == 3 and frame.shape[-1] in (3, 4):
+        grey = frame[..., :3].astype(np.float64) @ _LUMA
+        if np.issubdtype(frame.dtype, np.integer):
+            return np.rint(grey).astype(frame.dtype)
+        return grey.astype(frame.dtype)
+    raise InputError(f"{name}: expected a 2-D grey or RGB(A) frame, got shape {frame.shape}")
+
+
+def _check_length(path: str, n_frames: int) -> int:
+    if n_frames == 0:
+        raise InputError(f"{path}: the movie has no frames")
+    if n_frames == 1:
+        raise InputError(f"{path}: the movie has a single frame; tracking needs at least two")
+    return n_frames
+
+
+def _check_dtype(path: str, dtype: np.dtype) -> np.dtype:
+    dtype = np.dtype(dtype)
+    if dtype.kind not in "uif" or dtype.itemsize > 8 or dtype == np.bool_:
+        raise InputError(f"{path}: pixel type {dtype} is not supported; expected integer or float")
+    return dtype
+
+
+class ArrayMovie(Movie):
+    """An in-memory stack ``(n, height, width)`` or ``(n, height, width, 3|4)``."""
+
+    def __init__(self, frames: np.ndarray) -> None:
+        frames = np.asarray(frames)
+        self.path = "<array>"
+        if frames.ndim not in (3, 4):
+            raise InputError(
+                f"<array>: expected frames (n, height, width), got shape {frames.shape}"
+            )
+        self._frames = frames
+        self.n_frames = _check_length(self.path, frames.shape[0])
+        self.shape = tuple(int(v) for v in frames.shape[1:3])  # type: ignore[assignment]
+        self.dtype = _check_dtype(self.path, frames.dtype)
+
+    @property
+    def spec(self) -> dict[str, Any]:
+        raise InputError("an in-memory movie cannot be reopened in a worker process")
+
+    def _read(self, index: int) -> np.ndarray:
+        return to_grey(self._frames[index], name=f"<array> frame {index}")
+
+
+class TiffMovie(Movie):
+    """A multi-page TIFF or BigTIFF stack; memory-mapped when stored contiguously.
+
+    Uncompressed contiguous stacks (what cameras and :func:`simulate.movie.render_movie`
+    write) are read through a ``numpy.memmap``: frames cost no copy until touched.
+    Other stacks are read page by page with tifffile.
+    """
+
+    def __init__(self, path: str) -> None:
+        import tifffile
+
+        self.path = path
+        try:
+            self._tiff = tifffile.TiffFile(path)
+            series = self._tiff.series[0]
+        except Exception as error:  # tifffile raises many types on corrupt files
+            raise InputError(f"{path}: not a readable TIFF file ({error})") from None
+        axes = series.axes
+        shape = series.shape
+        colour = axes.endswith("S") and shape[-1] in (3, 4)
+        spatial = shape[:-1] if colour else shape
+        if len(spatial) == 2:
+            _check_length(path, 1)
+        if len(spatial) < 2:
+            raise InputError(f"{path}: TIFF holds no 2-D frames (shape {shape}, axes {axes})")
+        self._frame_shape = tuple(shape[len(spatial) - 2 :])
+        self.n_frames = _check_length(path, int(np.prod(spatial[:-2])))
+        self.shape = tuple(int(v) for v in spatial[-2:])  # type: ignore[assignment]
+        self.dtype = _check_dtype(path, series.dtype)
+        self._pages_per_frame = max(1, len(self._tiff.pages) // self.n_frames) if not colour else 1
+        self._memmap = self._try_memmap(series)
+
+    def _try_memmap(self, series: Any) -> np.ndarray | None:
+        offset = getattr(series, "dataoffset", None)
+        if offset is None:
+            return None
+        frame_bytes = int(np.prod(self._frame_shape)) * series.dtype.itemsize
+        needed = offset + frame_bytes * self.n_frames
+        if os.path.getsize(self.path) < needed:
+            return None  # truncated: fall back to page reading, which names the frame
+        dtype = self._tiff.byteorder + series.dtype.str[1:]
+        return np.memmap(
+            self.path,
+            dtype=dtype,
+            mode="r",
+            offset=offset,
+            shape=(self.n_frames, *self._frame_shape),
+        )
+
+    def _read(self, index: int) -> np.ndarray:
+        name = f"{self.path} frame {index}"
+        if self._memmap is not None:
+            frame = np.asarray(self._memmap[index])
+        else:
+            try:
+                frame = self._tiff.series[0].asarray(key=index)
+            except Exception as error:
+                raise InputError(f"{name}: cannot read the frame ({error})") from None
+            frame = np.asarray(frame).reshape(self._frame_shape)
+        if frame.dtype.byteorder not in ("=", "|"):
+            frame = frame.astype(frame.dtype.newbyteorder("="))
+        return to_grey(frame, name=name)
+
+    def close(self) -> None:
+        self._memmap = None
+        self._tiff.close()
+
+
+class FolderMovie(Movie):
+    """A folder of PNG or TIFF frames, one image per file, in natural order."""
+
+    def __init__(self, path: str) -> None:
+        self.path = path
+        files = [
+            name
+            for name in os.listdir(path)
+            if Path(name).suffix.lower() in FRAME_SUFFIXES and not name.startswith(".")
+        ]
+        suffixes = {Path(name).suffix.lower().replace(".tiff", ".tif") for name in files}
+        if len(suffixes) > 1:
+            raise InputError(f"{path}: folder mixes frame formats {sorted(suffixes)}; keep one")
+        self.files = [os.path.join(path, name) for name in sorted(files, key=natural_key)]
+        self.n_frames = _check_length(path, len(self.files))
+        first = self._load(0)
+        self.shape = first.shape  # type: ignore[assignment]
+        self.dtype = _check_dtype(self.files[0], first.dtype)
+
+    def _load(self, index: int) -> np.ndarray:
+        name = self.files[index]
+        try:
+            if name.lower().endswith((".tif", ".tiff")):
+                import tifffile
+
+                frame = tifffile.imread(name)
+            else:
+                import cv2
+
+                frame = cv2.imread(name, cv2.IMREAD_UNCHANGED)
+                if frame is not None and frame.ndim == 3:
+                    frame = frame[..., ::-1]  # OpenCV gives BGR(A); luma weights want RGB
+        except Exception as error:
+            raise InputError(f"{name} (frame {index}): cannot read the image ({error})") from None
+        if frame is None:
+            raise InputError(f"{name} (frame {index}): cannot read the image (corrupt?)")
+        return to_grey(np.asarray(frame), name=f"{name} (frame {index})")
+
+    def _read(self, index: int) -> np.ndarray:
+        frame = self._load(index)
+        if frame.shape != self.shape or frame.dtype != self.dtype:
+            raise InputError(
+                f"{self.files[index]} (frame {index}): shape {frame.shape} {frame.dtype}, "
+                f"but frame 0 is {self.shape} {self.dtype}"
+            )
+        return frame
+
+
+class VideoMovie(Movie):
+    """An AVI/MP4 (any format OpenCV's FFmpeg backend reads), converted to 8-bit grey.
+
+    Sequential reading decodes each frame once; reading by index seeks first (slower).
+    The frame count comes from the container and is checked when reading: a file that
+    ends early raises an error naming the first missing frame.
+    """
+
+    def __init__(self, path: str) -> None:
+        import cv2
+
+        self.path = path
+        self._capture = cv2.VideoCapture(path)
+        if not self._capture.isOpened():
+            raise InputError(f"{path}: OpenCV cannot open this video")
+        self.n_frames = _check_length(path, int(self._capture.get(cv2.CAP_PROP_FRAME_COUNT)))
+        ok, frame = self._capture.read()
+        if not ok or frame is None:
+            raise InputError(f"{path} frame 0: cannot decode the frame (corrupt or empty video)")
+        self._next = 1
+        self._last = self._grey(frame)
+        self.shape = self._last.shape  # type: ignore[assignment]
+        self.dtype = np.dtype(np.uint8)
+
+    @staticmethod
+    def _grey(frame: np.ndarray) -> np.ndarray:
+        import cv2
+
+        if frame.ndim == 3:
+            return cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
+        return frame
+
+    def _read(self, index: int) -> np.ndarray:
+        import cv2
+
+        if index == self._next - 1 and self._last is not None:
+            return self._last.copy()
+        if index != self._next:
+            self._capture.set(cv2.CAP_PROP_POS_FRAMES, index)
+        ok, frame = self._capture.read()
+        if not ok or frame is None:
+            raise InputError(
+                f"{self.path} frame {index}: cannot decode the frame (file truncated or corrupt; "
+                f"the container announces {self.n_frames} frames)"
+            )
+        self._next = index + 1
+        self._last = self._grey(frame)
+        return self._last.copy()
+
+    def close(self) -> None:
+        self._capture.release()

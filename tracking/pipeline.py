@@ -1,0 +1,225 @@
+"""The whole chain, movie to trajectory table, and an annotated frame for tuning."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from rollers_core import InputError, atomic_output, check_positive
+from tracking.detect import detection_params, locate, locate_frames, suggest_minmass
+from tracking.io import Movie, open_movie
+from tracking.link import link_features
+
+
+def track_movie(
+    path: str | os.PathLike[str] | np.ndarray,
+    pixel_size_um: float,
+    fps: float,
+    *,
+    roller_diameter_um: float = 4.8,
+    diameter: int | None = None,
+    minmass: float | str | None = "auto",
+    engine: str = "fast",
+    processes: int = 2,
+    chunk_size: int = 32,
+    frames: Sequence[int] | range | None = None,
+    v0_um_s: float = 240.0,
+    search_range_px: float | None = None,
+    memory: int = 3,
+    predict: str | None = None,
+    min_length: int = 10,
+    adaptive_stop: float | None = None,
+    progress: bool = True,
+    **detect_options: Any,
+) -> pd.DataFrame:
+    """Track the rollers of a movie: detection on every frame, linking, units.
+
+    Parameters
+    ----------
+    path : path-like or ndarray
+        Movie (see :func:`tracking.io.open_movie`).
+    pixel_size_um, fps : float
+        Calibration (about 1.15 um/px and 188 frames/s in the reference experiment).
+    roller_diameter_um : float
+        Roller diameter ``2a`` (4.8 um), for the default feature ``diameter``.
+    diameter : int, optional
+        Feature diameter in px (odd); default from the roller diameter.
+    minmass : float, "auto" or None
+        trackpy's ``minmass``; "auto" picks it on five frames spread over the movie with
+        :func:`tracking.detect.suggest_minmass` (Otsu on log mass).
+    engine : {"fast", "trackpy"}
+        Detection engine (same features, the fast one several times faster).
+    processes, chunk_size : int
+        Worker processes for detection and frames per task.
+    frames : sequence of int, optional
+        Frames to track (default all).
+    v0_um_s, search_range_px, memory, predict, min_length, adaptive_stop
+        Linking (see :func:`tracking.link.link_features`).
+    progress : bool
+        Progress bars.
+    **detect_options
+        Any other parameter of :func:`trackpy.locate` (separation, percentile, invert, ...).
+
+    Returns
+    -------
+    DataFrame
+        Trajectory table in um and s with every parameter in ``attrs["params"]``.
+    """
+    pixel_size_um = check_positive("pixel_size_um", pixel_size_um)
+    fps = check_positive("fps", fps)
+    with open_movie(path) as movie:
+        params = _resolve_params(
+            movie, pixel_size_um, roller_diameter_um, diameter, minmass, engine, detect_options
+        )
+        features = locate_frames(
+            movie,
+            frames=frames,
+            engine=engine,
+            processes=processes,
+            chunk_size=chunk_size,
+            progress=progress,
+            **params,
+        )
+        shape = movie.shape
+        source = movie.path
+    recorded = {
+        **params,
+        "engine": engine,
+        "roller_diameter_um": roller_diameter_um,
+        "minmass_requested": minmass,
+    }
+    return link_features(
+        features,
+        pixel_size_um=pixel_size_um,
+        fps=fps,
+        v0_um_s=v0_um_s,
+        search_range_px=search_range_px,
+        memory=memory,
+        predict=predict,
+        min_length=min_length,
+        adaptive_stop=adaptive_stop,
+        shape=shape,
+        source=source,
+        params=recorded,
+    )
+
+
+def _resolve_params(
+    movie: Movie, pixel_size_um, roller_diameter_um, diameter, minmass, engine, detect_options
+) -> dict[str, Any]:
+    params = detection_params(
+        diameter=diameter,
+        roller_diameter_um=roller_diameter_um,
+        pixel_size_um=pixel_size_um,
+        **detect_options,
+    )
+    if isinstance(minmass, str):
+        if minmass != "auto":
+            raise InputError(f"minmass must be a number or 'auto', got {minmass!r}")
+        params["minmass"] = auto_minmass(movie, engine=engine, **params)
+    else:
+        params["minmass"] = minmass
+    return params
+
+
+def auto_minmass(movie: Movie, *, n_sample: int = 5, engine: str = "fast", **params: Any) -> float:
+    """minmass from ``n_sample`` frames spread over the movie (Otsu on log mass)."""
+    sample = np.unique(np.linspace(0, movie.n_frames - 1, n_sample).round().astype(int))
+    options = {**params, "minmass": 0}
+    diameter = options.pop("diameter")
+    found = pd.concat(
+        [
+            locate(movie[int(k)], diameter, engine=engine, frame_no=int(k), **options)
+            for k in sample
+        ],
+        ignore_index=True,
+    )
+    return suggest_minmass(found)
+
+
+def annotate_frame(
+    movie: Movie | str | os.PathLike[str] | np.ndarray,
+    frame: int,
+    path: str | os.PathLike[str] | None = None,
+    *,
+    pixel_size_um: float | None = None,
+    roller_diameter_um: float = 4.8,
+    diameter: int | None = None,
+    minmass: float | str | None = "auto",
+    engine: str = "fast",
+    **detect_options: Any,
+) -> tuple[pd.DataFrame, np.ndarray]:
+    """Detect the rollers in one frame and draw them: the picture for tuning parameters.
+
+    The frame is contrast-stretched (0.5 and 99.9 percentiles) to 8-bit grey; each
+    feature gets a circle of the feature diameter (green; red when its mass is within
+    20% of ``minmass``), and the header line gives the frame, the feature count and the
+    parameters. Written to ``path`` as PNG when given (atomically).
+
+    Returns
+    -------
+    features : DataFrame
+        The features found (trackpy's columns).
+    image : ndarray, shape (height, width, 3)
+        The annotated picture (BGR, uint8).
+    """
+    import cv2
+
+    own = not isinstance(movie, Movie)
+    handle = open_movie(movie) if own else movie
+    try:
+        if not 0 <= int(frame) < handle.n_frames:
+            raise InputError(f"{handle.path}: frame {frame} outside [0, {handle.n_frames})")
+        if pixel_size_um is None and diameter is None:
+            raise InputError("annotate_frame needs pixel_size_um or diameter")
+        params = _resolve_params(
+            handle,
+            pixel_size_um or 1.0,
+            roller_diameter_um,
+            diameter,
+            minmass,
+            engine,
+            detect_options,
+        )
+        raw = handle[int(frame)]
+    finally:
+        if own:
+            handle.close()
+    options = dict(params)
+    feature_diameter = options.pop("diameter")
+    features = locate(raw, feature_diameter, engine=engine, frame_no=int(frame), **options)
+    image = _stretch(raw)
+    picture = cv2.cvtColor(image, cv2.COLOR_GRAY2BGR)
+    minmass_value = float(params.get("minmass") or 0.0)
+    for row in features.itertuples():
+        faint = row.mass < 1.2 * minmass_value
+        colour = (0, 0, 255) if faint else (0, 255, 0)
+        centre = (round(row.x * 4), round(row.y * 4))
+        cv2.circle(picture, centre, int(feature_diameter * 2), colour, 1, cv2.LINE_AA, shift=2)
+    header = (
+        f"frame {int(frame)}: {len(features)} features  diameter={feature_diameter} "
+        f"minmass={minmass_value:.4g} engine={engine}"
+    )
+    cv2.putText(
+        picture, header, (5, 15), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 255, 255), 1, cv2.LINE_AA
+    )
+    if path is not None:
+        if not os.fspath(path).lower().endswith(".png"):
+            raise InputError(f"{os.fspath(path)}: the annotated frame is written as .png")
+        with atomic_output(path) as tmp:
+            if not cv2.imwrite(str(tmp), picture):
+                raise InputError(f"{os.fspath(path)}: cannot write the PNG")
+    features.attrs["params"] = params
+    return features, picture
+
+
+def _stretch(raw: np.ndarray) -> np.ndarray:
+    low, high = np.percentile(raw, [0.5, 99.9])
+    if high <= low:
+        high = low + 1
+    scaled = (raw.astype(np.float64) - low) / (high - low)
+    return (np.clip(scaled, 0, 1) * 255).astype(np.uint8)
