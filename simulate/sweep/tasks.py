@@ -51,7 +51,8 @@ def simulate_and_analyse(params: Mapping[str, Any]) -> tuple[pd.DataFrame, dict[
 
     sim_params, engine, options = _split_params(params)
     started = time.perf_counter()
-    table = simulate(sim_params, engine=engine, progress=False)
+    # One numba thread: the sweep parallelises over tasks (one per worker process).
+    table = simulate(sim_params, engine=engine, progress=False, threads=1)
     simulation_s = time.perf_counter() - started
     curves, summary = analyse_table(table, **options)
     summary["simulation_s"] = simulation_s

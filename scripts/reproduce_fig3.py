@@ -1,0 +1,108 @@
+"""Reproduce paper Fig. 3 (B l/v0 = 100): MSDs around rho_c, alpha(rho, t) crossing, collapse.
+
+    .venv/bin/python scripts/reproduce_fig3.py [--config configs/fig3.toml] [--out DIR]
+        [--scheduler tcp://127.0.0.1:8786] [--write-reference]
+
+Runs (or resumes) the sweep, then prints rho_c pi l^2 and alpha_c (fixed point of the
+alpha(rho, t) curves at increasing t, jackknife errors over seeds; paper: 1.17 and
+0.60 +- 0.02) and the best MSD-collapse exponent 2(nu - beta/2)/alpha_c (paper: 4.5,
+theory 4.2), and writes fig3.png and fig3_numbers.json into the output folder.
+"""
+
+from __future__ import annotations
+
+import matplotlib.pyplot as plt
+import numpy as np
+from reproduce_common import (
+    cost_line,
+    parse_args,
+    require,
+    run_and_collect,
+    save_figure,
+    save_numbers,
+)
+
+from simulate.sweep.studies import (
+    BETA,
+    NU,
+    alpha_at,
+    alpha_crossing,
+    best_collapse_exponent,
+    pool_curves,
+    scaled_msd,
+)
+
+CONTROL = "rho_pi_l2"
+
+
+def crossing_times(t_max: float) -> list[float]:
+    """Half-decade times from 10 l/v0 (past the ballistic regime) up to t_max / 2."""
+    times = 10.0 ** np.arange(1.0, np.log10(t_max / 2) + 1e-9, 0.5)
+    return [float(t) for t in times]
+
+
+def main() -> int:
+    args = parse_args("fig3", __doc__)
+    config, curves, summaries, out = run_and_collect(args)
+    require(curves[CONTROL].nunique() >= 3, f"{config.name}: Fig. 3 needs >= 3 densities")
+    pooled = pool_curves(curves)
+    times = crossing_times(float(curves["t"].max()))
+    crossing = alpha_crossing(curves, CONTROL, times)
+    exponent_theory = 2 * (NU - BETA / 2) / crossing.alpha_c
+    exponent, _ = best_collapse_exponent(
+        pooled, CONTROL, crossing.control_c, crossing.alpha_c, 10.0
+    )
+    numbers = {
+        "rho_c_pi_l2": crossing.control_c,
+        "rho_c_pi_l2_err": crossing.control_c_err,
+        "alpha_c": crossing.alpha_c,
+        "alpha_c_err": crossing.alpha_c_err,
+        "collapse_exponent_best": exponent,
+        "collapse_exponent_hyperscaling": exponent_theory,
+        "crossing_times": times,
+        "pairs": crossing.pairs.to_dict(orient="records"),
+        "n_tasks": len(summaries),
+        "task_time_s": float(summaries["wall_time_s"].sum()),
+    }
+    print(
+        f"Fig. 3: rho_c pi l^2 = {crossing.control_c:.3f} +- {crossing.control_c_err:.3f} "
+        f"(paper 1.17), alpha_c = {crossing.alpha_c:.3f} +- {crossing.alpha_c_err:.3f} "
+        f"(paper 0.60 +- 0.02)"
+    )
+    print(
+        f"collapse exponent: best {exponent:.2f} (paper 4.5), hyperscaling with this "
+        f"alpha_c {exponent_theory:.2f} (paper 4.2)"
+    )
+    print(cost_line(summaries))
+    save_numbers(out, "fig3", numbers)
+    print(f"figure -> {save_figure(_figure(pooled, times, crossing, exponent), out, 'fig3')}")
+    return 0
+
+
+def _figure(pooled, times, crossing, exponent):
+    fig, (ax_msd, ax_alpha, ax_scaled) = plt.subplots(1, 3, figsize=(15, 4.2))
+    colors = plt.cm.viridis(np.linspace(0, 1, pooled[CONTROL].nunique()))
+    for color, (rho, group) in zip(colors, pooled.groupby(CONTROL), strict=True):
+        ax_msd.loglog(group["t"], group["msd"], color=color, label=f"{rho:g}")
+    ax_msd.set(xlabel="t v0/l", ylabel="MSD / l^2", title="(a) B l/v0 = 100")
+    ax_msd.legend(title="rho pi l^2", fontsize=7)
+    alphas = alpha_at(pooled, CONTROL, times)
+    for t in times:
+        ax_alpha.plot(alphas.index, alphas[t], "o-", ms=3, label=f"t = {t:g}")
+    ax_alpha.axvline(crossing.control_c, ls="--", color="k")
+    ax_alpha.axhline(crossing.alpha_c, ls="--", color="k")
+    ax_alpha.set(xlabel="rho pi l^2", ylabel="alpha(rho, t)", title="(b) crossing")
+    ax_alpha.legend(fontsize=7)
+    scaled = scaled_msd(
+        pooled[pooled["t"] >= 10.0], CONTROL, crossing.control_c, crossing.alpha_c, exponent
+    )
+    for color, (_, group) in zip(colors, scaled.groupby(CONTROL), strict=False):
+        ax_scaled.loglog(group["x"], group["y"], color=color)
+    ax_scaled.set(
+        xlabel=f"t |eps|^{exponent:.2f}", ylabel="MSD / t^alpha_c", title="(c) scaled MSD"
+    )
+    return fig
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,68 @@
+"""Reproduce paper Fig. 4 (B l/v0 = 5): no localisation from rho pi l^2 = 0.95 to 7.8.
+
+    .venv/bin/python scripts/reproduce_fig4.py [--config configs/fig4.toml] [--out DIR]
+        [--scheduler tcp://127.0.0.1:8786] [--write-reference]
+
+Runs (or resumes) the sweep, prints alpha averaged over the last decade of each density
+(jackknife errors over seeds; paper: alpha -> 1 at long times for every density) and the
+minimum of alpha(t) (the transient subdiffusion), and writes fig4.png and
+fig4_numbers.json into the output folder.
+"""
+
+from __future__ import annotations
+
+import matplotlib.pyplot as plt
+import numpy as np
+from reproduce_common import cost_line, parse_args, run_and_collect, save_figure, save_numbers
+
+from simulate.sweep.studies import late_alpha, pool_curves
+
+CONTROL = "rho_pi_l2"
+
+
+def main() -> int:
+    args = parse_args("fig4", __doc__)
+    _config, curves, summaries, out = run_and_collect(args)
+    pooled = pool_curves(curves)
+    t_max = float(curves["t"].max())
+    late = late_alpha(curves, t_max / 10)
+    dips = pooled[pooled["t"] >= 1.0].groupby(CONTROL)["alpha"].min()
+    numbers = {"late_window": [t_max / 10, t_max], "points": []}
+    print(f"Fig. 4 (B l/v0 = 5): alpha over t in [{t_max / 10:g}, {t_max:g}] (paper: -> 1)")
+    for _, row in late.iterrows():
+        rho = row[CONTROL]
+        print(
+            f"  rho pi l^2 = {rho:5.2f}: alpha_late = {row['alpha_late']:.3f} +- "
+            f"{row['alpha_late_err']:.3f}, min alpha(t) = {dips[rho]:.3f}"
+        )
+        numbers["points"].append(
+            {
+                CONTROL: rho,
+                "alpha_late": row["alpha_late"],
+                "alpha_late_err": row["alpha_late_err"],
+                "alpha_min": float(dips[rho]),
+            }
+        )
+    print(cost_line(summaries))
+    numbers["n_tasks"] = len(summaries)
+    numbers["task_time_s"] = float(summaries["wall_time_s"].sum())
+    save_numbers(out, "fig4", numbers)
+    print(f"figure -> {save_figure(_figure(pooled), out, 'fig4')}")
+    return 0
+
+
+def _figure(pooled):
+    fig, (ax_msd, ax_alpha) = plt.subplots(1, 2, figsize=(10, 4.2))
+    colors = plt.cm.viridis(np.linspace(0, 1, pooled[CONTROL].nunique()))
+    for color, (rho, group) in zip(colors, pooled.groupby(CONTROL), strict=True):
+        ax_msd.loglog(group["t"], group["msd"], color=color, label=f"{rho:g}")
+        ax_alpha.semilogx(group["t"], group["alpha"], color=color)
+    ax_msd.set(xlabel="t v0/l", ylabel="MSD / l^2", title="(a) B l/v0 = 5")
+    ax_msd.legend(title="rho pi l^2", fontsize=7)
+    ax_alpha.axhline(1.0, ls="--", color="k")
+    ax_alpha.set(xlabel="t v0/l", ylabel="alpha(t)", title="(b) local exponent", ylim=(0, 2.1))
+    return fig
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
