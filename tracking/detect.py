@@ -711,9 +711,7 @@ def _run_chunks(
     with ProcessPoolExecutor(max_workers=processes, mp_context=context) as pool:
         try:
             for chunk in chunks:
-                in_flight.append(
-                    pool.submit(_worker_chunk, spec, chunk, diameter, engine, params)
-                )
+                in_flight.append(pool.submit(_worker_chunk, spec, chunk, diameter, engine, params))
                 if len(in_flight) >= 2 * processes:
                     yield in_flight.pop(0).result()
             while in_flight:

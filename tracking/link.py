@@ -37,11 +37,12 @@ def default_search_range(step_px: float, memory: int, predict: str | None) -> fl
     Without a predictor a roller lost for ``m`` frames reappears ``(m + 1) step`` away, so
     the range is ``(memory + 1) * step + 1 px`` capped to ``3 step + 1 px`` (beyond that
     brief losses are left to the predictor); with the predictor the prediction error is
-    what matters and ``step + 1 px`` is enough.
+    what matters, at worst a full reversal of the heading at a post (``2 step``), so the
+    range is ``2 step + 1 px``.
     """
     if predict is None:
         return float(min(memory + 1, 3) * step_px + 1.0)
-    return float(step_px + 1.0)
+    return float(2.0 * step_px + 1.0)
 
 
 def link_features(

@@ -1,0 +1,166 @@
+"""Scores of detection and linking against a known truth (synthetic movies).
+
+Used by the tests and the benchmark; handy for anyone checking parameters on a movie
+rendered by :func:`simulate.movie.render_movie`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+import pandas as pd
+from scipy.optimize import linear_sum_assignment
+from scipy.spatial import cKDTree
+
+
+@dataclass(frozen=True)
+class DetectionScore:
+    """Recall, precision and position error of detected features against the truth."""
+
+    recall: float
+    precision: float
+    rms_error_px: float
+    rms_distance_px: float
+    n_truth: int
+    n_found: int
+    n_matched: int
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def match_frame(found_xy: np.ndarray, truth_xy: np.ndarray, max_distance: float):
+    """One-to-one matching within ``max_distance`` minimising the total distance.
+
+    Returns ``(found_index, truth_index, distance)`` arrays (Hungarian assignment on the
+    pairs closer than ``max_distance``, found with a KD-tree).
+    """
+    empty = (np.empty(0, int), np.empty(0, int), np.empty(0))
+    if len(found_xy) == 0 or len(truth_xy) == 0:
+        return empty
+    pairs = cKDTree(found_xy).sparse_distance_matrix(
+        cKDTree(truth_xy), max_distance, output_type="coo_matrix"
+    )
+    if pairs.nnz == 0:
+        return empty
+    rows, row_codes = np.unique(pairs.row, return_inverse=True)
+    cols, col_codes = np.unique(pairs.col, return_inverse=True)
+    cost = np.full((len(rows), len(cols)), 1e6)
+    cost[row_codes, col_codes] = pairs.data
+    r, c = linear_sum_assignment(cost)
+    ok = cost[r, c] <= max_distance
+    return rows[r[ok]], cols[c[ok]], cost[r[ok], c[ok]]
+
+
+def interior(
+    frame: pd.DataFrame, shape: tuple[int, int], margin_px: float, x: str = "x", y: str = "y"
+) -> np.ndarray:
+    """Rows whose position is at least ``margin_px`` from every image edge (pixel centres
+    at integer coordinates)."""
+    height, width = shape
+    xs = frame[x].to_numpy()
+    ys = frame[y].to_numpy()
+    return (
+        (xs >= margin_px)
+        & (xs <= width - 1 - margin_px)
+        & (ys >= margin_px)
+        & (ys <= height - 1 - margin_px)
+    )
+
+
+def detection_score(
+    found: pd.DataFrame,
+    truth: pd.DataFrame,
+    shape: tuple[int, int],
+    *,
+    max_distance: float = 1.0,
+    margin_px: float = 4.0,
+    found_xy: tuple[str, str] = ("x", "y"),
+) -> DetectionScore:
+    """Score features (px, trackpy columns) against the truth table of a synthetic movie.
+
+    Only the interior (``margin_px`` from the edges, where trackpy cannot look) counts:
+    recall = matched interior truths / interior truths, precision = matched interior
+    features / interior features, RMS error over matched pairs; matches are one-to-one
+    within ``max_distance`` px in each frame. ``rms_error_px`` is the RMS error per
+    coordinate, ``sqrt(<dx^2 + dy^2> / 2)`` (the usual localisation precision);
+    ``rms_distance_px`` is the RMS 2-D distance, ``sqrt(2)`` times larger.
+    """
+    fx, fy = found_xy
+    found = found.loc[interior(found, shape, margin_px, fx, fy)]
+    truth = truth.loc[interior(truth, shape, margin_px)]
+    squared = []
+    n_matched = 0
+    found_groups = dict(tuple(found.groupby("frame")))
+    for frame_no, truth_frame in truth.groupby("frame"):
+        found_frame = found_groups.get(frame_no)
+        if found_frame is None:
+            continue
+        _, _, distance = match_frame(
+            found_frame[[fx, fy]].to_numpy(), truth_frame[["x", "y"]].to_numpy(), max_distance
+        )
+        n_matched += len(distance)
+        squared.append(distance**2)
+    errors = np.concatenate(squared) if squared else np.empty(0)
+    return DetectionScore(
+        recall=n_matched / max(len(truth), 1),
+        precision=n_matched / max(len(found), 1),
+        rms_error_px=float(np.sqrt(errors.mean() / 2)) if len(errors) else float("nan"),
+        rms_distance_px=float(np.sqrt(errors.mean())) if len(errors) else float("nan"),
+        n_truth=len(truth),
+        n_found=len(found),
+        n_matched=n_matched,
+    )
+
+
+def trajectory_recovery(
+    tracks: pd.DataFrame,
+    truth: pd.DataFrame,
+    shape: tuple[int, int],
+    *,
+    max_distance: float = 1.0,
+    margin_px: float = 4.0,
+    min_length: int = 10,
+    coverage: float = 0.95,
+) -> dict:
+    """Fraction of true trajectories recovered as one track over their time in the field.
+
+    Each true trajectory is cut to its stays in the interior (``margin_px`` from the
+    edges); stays of at least ``min_length`` frames count. A stay is recovered when a
+    single track label is matched (within ``max_distance`` px, one-to-one per frame) to it
+    in at least ``coverage`` of its frames. ``tracks`` needs ``particle``, ``frame``,
+    ``x_px``, ``y_px``.
+    """
+    truth = truth.loc[interior(truth, shape, margin_px)].sort_values(["particle", "frame"])
+    stay = ((truth["particle"].diff() != 0) | (truth["frame"].diff() != 1)).cumsum()
+    truth = truth.assign(stay=stay.to_numpy())
+    label = np.full(len(truth), -1, np.int64)
+    track_groups = dict(tuple(tracks.groupby("frame")))
+    positions = {f: i for f, i in truth.groupby("frame").indices.items()}
+    for frame_no, rows in positions.items():
+        track_frame = track_groups.get(frame_no)
+        if track_frame is None:
+            continue
+        fi, ti, _ = match_frame(
+            track_frame[["x_px", "y_px"]].to_numpy(),
+            truth.iloc[rows][["x", "y"]].to_numpy(),
+            max_distance,
+        )
+        label[rows[ti]] = track_frame["particle"].to_numpy()[fi]
+    truth = truth.assign(label=label)
+    recovered = 0
+    counted = 0
+    for _, rows in truth.groupby("stay"):
+        if len(rows) < min_length:
+            continue
+        counted += 1
+        labels = rows["label"].to_numpy()
+        labels = labels[labels >= 0]
+        if len(labels) and np.bincount(labels).max() >= coverage * len(rows):
+            recovered += 1
+    return {
+        "recovered": recovered,
+        "n_trajectories": counted,
+        "fraction": recovered / max(counted, 1),
+    }
