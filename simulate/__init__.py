@@ -7,13 +7,21 @@ flight + adaptive Dormand-Prince with event location at disc boundaries) and "re
 """
 
 from simulate.params import SimParams
-from simulate.run import ENGINES, Trajectories, initial_states, simulate, simulate_trajectories
+from simulate.run import (
+    ENGINES,
+    Trajectories,
+    initial_states,
+    realization_setup,
+    simulate,
+    simulate_trajectories,
+)
 
 __all__ = [
     "ENGINES",
     "SimParams",
     "Trajectories",
     "initial_states",
+    "realization_setup",
     "simulate",
     "simulate_trajectories",
 ]

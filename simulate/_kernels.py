@@ -34,6 +34,9 @@ from simulate._rng import standard_normal
 SKIN = 0.6  # Verlet-list skin (in l): candidates are obstacles within 1 + SKIN
 H_MAX = 0.5 * SKIN  # longest RK step; the list is rebuilt after moving SKIN / 2
 N_SAMPLES = 16  # Hermite samples per step when a boundary may be crossed or grazed
+# A flag disagreeing with d^2 - R^2 by less than this is rounding at a located boundary,
+# not a missed crossing (positions ~1e4 l have ulps ~1e-12).
+G_SLACK = 1e-10
 
 # Dormand-Prince 5(4) tableau (Dormand & Prince 1980; Hairer, Norsett & Wanner, Table 5.2)
 A21 = 1.0 / 5.0
@@ -171,7 +174,7 @@ def _earliest_event(x0, y0, th0, x1, y1, th1, h, kappa, ccx, ccy, in_l, in_b, n,
         for which in range(n_radii):
             r2 = 1.0 if which == 0 else b2
             inside = in_l[k] if which == 0 else in_b[k]
-            if _is_post(d0sq - r2, inside):
+            if _is_post(d0sq - r2, inside) and abs(d0sq - r2) > G_SLACK:
                 return 0.0, 0.0, k, which
             search = _is_post(d1sq - r2, inside)
             radius = math.sqrt(r2)

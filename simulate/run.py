@@ -188,22 +188,11 @@ def simulate(
         raise InputError(f"engine must be one of {list(ENGINES)}, got {engine!r}")
     times = params.output_times()
     frames = []
-    children = np.random.SeedSequence(params.seed).spawn(params.n_realizations)
     bar = tqdm(
         total=params.n_realizations, desc="realisations", unit="real", disable=not progress
     )
-    for realization, child in enumerate(children):
-        lattice_seed, start_seed, noise_seed = child.spawn(3)
-        lattice = poisson_lattice(
-            rho_pi_l2=params.rho_pi_l2,
-            box=params.box,
-            l=1.0,
-            b=params.b,
-            seed=np.random.default_rng(lattice_seed),
-        )
-        start_xy, start_theta = initial_states(
-            lattice, params.n_particles, params.placement, np.random.default_rng(start_seed)
-        )
+    for realization in range(params.n_realizations):
+        lattice, start_xy, start_theta, noise_seed = realization_setup(params, realization)
         traj = simulate_trajectories(
             lattice,
             start_xy,
@@ -233,6 +222,50 @@ def simulate(
         source="simulate",
         params={**params.to_dict(), "engine": engine, "version": __version__},
     )
+
+
+def realization_setup(
+    params: SimParams, realization: int
+) -> tuple[Lattice, np.ndarray, np.ndarray, np.random.SeedSequence]:
+    """Obstacles, start positions, start headings and noise seed of one realisation.
+
+    What :func:`simulate` uses for realisation ``realization`` (child ``realization`` of
+    ``SeedSequence(params.seed)``), so the lattice behind any simulated table can be
+    rebuilt, e.g. to draw it or to render a movie.
+
+    Returns
+    -------
+    lattice : Lattice
+        Poisson posts at ``params.rho_pi_l2`` in the periodic box (reduced units, l = 1).
+    start_xy : ndarray, shape (n_particles, 2)
+    start_theta : ndarray, shape (n_particles,)
+    noise_seed : SeedSequence
+    """
+    if not 0 <= int(realization) < params.n_realizations:
+        raise InputError(
+            f"realization must be in [0, {params.n_realizations}), got {realization!r}"
+        )
+    child = np.random.SeedSequence(params.seed, spawn_key=(int(realization),))
+    lattice_seed, start_seed, noise_seed = child.spawn(3)
+    lattice = poisson_lattice(
+        rho_pi_l2=params.rho_pi_l2,
+        box=params.box,
+        l=1.0,
+        b=params.b,
+        seed=np.random.default_rng(lattice_seed),
+    )
+    lattice = Lattice(
+        centers=lattice.centers,
+        l=1.0,
+        b=params.b,
+        box=lattice.box,
+        length_unit="l",
+        meta={**lattice.meta, "seed": params.seed, "realization": int(realization)},
+    )
+    start_xy, start_theta = initial_states(
+        lattice, params.n_particles, params.placement, np.random.default_rng(start_seed)
+    )
+    return lattice, start_xy, start_theta, noise_seed
 
 
 def initial_states(
