@@ -1,0 +1,383 @@
+"""Numba kernels of the soft disc-union model fitted to post pictures.
+
+The picture, flattened and normalised to a coverage map ``c(p)`` (0 on the free space, 1 on
+the posts), is modelled as the union of equal discs of radius ``R`` whose edges are blurred
+into an error-function step of width ``s`` (PSF and pixel box together):
+
+    c_i(p) = Phi((R - |p - x_i|) / s),      M(p) = 1 - prod_i (1 - c_i(p)).
+
+The union is kept as ``L(p) = sum_i log(1 - c_i(p))`` so that adding, moving or removing
+one disc touches only its own patch. Centres are refined disc by disc (block Gauss-Seidel
+with a damped 2 x 2 Gauss-Newton step and a cost check), which no library does on a
+product model of thousands of overlapping discs without building a dense Jacobian: hence
+hand-written kernels. Pixel ``(row i, column j)`` is centred on ``(x, y) = (j, i)``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+_SQRT2 = math.sqrt(2.0)
+_INV_SQRT_2PI = 1.0 / math.sqrt(2.0 * math.pi)
+_LOG_FLOOR = -50.0  # log(1 - c) inside a disc: deep enough that exp() of it is zero
+_BAND = 4.0  # edge half-width in units of s beyond which a disc is a hard step
+
+
+@numba.njit(cache=True, inline="always")
+def _log_free(d, radius, s):  # pragma: no cover - numba
+    """log(1 - c_i) = log Phi((d - R) / s), exactly 0 beyond the band and floored inside.
+
+    The cut at ``|d - R| = 4 s`` (an error of 3e-5 in coverage) lets every kernel skip
+    pixels away from an edge and still add up the same ``L``.
+    """
+    if d - radius > _BAND * s:
+        return 0.0
+    if radius - d > _BAND * s:
+        return _LOG_FLOOR
+    value = 0.5 * math.erfc((radius - d) / (s * _SQRT2))
+    if value <= 1e-22:
+        return _LOG_FLOOR
+    return max(math.log(value), _LOG_FLOOR)
+
+
+@numba.njit(cache=True)
+def _bounds(x, y, reach, height, width):  # pragma: no cover - numba
+    j0 = max(0, math.floor(x - reach))
+    j1 = min(width - 1, math.ceil(x + reach))
+    i0 = max(0, math.floor(y - reach))
+    i1 = min(height - 1, math.ceil(y + reach))
+    return i0, i1, j0, j1
+
+
+@numba.njit(cache=True)
+def log_free_map(centres, active, radius, s, height, width):  # pragma: no cover - numba
+    """``L(p) = sum_i log(1 - c_i(p))`` over the active discs."""
+    out = np.zeros((height, width), dtype=np.float64)
+    reach = radius + _BAND * s + 1.0
+    for k in range(centres.shape[0]):
+        if not active[k]:
+            continue
+        x = centres[k, 0]
+        y = centres[k, 1]
+        i0, i1, j0, j1 = _bounds(x, y, reach, height, width)
+        for i in range(i0, i1 + 1):
+            for j in range(j0, j1 + 1):
+                out[i, j] += _log_free(math.hypot(j - x, i - y), radius, s)
+    return out
+
+
+@numba.njit(cache=True)
+def sweep_centres(centres, active, radius, s, cobs, logfree, order, damping, max_step):
+    """One Gauss-Seidel sweep of damped Gauss-Newton steps on each disc centre.
+
+    Updates ``centres`` and ``logfree`` in place; returns the accepted shift of each disc.
+    """  # pragma: no cover - numba
+    height, width = cobs.shape
+    reach = radius + _BAND * s + 1.0
+    band = _BAND * s
+    shifts = np.zeros(centres.shape[0])
+    for k in order:
+        if not active[k]:
+            continue
+        x = centres[k, 0]
+        y = centres[k, 1]
+        i0, i1, j0, j1 = _bounds(x, y, reach, height, width)
+        a00 = 0.0
+        a01 = 0.0
+        a11 = 0.0
+        b0 = 0.0
+        b1 = 0.0
+        for i in range(i0, i1 + 1):
+            for j in range(j0, j1 + 1):
+                dx = j - x
+                dy = i - y
+                d = math.hypot(dx, dy)
+                if abs(d - radius) > band or d < 1e-9:
+                    continue
+                lg = _log_free(d, radius, s)
+                other = math.exp(logfree[i, j] - lg)
+                model = 1.0 - math.exp(logfree[i, j])
+                resid = cobs[i, j] - model
+                u = (radius - d) / s
+                g = other * _INV_SQRT_2PI * math.exp(-0.5 * u * u) / s
+                jx = g * dx / d
+                jy = g * dy / d
+                a00 += jx * jx
+                a01 += jx * jy
+                a11 += jy * jy
+                b0 += jx * resid
+                b1 += jy * resid
+        a00d = a00 * (1.0 + damping) + 1e-9
+        a11d = a11 * (1.0 + damping) + 1e-9
+        det = a00d * a11d - a01 * a01
+        if det <= 0.0:
+            continue
+        step_x = (a11d * b0 - a01 * b1) / det
+        step_y = (a00d * b1 - a01 * b0) / det
+        norm = math.hypot(step_x, step_y)
+        if norm > max_step:
+            step_x *= max_step / norm
+            step_y *= max_step / norm
+        for _trial in range(4):
+            change = _cost_change(x, y, x + step_x, y + step_y, radius, s, cobs, logfree)
+            if change < 0.0:
+                _move(x, y, x + step_x, y + step_y, radius, s, logfree)
+                centres[k, 0] = x + step_x
+                centres[k, 1] = y + step_y
+                shifts[k] = math.hypot(step_x, step_y)
+                break
+            step_x *= 0.5
+            step_y *= 0.5
+    return shifts
+
+
+@numba.njit(cache=True)
+def _cost_change(x0, y0, x1, y1, radius, s, cobs, logfree):  # pragma: no cover - numba
+    height, width = cobs.shape
+    reach = radius + _BAND * s + 1.0
+    i0, i1, j0, j1 = _bounds(
+        0.5 * (x0 + x1), 0.5 * (y0 + y1), reach + 0.5 * math.hypot(x1 - x0, y1 - y0), height, width
+    )
+    change = 0.0
+    band = _BAND * s
+    for i in range(i0, i1 + 1):
+        for j in range(j0, j1 + 1):
+            d0 = math.hypot(j - x0, i - y0)
+            d1 = math.hypot(j - x1, i - y1)
+            if (d0 - radius > band and d1 - radius > band) or (
+                radius - d0 > band and radius - d1 > band
+            ):
+                continue  # outside both edges, or inside both: the model is unchanged
+            lg0 = _log_free(d0, radius, s)
+            lg1 = _log_free(d1, radius, s)
+            if lg0 == lg1:
+                continue
+            m0 = 1.0 - math.exp(logfree[i, j])
+            m1 = 1.0 - math.exp(logfree[i, j] - lg0 + lg1)
+            r0 = cobs[i, j] - m0
+            r1 = cobs[i, j] - m1
+            change += r1 * r1 - r0 * r0
+    return change
+
+
+@numba.njit(cache=True)
+def _move(x0, y0, x1, y1, radius, s, logfree):  # pragma: no cover - numba
+    height, width = logfree.shape
+    reach = radius + _BAND * s + 1.0
+    i0, i1, j0, j1 = _bounds(
+        0.5 * (x0 + x1), 0.5 * (y0 + y1), reach + 0.5 * math.hypot(x1 - x0, y1 - y0), height, width
+    )
+    band = _BAND * s
+    for i in range(i0, i1 + 1):
+        for j in range(j0, j1 + 1):
+            d0 = math.hypot(j - x0, i - y0)
+            d1 = math.hypot(j - x1, i - y1)
+            if (d0 - radius > band and d1 - radius > band) or (
+                radius - d0 > band and radius - d1 > band
+            ):
+                continue  # must match _cost_change exactly
+            logfree[i, j] += _log_free(d1, radius, s) - _log_free(d0, radius, s)
+
+
+@numba.njit(cache=True)
+def removal_cost(k, centres, radius, s, cobs, logfree):  # pragma: no cover - numba
+    """Increase of the squared residual if disc ``k`` were removed (negative: remove)."""
+    height, width = cobs.shape
+    x = centres[k, 0]
+    y = centres[k, 1]
+    i0, i1, j0, j1 = _bounds(x, y, radius + _BAND * s + 1.0, height, width)
+    change = 0.0
+    for i in range(i0, i1 + 1):
+        for j in range(j0, j1 + 1):
+            lg = _log_free(math.hypot(j - x, i - y), radius, s)
+            if lg == 0.0:
+                continue
+            m0 = 1.0 - math.exp(logfree[i, j])
+            m1 = 1.0 - math.exp(logfree[i, j] - lg)
+            r0 = cobs[i, j] - m0
+            r1 = cobs[i, j] - m1
+            change += r1 * r1 - r0 * r0
+    return change
+
+
+@numba.njit(cache=True)
+def add_disc(x, y, radius, s, logfree, sign):  # pragma: no cover - numba
+    """Add (sign = +1) or remove (sign = -1) one disc from ``logfree`` in place."""
+    height, width = logfree.shape
+    i0, i1, j0, j1 = _bounds(x, y, radius + _BAND * s + 1.0, height, width)
+    for i in range(i0, i1 + 1):
+        for j in range(j0, j1 + 1):
+            logfree[i, j] += sign * _log_free(math.hypot(j - x, i - y), radius, s)
+
+
+@numba.njit(cache=True)
+def prune(centres, active, order, radius, s, cobs, logfree, threshold):  # pragma: no cover
+    """Drop, in ``order``, every disc whose removal costs less than ``threshold``."""
+    removed = 0
+    for k in order:
+        if not active[k]:
+            continue
+        if removal_cost(k, centres, radius, s, cobs, logfree) < threshold:
+            add_disc(centres[k, 0], centres[k, 1], radius, s, logfree, -1.0)
+            active[k] = False
+            removed += 1
+    return removed
+
+
+@numba.njit(cache=True)
+def global_normal_equations(centres, active, radius, s, cobs, logfree):  # pragma: no cover
+    """Normal equations of the shared radius ``R`` and edge width ``s`` (2 x 2, and rhs).
+
+    Sums over pixels of ``J J^T`` and ``J r`` with ``J = (dM/dR, dM/ds)``; the per-pixel
+    derivatives gather every disc whose edge crosses the pixel.
+    """
+    height, width = cobs.shape
+    jac_r = np.zeros((height, width))
+    jac_s = np.zeros((height, width))
+    reach = radius + _BAND * s + 1.0
+    band = _BAND * s
+    for k in range(centres.shape[0]):
+        if not active[k]:
+            continue
+        x = centres[k, 0]
+        y = centres[k, 1]
+        i0, i1, j0, j1 = _bounds(x, y, reach, height, width)
+        for i in range(i0, i1 + 1):
+            for j in range(j0, j1 + 1):
+                d = math.hypot(j - x, i - y)
+                if abs(d - radius) > band:
+                    continue
+                lg = _log_free(d, radius, s)
+                other = math.exp(logfree[i, j] - lg)
+                u = (radius - d) / s
+                phi = other * _INV_SQRT_2PI * math.exp(-0.5 * u * u)
+                jac_r[i, j] += phi / s
+                jac_s[i, j] -= phi * u / s
+    normal = np.zeros((2, 2))
+    rhs = np.zeros(2)
+    for i in range(height):
+        for j in range(width):
+            if jac_r[i, j] == 0.0 and jac_s[i, j] == 0.0:
+                continue
+            resid = cobs[i, j] - (1.0 - math.exp(logfree[i, j]))
+            normal[0, 0] += jac_r[i, j] * jac_r[i, j]
+            normal[0, 1] += jac_r[i, j] * jac_s[i, j]
+            normal[1, 1] += jac_s[i, j] * jac_s[i, j]
+            rhs[0] += jac_r[i, j] * resid
+            rhs[1] += jac_s[i, j] * resid
+    normal[1, 0] = normal[0, 1]
+    return normal, rhs
+
+
+@numba.njit(cache=True)
+def radius_steps(centres, active, radius, s, cobs, logfree):  # pragma: no cover - numba
+    """One Gauss-Newton step of each disc's own radius, others fixed: (step, weight)."""
+    height, width = cobs.shape
+    n = centres.shape[0]
+    steps = np.full(n, np.nan)
+    weights = np.zeros(n)
+    reach = radius + _BAND * s + 1.0
+    band = _BAND * s
+    for k in range(n):
+        if not active[k]:
+            continue
+        x = centres[k, 0]
+        y = centres[k, 1]
+        i0, i1, j0, j1 = _bounds(x, y, reach, height, width)
+        a = 0.0
+        b = 0.0
+        for i in range(i0, i1 + 1):
+            for j in range(j0, j1 + 1):
+                d = math.hypot(j - x, i - y)
+                if abs(d - radius) > band:
+                    continue
+                lg = _log_free(d, radius, s)
+                other = math.exp(logfree[i, j] - lg)
+                u = (radius - d) / s
+                jr = other * _INV_SQRT_2PI * math.exp(-0.5 * u * u) / s
+                resid = cobs[i, j] - (1.0 - math.exp(logfree[i, j]))
+                a += jr * jr
+                b += jr * resid
+        if a > 0.0:
+            steps[k] = b / a
+            weights[k] = a
+    return steps, weights
+
+
+@numba.njit(cache=True)
+def squared_residual(cobs, logfree):  # pragma: no cover - numba
+    total = 0.0
+    height, width = cobs.shape
+    for i in range(height):
+        for j in range(width):
+            r = cobs[i, j] - (1.0 - math.exp(logfree[i, j]))
+            total += r * r
+    return total
+
+
+@numba.njit(cache=True)
+def split_gains(centres, active, radius, s, cobs, logfree, deltas):  # pragma: no cover
+    """Best replacement of each disc by two at ``x -+ delta e``: (gain, delta, ex, ey).
+
+    Two posts closer than a fraction of their radius look like one slightly elongated
+    disc; one fitted disc between them leaves positive residual at both ends of the pair
+    axis. ``e`` is the major axis of that positive residual about the centre; the gain is
+    the exact decrease of the squared residual for the best ``delta``.
+    """
+    height, width = cobs.shape
+    n = centres.shape[0]
+    out = np.zeros((n, 4))
+    reach = radius + _BAND * s + 1.0 + deltas.max()
+    for k in range(n):
+        if not active[k]:
+            continue
+        x = centres[k, 0]
+        y = centres[k, 1]
+        i0, i1, j0, j1 = _bounds(x, y, reach, height, width)
+        mxx = 0.0
+        mxy = 0.0
+        myy = 0.0
+        for i in range(i0, i1 + 1):
+            for j in range(j0, j1 + 1):
+                resid = cobs[i, j] - (1.0 - math.exp(logfree[i, j]))
+                if resid <= 0.0:
+                    continue
+                dx = j - x
+                dy = i - y
+                mxx += resid * dx * dx
+                mxy += resid * dx * dy
+                myy += resid * dy * dy
+        angle = 0.5 * math.atan2(2.0 * mxy, mxx - myy)
+        ex = math.cos(angle)
+        ey = math.sin(angle)
+        best = 0.0
+        best_delta = 0.0
+        for delta in deltas:
+            ax = x - delta * ex
+            ay = y - delta * ey
+            bx = x + delta * ex
+            by = y + delta * ey
+            change = 0.0
+            for i in range(i0, i1 + 1):
+                for j in range(j0, j1 + 1):
+                    lg = _log_free(math.hypot(j - x, i - y), radius, s)
+                    lga = _log_free(math.hypot(j - ax, i - ay), radius, s)
+                    lgb = _log_free(math.hypot(j - bx, i - by), radius, s)
+                    if lg == 0.0 and lga == 0.0 and lgb == 0.0:
+                        continue
+                    m0 = 1.0 - math.exp(logfree[i, j])
+                    m1 = 1.0 - math.exp(logfree[i, j] - lg + lga + lgb)
+                    r0 = cobs[i, j] - m0
+                    r1 = cobs[i, j] - m1
+                    change += r1 * r1 - r0 * r0
+            if -change > best:
+                best = -change
+                best_delta = delta
+        out[k, 0] = best
+        out[k, 1] = best_delta
+        out[k, 2] = ex
+        out[k, 3] = ey
+    return out
