@@ -71,9 +71,26 @@ _TOP_KEYS = {
 }
 _CAMERA_KEYS = {"pixel_size", "fps"}
 _SAMPLE_KEYS = {"roller_radius", "post_radius", "interaction_range"}
+_ANALYSIS_KEYS = {"n_bootstrap", "seed", "lag_frames"}
 _COMPARE_KEYS = {"source", "n_particles", "n_realizations", "t_max", "seed"}
 _MOVIE_KEYS = {"name", "path", "posts", "frames"} | _CAMERA_KEYS | _SAMPLE_KEYS
 _MOVIE_TABLES = {"detection", "segmentation"}
+# Set from [camera] and [sample] or by the pipeline itself, never as overrides.
+_RESERVED = {
+    "path",
+    "movie",
+    "image",
+    "frames",
+    "raw_image",
+    "pixel_size_um",
+    "fps",
+    "post_radius_um",
+    "roller_radius_um",
+    "roller_diameter_um",
+    "interaction_range_um",
+    "progress",
+    "self",
+}
 _QUANTITY = re.compile(r"^\s*([-+0-9.eE]+)\s*(\S.*?)?\s*$")
 
 
@@ -219,8 +236,8 @@ def load_experiment(
     *,
     check_files: bool = True,
     probe_shapes: bool = True,
-    detection_signature: Callable[..., Any] | None = None,
-    segmentation_signature: Callable[..., Any] | None = None,
+    detection_signature: Callable[..., Any] | set[str] | None = None,
+    segmentation_signature: Callable[..., Any] | set[str] | None = None,
 ) -> Experiment:
     """Read and check an experiment description: a TOML file or a folder of TOML files.
 
@@ -290,7 +307,9 @@ def check_frame_sizes(acquisition: Acquisition) -> None:
 
 
 def _read_one(
-    file: Path, detection_fn: Callable[..., Any], segmentation_fn: Callable[..., Any]
+    file: Path,
+    detection_fn: Callable[..., Any] | set[str],
+    segmentation_fn: Callable[..., Any] | set[str],
 ) -> dict[str, Any]:
     try:
         raw = tomllib.loads(file.read_text())
@@ -301,7 +320,7 @@ def _read_one(
     sample = _table(file, raw, "sample", _SAMPLE_KEYS)
     detection = _overrides(file, raw, "detection", detection_fn)
     segmentation = _overrides(file, raw, "segmentation", segmentation_fn)
-    analysis = _plain_table(file, raw, "analysis")
+    analysis = _table(file, raw, "analysis", _ANALYSIS_KEYS)
     compare = _compare(file, raw)
     movies = raw.get("movie")
     if not isinstance(movies, list) or not movies:
@@ -471,33 +490,21 @@ def _overrides(
     return table
 
 
-def _keyword_names(function: Callable[..., Any]) -> set[str] | None:
+def _keyword_names(function: Callable[..., Any] | set[str]) -> set[str] | None:
     """Names a caller may pass by keyword; None when the function takes ``**kwargs``."""
+    if isinstance(function, set):
+        return function - _RESERVED
     try:
         parameters = inspect.signature(function).parameters.values()
     except (TypeError, ValueError):
         return None
     if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in parameters):
         return None
-    # Set from [camera] and [sample] or by the pipeline itself, never as overrides.
-    reserved = {
-        "path",
-        "movie",
-        "image",
-        "frames",
-        "pixel_size_um",
-        "fps",
-        "post_radius_um",
-        "roller_radius_um",
-        "interaction_range_um",
-        "progress",
-        "self",
-    }
     return {
         p.name
         for p in parameters
         if p.kind in (inspect.Parameter.KEYWORD_ONLY, inspect.Parameter.POSITIONAL_OR_KEYWORD)
-        and p.name not in reserved
+        and p.name not in _RESERVED
     }
 
 

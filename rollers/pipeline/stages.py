@@ -83,13 +83,21 @@ def read_image(path: str | os.PathLike[str]) -> np.ndarray:
     return np.asarray(to_grey(image, name=name), dtype=np.float64)
 
 
-def detection_function() -> Callable[..., Any]:
-    """The function whose keywords ``[detection]`` overrides (tracking.track_movie)."""
+def detection_function() -> Callable[..., Any] | set[str]:
+    """What ``[detection]`` may override: tracking.track_movie's keywords, and trackpy.locate's
+    (track_movie forwards its ``**detect_options`` there)."""
     try:
         from tracking import track_movie
     except ImportError:
         return _accept_anything
-    return track_movie
+    names = _keywords(track_movie)
+    try:
+        import trackpy
+
+        names |= _keywords(trackpy.locate)
+    except ImportError:  # pragma: no cover - trackpy is a dependency
+        pass
+    return names
 
 
 def segmentation_function() -> Callable[..., Any]:
@@ -99,6 +107,12 @@ def segmentation_function() -> Callable[..., Any]:
     except ImportError:
         return _accept_anything
     return segment_posts
+
+
+def _keywords(function: Callable[..., Any]) -> set[str]:
+    parameters = inspect.signature(function).parameters.values()
+    kinds = (inspect.Parameter.KEYWORD_ONLY, inspect.Parameter.POSITIONAL_OR_KEYWORD)
+    return {p.name for p in parameters if p.kind in kinds}
 
 
 def _accept_anything(**kwargs: Any) -> None:  # pragma: no cover - placeholder signature
@@ -129,16 +143,19 @@ def track_acquisition(acquisition: Any, folder: Path, *, progress: bool = True) 
     from analysis.table import write_table
     from tracking import track_movie
 
-    extras = {"progress": progress}
+    extras: dict[str, Any] = {
+        "progress": progress,
+        "roller_diameter_um": 2.0 * acquisition.roller_radius_um,
+    }
     if acquisition.frames is not None:
-        extras["frames"] = acquisition.frames
+        extras["frames"] = range(*acquisition.frames)
+    options = {**extras, **acquisition.detection}
     table = call_with_supported(
         track_movie,
         acquisition.movie,
         pixel_size_um=acquisition.pixel_size_um,
         fps=acquisition.fps,
-        **extras,
-        **acquisition.detection,
+        **options,
     )
     write_table(table, folder / "tracks.parquet")
     return {
@@ -171,7 +188,8 @@ def segment_acquisition(acquisition: Any, folder: Path, *, progress: bool = True
         finally:
             movie.close()
     np.save(folder / "background.npy", np.asarray(image, dtype=np.float32))
-    segmentation = segment_posts(
+    segmentation = call_with_supported(
+        segment_posts,
         image,
         acquisition.pixel_size_um,
         acquisition.post_radius_um,

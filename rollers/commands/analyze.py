@@ -1,0 +1,166 @@
+"""``rollers analyze``: the paper's statistics and figures for one trajectory table."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from pathlib import Path
+
+from rollers_core import InputError, atomic_output
+
+HELP = "statistics and figures of one trajectory table (speed, VACF, D, MSD, alpha, l_c/L)"
+
+DESCRIPTION = """\
+Compute the statistics of Morin et al. on one trajectory table and write
+DIR/summary.json and the figures as PNG (Figs. 1a-e, 2a-d, 3b of the paper):
+
+  v0          peak of the speed PDF (Fig. 2a), in length_unit/time_unit
+  D_half      1/t_half, where the heading autocorrelation VACF first falls to 1/2
+              (the paper's D, Fig. 2b), in 1/time_unit; D_fit from an exponential fit
+              of the initial decay; both with 1-sd bootstrap errors over trajectories
+  MSD, alpha  MSD over all time origins (Fig. 2c); alpha = mean of power-law fits in
+              7 windows of width 50 in v0 t/(2b) from 10 (Fig. 2d), +- their sd;
+              narrower windows when the table is too short (listed under "assumed")
+  l_c/L       largest dimension of the clusters swept by discs of radius a along the
+              trajectories, over the window width L (Fig. 1b-e)
+  radial      with --obstacles: density around isolated posts and its range l (Fig. 1a)
+
+Units are read from the table's metadata (length um, px or l; time s, frame or l/v0),
+never guessed. Defaults from the reference experiment (a = 2.4 um, b = 10 um, converted
+to the table's unit) apply when the table's params or the lattice do not say; every such
+default is listed in summary.json under "assumed". Nothing is written unless everything
+succeeded; bad input gives a one-line error and exit status 2.
+"""
+
+
+def register(subparsers) -> None:
+    """Add the ``analyze`` subcommand."""
+    parser = subparsers.add_parser(
+        "analyze",
+        help=HELP,
+        description=DESCRIPTION,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("table", help="trajectory table (.parquet written by rollers)")
+    parser.add_argument(
+        "--obstacles",
+        metavar="FILE",
+        help="post lattice (.parquet or .json from rollers lattice) in the table's length "
+        "unit: enables the radial density and rho pi b^2",
+    )
+    parser.add_argument(
+        "--out",
+        metavar="DIR",
+        help="output folder (default: out/<table name>); created if missing",
+    )
+    parser.add_argument(
+        "--radius",
+        type=float,
+        metavar="A",
+        help="roller radius a for the cluster extent, in the table's length unit "
+        "(default: params['a'], else 2.4 um)",
+    )
+    parser.add_argument(
+        "--post-radius",
+        type=float,
+        metavar="B",
+        help="post radius b for the reduced time v0 t/(2b), in the table's length unit "
+        "(default: the lattice's b, params['b'], else 10 um)",
+    )
+    parser.add_argument(
+        "--bootstrap",
+        type=int,
+        default=200,
+        metavar="N",
+        help="bootstrap replicates over trajectories for the errors of D (default 200)",
+    )
+    parser.add_argument("--seed", type=int, default=0, help="bootstrap seed (default 0)")
+    parser.add_argument(
+        "--lag-frames",
+        type=int,
+        default=1,
+        metavar="K",
+        help="frames over which velocities are taken (default 1)",
+    )
+    parser.add_argument("--no-figures", action="store_true", help="write summary.json only")
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Analyse ``args.table``; write the summary and figures atomically."""
+    from analysis import read_table
+    from analysis.summary import analyze_table
+
+    if args.bootstrap < 0:
+        raise InputError(f"--bootstrap must be >= 0, got {args.bootstrap}")
+    table = read_table(args.table)
+    obstacles = None
+    if args.obstacles:
+        from lattice import load_lattice
+
+        try:
+            obstacles = load_lattice(args.obstacles)
+        except InputError:
+            raise
+        except (KeyError, ValueError, TypeError) as error:
+            raise InputError(f"{args.obstacles}: not a lattice file ({error})") from None
+        if obstacles.length_unit != table.attrs["length_unit"]:
+            raise InputError(
+                f"{args.obstacles}: lattice is in {obstacles.length_unit!r}, the table in "
+                f"{table.attrs['length_unit']!r}"
+            )
+    out = Path(args.out) if args.out else Path("out") / Path(args.table).stem
+    progress = True if len(table) > 200_000 and sys.stderr.isatty() else None
+    try:
+        result = analyze_table(
+            table,
+            obstacles,
+            radius=args.radius,
+            b=args.post_radius,
+            n_bootstrap=args.bootstrap,
+            seed=args.seed,
+            lag_frames=args.lag_frames,
+            progress=progress,
+        )
+    except InputError as error:
+        raise InputError(f"{args.table}: {error}") from None
+    summary = dict(result.summary)
+    summary["table"] = os.fspath(args.table)
+    if args.obstacles:
+        summary["obstacles_file"] = os.fspath(args.obstacles)
+    # Render everything in memory first: nothing is written unless all of it succeeded.
+    files: dict[str, bytes] = {
+        "summary.json": (json.dumps(summary, indent=2, allow_nan=False) + "\n").encode()
+    }
+    if not args.no_figures:
+        from analysis.plots import analysis_figures, png_bytes
+
+        for name, fig in analysis_figures(result).items():
+            files[f"{name}.png"] = png_bytes(fig)
+    for name, payload in files.items():
+        with atomic_output(out / name) as tmp:
+            tmp.write_bytes(payload)
+    print(_report(summary, out, sorted(files)))
+    return 0
+
+
+def _report(summary: dict, out: Path, names: list[str]) -> str:
+    units = summary["units"]
+
+    def fmt(value, sd=None):
+        if value is None:
+            return "n/a"
+        text = f"{value:.4g}"
+        return f"{text} +- {sd:.2g}" if sd is not None else text
+
+    lines = [
+        f"v0      = {fmt(summary['v0'])} {units['speed']}",
+        f"D_half  = {fmt(summary['D_half'], summary['D_half_sd'])} {units['D']}",
+        f"D_fit   = {fmt(summary['D_fit'], summary['D_fit_sd'])} {units['D']}",
+        f"alpha   = {fmt(summary['alpha'], summary['alpha_sd'])}",
+        f"l_c/L   = {fmt(summary['l_c_over_L'])}",
+        f"wrote {', '.join(names)} to {out}/",
+    ]
+    return "\n".join(lines)

@@ -1,0 +1,286 @@
+#!/usr/bin/env python
+"""Render the bundled synthetic experiment (data/demo) or any synthetic experiment.
+
+Each movie is the model of the paper (eqs. 1-2: B l/v0 = 5 finite-range repulsion plus a
+hard core of radius b with B_hc l/v0 = 100, and the rollers' own rotational diffusion D)
+simulated by :func:`simulate.simulate_trajectories` in a periodic box that is exactly the
+camera's field of view, rendered into a fluorescence movie by
+:func:`simulate.movie.render_movie` and a picture of the posts by
+:func:`simulate.post_image.render_post_image`. An ``experiment.toml`` naming the movies
+and the camera settings, and ``truth.json`` (the true densities, speed, model
+parameters) are written beside them.
+
+Usage::
+
+    .venv/bin/python scripts/make_demo_experiment.py            # data/demo (a few MB)
+    .venv/bin/python scripts/make_demo_experiment.py --out DIR --densities 0.2 0.5 0.9 \\
+        --size 512 --frames 2000 --rollers 60
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from analysis.table import make_table
+from lattice import Lattice, poisson_lattice
+from rollers_core import atomic_output
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@dataclass(frozen=True)
+class SyntheticSettings:
+    """What a synthetic experiment is made of (defaults: the bundled demo).
+
+    Lengths in um, times in s. ``densities`` are the reduced densities rho pi b^2.
+    """
+
+    densities: tuple[float, ...] = (0.2, 0.45, 0.9)
+    size_px: int = 200
+    n_frames: int = 300
+    fps: float = 100.0
+    pixel_size_um: float = 1.15
+    n_rollers: int = 16
+    v0_um_s: float = 240.0
+    D_rot: float = 1.5
+    post_radius_um: float = 10.0
+    interaction_range_um: float = 20.0
+    roller_radius_um: float = 2.4
+    B: float = 5.0
+    B_hc: float = 100.0
+    snr: float = 12.0
+    movie_suffix: str = ".tif"
+    seed: int = 2026
+
+    @property
+    def field_um(self) -> float:
+        """Side of the field of view (= the periodic simulation box), um."""
+        return self.size_px * self.pixel_size_um
+
+
+def simulate_movie_tracks(
+    settings: SyntheticSettings, rho_pi_b2: float, seed: int
+) -> tuple[pd.DataFrame, Lattice]:
+    """Simulate the model in a periodic box the size of the field; return (table, lattice).
+
+    The table (um, s) has the positions folded back into the box, with a new particle
+    label at each wrap (the camera sees a roller leave on one side and another enter on
+    the other), exactly what a tracker can recover from the movie.
+    """
+    from simulate import initial_states, simulate_trajectories
+
+    rng = np.random.default_rng(seed)
+    side = settings.field_um
+    lattice = poisson_lattice(
+        box=side,
+        l=settings.interaction_range_um,
+        b=settings.post_radius_um,
+        seed=rng,
+        length_unit="um",
+        rho_pi_b2=rho_pi_b2,
+    )
+    start_xy, start_theta = initial_states(lattice, settings.n_rollers, "outside", rng)
+    time_unit_s = settings.interaction_range_um / settings.v0_um_s  # l / v0
+    times_s = np.arange(settings.n_frames) / settings.fps
+    traj = simulate_trajectories(
+        lattice,
+        start_xy,
+        start_theta,
+        times_s / time_unit_s,
+        B=settings.B,
+        B_hc=settings.B_hc,
+        D=settings.D_rot * time_unit_s,
+        seed=int(rng.integers(2**31)),
+    )
+    return _folded_table(traj.x, traj.y, times_s, side, settings), lattice
+
+
+def _folded_table(
+    x: np.ndarray, y: np.ndarray, times_s: np.ndarray, side: float, settings: SyntheticSettings
+) -> pd.DataFrame:
+    n_p, n_t = x.shape
+    wraps_x = np.floor(x / side)
+    wraps_y = np.floor(y / side)
+    # A new label whenever the roller wraps: the camera sees it leave and another enter.
+    changed = np.zeros_like(x, dtype=bool)
+    changed[:, 1:] = (np.diff(wraps_x, axis=1) != 0) | (np.diff(wraps_y, axis=1) != 0)
+    segment = np.cumsum(changed, axis=1) + (np.arange(n_p) * n_t)[:, None]
+    data = pd.DataFrame(
+        {
+            "particle": segment.ravel(),
+            "frame": np.tile(np.arange(n_t), n_p),
+            "x": (x - wraps_x * side).ravel(),
+            "y": (y - wraps_y * side).ravel(),
+            "t": np.tile(times_s, n_p),
+        }
+    )
+    data["particle"] = pd.factorize(data["particle"])[0]
+    return make_table(
+        data,
+        length_unit="um",
+        time_unit="s",
+        dt=1.0 / settings.fps,
+        fps=settings.fps,
+        window=(0.0, side, 0.0, side),
+        source="make_demo_experiment",
+        params=asdict(settings),
+    )
+
+
+def periodic_copies(lattice: Lattice, margin: float) -> Lattice:
+    """The posts plus their periodic images within ``margin`` of the box (for drawing)."""
+    side_x, side_y = lattice.box  # type: ignore[misc]
+    shifted = [
+        lattice.centers + [dx * side_x, dy * side_y] for dx in (-1, 0, 1) for dy in (-1, 0, 1)
+    ]
+    centers = np.concatenate(shifted)
+    keep = (
+        (centers[:, 0] > -margin)
+        & (centers[:, 0] < side_x + margin)
+        & (centers[:, 1] > -margin)
+        & (centers[:, 1] < side_y + margin)
+    )
+    return Lattice(
+        centers=centers[keep],
+        l=lattice.l,
+        b=lattice.b,
+        window=(-margin, side_x + margin, -margin, side_y + margin),
+        length_unit="um",
+    )
+
+
+def render_acquisition(
+    settings: SyntheticSettings, rho_pi_b2: float, folder: Path, name: str, seed: int
+) -> dict[str, object]:
+    """Simulate, render the movie and the post picture of one density; return its truth."""
+    from PIL import Image
+
+    from simulate.movie import render_movie
+    from simulate.post_image import render_post_image
+
+    table, lattice = simulate_movie_tracks(settings, rho_pi_b2, seed)
+    # Pixel (i, j) is centred on (j p, i p): shift the box by half a pixel so that it
+    # coincides with the picture's window (-p/2, (W - 1/2) p).
+    half = 0.5 * settings.pixel_size_um
+    drawn = periodic_copies(lattice, margin=2 * settings.post_radius_um)
+    drawn = Lattice(
+        centers=drawn.centers - half, l=drawn.l, b=drawn.b, window=drawn.window, length_unit="um"
+    )
+    shifted = table.copy()
+    shifted[["x", "y"]] -= half
+    shifted.attrs = dict(table.attrs)
+    shape = (settings.size_px, settings.size_px)
+    movie = folder / f"{name}{settings.movie_suffix}"
+    render_movie(
+        shifted,
+        drawn,
+        movie,
+        pixel_size_um=settings.pixel_size_um,
+        fps=settings.fps,
+        shape=shape,
+        bit_depth=8,
+        roller_radius_um=settings.roller_radius_um,
+        snr=settings.snr,
+        seed=seed + 1,
+        progress=False,
+    )
+    picture = render_post_image(
+        drawn, shape, settings.pixel_size_um, radius_um=settings.post_radius_um, seed=seed + 2
+    )
+    with atomic_output(folder / f"{name}_posts.png") as tmp:
+        image = np.clip(picture.image / 4.0, 0, 255).astype(np.uint8)  # 8-bit camera
+        Image.fromarray(image).save(tmp, format="PNG")
+    area = settings.field_um**2
+    return {
+        "name": name,
+        "movie": movie.name,
+        "posts": f"{name}_posts.png",
+        "rho_pi_b2_nominal": rho_pi_b2,
+        "rho_pi_b2": lattice.n * math.pi * settings.post_radius_um**2 / area,
+        "n_posts": lattice.n,
+        "v0_um_s": settings.v0_um_s,
+        "D_rot_1_s": settings.D_rot,
+        "B_l_over_v0": settings.B,
+        "B_hc_l_over_v0": settings.B_hc,
+        "seed": seed,
+    }
+
+
+def write_experiment(settings: SyntheticSettings, folder: Path, *, quiet: bool = False) -> Path:
+    """Render every density into ``folder`` with its ``experiment.toml``; return the TOML."""
+    folder.mkdir(parents=True, exist_ok=True)
+    truths = []
+    for index, rho in enumerate(settings.densities):
+        name = f"rho{rho:.2f}"
+        if not quiet:
+            print(f"rendering {name} ...", file=sys.stderr)
+        truths.append(render_acquisition(settings, rho, folder, name, settings.seed + 10 * index))
+    toml = [
+        'name = "Synthetic demo experiment"',
+        'description = "Quincke rollers among random posts, simulated with the model of the '
+        'paper (B l/v0 = 5 plus hard core) and rendered by scripts/make_demo_experiment.py"',
+        "",
+        "[camera]",
+        f'pixel_size = "{settings.pixel_size_um} um/px"',
+        f'fps = "{settings.fps:g} Hz"',
+        "",
+        "[sample]",
+        f'roller_radius = "{settings.roller_radius_um} um"',
+        f'post_radius = "{settings.post_radius_um} um"',
+        "",
+        "[compare]",
+        'source = "reference"',
+    ]
+    for truth in truths:
+        toml += [
+            "",
+            "[[movie]]",
+            f'name = "{truth["name"]}"',
+            f'path = "{truth["movie"]}"',
+            f'posts = "{truth["posts"]}"',
+        ]
+    path = folder / "experiment.toml"
+    with atomic_output(path) as tmp:
+        tmp.write_text("\n".join(toml) + "\n")
+    with atomic_output(folder / "truth.json") as tmp:
+        tmp.write_text(json.dumps({"settings": asdict(settings), "movies": truths}, indent=1))
+    return path
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command line: see the module docstring."""
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--out", default=str(ROOT / "data" / "demo"))
+    parser.add_argument("--densities", type=float, nargs="+", default=None)
+    parser.add_argument("--size", type=int, default=None, help="frame side, px")
+    parser.add_argument("--frames", type=int, default=None)
+    parser.add_argument("--fps", type=float, default=None)
+    parser.add_argument("--rollers", type=int, default=None)
+    parser.add_argument("--suffix", default=None, help=".tif, .avi or .mp4")
+    parser.add_argument("--seed", type=int, default=None)
+    args = parser.parse_args(argv)
+    overrides = {
+        "densities": tuple(args.densities) if args.densities else None,
+        "size_px": args.size,
+        "n_frames": args.frames,
+        "fps": args.fps,
+        "n_rollers": args.rollers,
+        "movie_suffix": args.suffix,
+        "seed": args.seed,
+    }
+    settings = SyntheticSettings(**{k: v for k, v in overrides.items() if v is not None})
+    path = write_experiment(settings, Path(args.out))
+    print(path)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
