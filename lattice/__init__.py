@@ -7,12 +7,33 @@ Bottom of the dependency graph: imports nothing of the toolkit but ``rollers_cor
 from lattice.core import Lattice, load_lattice, save_lattice
 from lattice.generate import poisson_lattice, poisson_lattice_reduced
 from lattice.neighbors import CellList
+from lattice.percolation import (
+    MERTENS_MOORE_PHI_C,
+    largest_free_cluster_fraction,
+    percolates,
+    percolation_sweep,
+    threshold_samples,
+    voronoi_network,
+    wrapping_radius,
+)
+from lattice.segment import Segmentation, background_from_frames, plot_overlay, segment_posts
 
 __all__ = [
+    "MERTENS_MOORE_PHI_C",
     "CellList",
     "Lattice",
+    "Segmentation",
+    "background_from_frames",
+    "largest_free_cluster_fraction",
     "load_lattice",
+    "percolates",
+    "percolation_sweep",
+    "plot_overlay",
     "poisson_lattice",
     "poisson_lattice_reduced",
     "save_lattice",
+    "segment_posts",
+    "threshold_samples",
+    "voronoi_network",
+    "wrapping_radius",
 ]

@@ -35,7 +35,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from scipy import ndimage, signal
+from scipy import fft, ndimage
 from skimage.feature import peak_local_max
 from skimage.filters import threshold_otsu
 from skimage.morphology import disk
@@ -553,6 +553,16 @@ def _remove_weak(coverage, centres, radius, s, threshold) -> tuple[np.ndarray, i
     return centres[active], int(removed)
 
 
+def _convolve_same(image: np.ndarray, kernel: np.ndarray) -> np.ndarray:
+    """``scipy.signal.fftconvolve(image, kernel, mode="same")`` for odd square kernels,
+    through scipy.fft (scipy.signal alone costs a second of import)."""
+    half = kernel.shape[0] // 2
+    shape = [fft.next_fast_len(n + 2 * half, real=True) for n in image.shape]
+    product = fft.rfft2(image, shape) * fft.rfft2(kernel, shape)
+    full = fft.irfft2(product, shape)
+    return full[half : half + image.shape[0], half : half + image.shape[1]]
+
+
 def _split_pairs(coverage, centres, radius, s, threshold) -> tuple[np.ndarray, int]:
     """Replace each disc that two close discs explain better by that pair (see
     :func:`lattice._disc_model.split_gains`); the next refit and removal decide."""
@@ -595,9 +605,7 @@ def _gain_peaks(coverage, centres, radius, s, threshold) -> np.ndarray:
     pad = math.ceil(radius)
     first = np.pad(resid * free, pad)
     second = np.pad(free * free, pad)
-    gain = 2.0 * signal.fftconvolve(first, kernel, mode="same") - signal.fftconvolve(
-        second, kernel**2, mode="same"
-    )
+    gain = 2.0 * _convolve_same(first, kernel) - _convolve_same(second, kernel**2)
     peaks = peak_local_max(
         gain, min_distance=max(1, int(radius / 3)), threshold_abs=threshold, exclude_border=False
     )
