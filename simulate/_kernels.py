@@ -200,7 +200,9 @@ def _g_after(x, y, th, w1, tau, ccx, ccy, in_l, in_b, n, bl, bb, k, r2):
 
 
 @numba.njit(cache=True, nogil=True)
-def _locate_event(x, y, th, w1, h, s_post, s_end_post, ccx, ccy, in_l, in_b, n, bl, bb, k, r2, inside):
+def _locate_event(
+    x, y, th, w1, h, s_post, s_end_post, ccx, ccy, in_l, in_b, n, bl, bb, k, r2, inside
+):
     """Locate a boundary crossing on true RK sub-steps (Illinois). Returns
     ``(tau, x, y, th, found)``: the state just past the boundary, or, when the Hermite
     estimate was a false graze, the state at the estimate with ``found`` False."""
@@ -238,8 +240,30 @@ def _locate_event(x, y, th, w1, h, s_post, s_end_post, ccx, ccy, in_l, in_b, n, 
 
 
 @numba.njit(cache=True, nogil=True)
-def _build_list(x, y, carry, n_old, centers, lx, ly, nx, ny, cstart, cobst, b2, qidx, qdisp,
-                cid, ccx, ccy, in_l, in_b, oid, oin_l, oin_b):
+def _build_list(
+    x,
+    y,
+    carry,
+    n_old,
+    centers,
+    lx,
+    ly,
+    nx,
+    ny,
+    cstart,
+    cobst,
+    b2,
+    qidx,
+    qdisp,
+    cid,
+    ccx,
+    ccy,
+    in_l,
+    in_b,
+    oid,
+    oin_l,
+    oin_b,
+):
     """Verlet list of obstacles within 1 + SKIN of (x, y); flags carried over by id."""
     if carry:
         for o in range(n_old):
@@ -280,8 +304,18 @@ def _first_entry(x, y, c, s, s_max, centers, lx, ly, nx, ny, cstart, cobst, qidx
     while s0 < s_max:
         mid = s0 + 0.5 * chunk
         m = neighbors_within(
-            x + mid * c, y + mid * s, 0.5 * chunk + 1.0, centers, lx, ly, nx, ny, cstart, cobst,
-            qidx, qdisp,
+            x + mid * c,
+            y + mid * s,
+            0.5 * chunk + 1.0,
+            centers,
+            lx,
+            ly,
+            nx,
+            ny,
+            cstart,
+            cobst,
+            qidx,
+            qdisp,
         )
         for q in range(m):
             rx = qdisp[q, 0] + mid * c
@@ -325,8 +359,31 @@ def _kappa(in_l, in_b, n, bl, bb):
 
 
 @numba.njit(cache=True, nogil=True)
-def fast_particle(p, x, y, th, centers, lx, ly, nx, ny, cstart, cobst, bl, bb, b, D, noise_dt,
-                  tol, times, rng, out, progress, stats, cap):
+def fast_particle(
+    p,
+    x,
+    y,
+    th,
+    centers,
+    lx,
+    ly,
+    nx,
+    ny,
+    cstart,
+    cobst,
+    bl,
+    bb,
+    b,
+    D,
+    noise_dt,
+    tol,
+    times,
+    rng,
+    out,
+    progress,
+    stats,
+    cap,
+):
     """Fast engine for one particle; writes ``out[p, k] = (x, y, theta)`` at ``times[k]``."""
     qidx = np.empty(cap, dtype=np.int64)
     qdisp = np.empty((cap, 2))
@@ -345,8 +402,30 @@ def fast_particle(p, x, y, th, centers, lx, ly, nx, ny, cstart, cobst, bl, bb, b
     next_kick = noise_dt if D > 0.0 else math.inf
     t = 0.0
     io = 0
-    n = _build_list(x, y, False, 0, centers, lx, ly, nx, ny, cstart, cobst, b2, qidx, qdisp,
-                    cid, ccx, ccy, in_l, in_b, oid, oin_l, oin_b)
+    n = _build_list(
+        x,
+        y,
+        False,
+        0,
+        centers,
+        lx,
+        ly,
+        nx,
+        ny,
+        cstart,
+        cobst,
+        b2,
+        qidx,
+        qdisp,
+        cid,
+        ccx,
+        ccy,
+        in_l,
+        in_b,
+        oid,
+        oin_l,
+        oin_b,
+    )
     list_x, list_y = x, y
     n_active = _count_active(in_l, n)
     h = min(H_MAX, 0.1 / (bl + bb))
@@ -371,8 +450,9 @@ def fast_particle(p, x, y, th, centers, lx, ly, nx, ny, cstart, cobst, bl, bb, b
         if n_active == 0:
             c, s = math.cos(th), math.sin(th)
             s_max = t_stop - t
-            s_hit, j = _first_entry(x, y, c, s, s_max, centers, lx, ly, nx, ny, cstart, cobst,
-                                    qidx, qdisp)
+            s_hit, j = _first_entry(
+                x, y, c, s, s_max, centers, lx, ly, nx, ny, cstart, cobst, qidx, qdisp
+            )
             stats[p, 3] += 1
             if j < 0:
                 x += s_max * c
@@ -382,8 +462,30 @@ def fast_particle(p, x, y, th, centers, lx, ly, nx, ny, cstart, cobst, bl, bb, b
             x += s_hit * c
             y += s_hit * s
             t = t_stop if s_hit >= s_max else t + s_hit
-            n = _build_list(x, y, False, 0, centers, lx, ly, nx, ny, cstart, cobst, b2, qidx,
-                            qdisp, cid, ccx, ccy, in_l, in_b, oid, oin_l, oin_b)
+            n = _build_list(
+                x,
+                y,
+                False,
+                0,
+                centers,
+                lx,
+                ly,
+                nx,
+                ny,
+                cstart,
+                cobst,
+                b2,
+                qidx,
+                qdisp,
+                cid,
+                ccx,
+                ccy,
+                in_l,
+                in_b,
+                oid,
+                oin_l,
+                oin_b,
+            )
             list_x, list_y = x, y
             for k in range(n):
                 if cid[k] == j:
@@ -393,8 +495,30 @@ def fast_particle(p, x, y, th, centers, lx, ly, nx, ny, cstart, cobst, bl, bb, b
             stats[p, 2] += 1
             continue
         if (x - list_x) ** 2 + (y - list_y) ** 2 > (0.5 * SKIN) ** 2:
-            n = _build_list(x, y, True, n, centers, lx, ly, nx, ny, cstart, cobst, b2, qidx,
-                            qdisp, cid, ccx, ccy, in_l, in_b, oid, oin_l, oin_b)
+            n = _build_list(
+                x,
+                y,
+                True,
+                n,
+                centers,
+                lx,
+                ly,
+                nx,
+                ny,
+                cstart,
+                cobst,
+                b2,
+                qidx,
+                qdisp,
+                cid,
+                ccx,
+                ccy,
+                in_l,
+                in_b,
+                oid,
+                oin_l,
+                oin_b,
+            )
             list_x, list_y = x, y
         if not w1_valid:
             w1 = _torque(x, y, th, ccx, ccy, in_l, in_b, n, bl, bb)
@@ -417,8 +541,9 @@ def fast_particle(p, x, y, th, centers, lx, ly, nx, ny, cstart, cobst, bl, bb, b
         if not last:
             h = h_try * grow
         kappa = _kappa(in_l, in_b, n, bl, bb)
-        s_cross, s_post, k, which = _earliest_event(x, y, th, x1, y1, th1, h_try, kappa, ccx, ccy,
-                                                    in_l, in_b, n, b2)
+        s_cross, s_post, k, which = _earliest_event(
+            x, y, th, x1, y1, th1, h_try, kappa, ccx, ccy, in_l, in_b, n, b2
+        )
         if k < 0:
             x, y, th, w1 = x1, y1, th1, w7
             t = t_stop if last else t + h_try
@@ -429,8 +554,25 @@ def fast_particle(p, x, y, th, centers, lx, ly, nx, ny, cstart, cobst, bl, bb, b
         found = True
         if s_cross > 0.0:
             end_post = _is_post((x1 - ccx[k]) ** 2 + (y1 - ccy[k]) ** 2 - r2, inside)
-            tau, x, y, th, found = _locate_event(x, y, th, w1, h_try, s_post, end_post, ccx, ccy,
-                                                 in_l, in_b, n, bl, bb, k, r2, inside)
+            tau, x, y, th, found = _locate_event(
+                x,
+                y,
+                th,
+                w1,
+                h_try,
+                s_post,
+                end_post,
+                ccx,
+                ccy,
+                in_l,
+                in_b,
+                n,
+                bl,
+                bb,
+                k,
+                r2,
+                inside,
+            )
             t = t_stop if (last and tau >= h_try) else t + tau
         if found:
             if which == 0:
@@ -442,8 +584,30 @@ def fast_particle(p, x, y, th, centers, lx, ly, nx, ny, cstart, cobst, bl, bb, b
 
 
 @numba.njit(cache=True, nogil=True)
-def reference_particle(p, x, y, th, centers, lx, ly, nx, ny, cstart, cobst, bl, bb, b, D,
-                       dt_scale, times, rng, out, progress, stats, cap):
+def reference_particle(
+    p,
+    x,
+    y,
+    th,
+    centers,
+    lx,
+    ly,
+    nx,
+    ny,
+    cstart,
+    cobst,
+    bl,
+    bb,
+    b,
+    D,
+    dt_scale,
+    times,
+    rng,
+    out,
+    progress,
+    stats,
+    cap,
+):
     """The paper's forward Euler (appendix "Simulations") for one particle."""
     qidx = np.empty(cap, dtype=np.int64)
     qdisp = np.empty((cap, 2))
@@ -488,18 +652,106 @@ def reference_particle(p, x, y, th, centers, lx, ly, nx, ny, cstart, cobst, bl, 
 
 
 @numba.njit(cache=True, nogil=True, parallel=True)
-def run_fast(x0, y0, th0, rng_states, centers, lx, ly, nx, ny, cstart, cobst, bl, bb, b, D,
-             noise_dt, tol, times, out, progress, stats, cap):
+def run_fast(
+    x0,
+    y0,
+    th0,
+    rng_states,
+    centers,
+    lx,
+    ly,
+    nx,
+    ny,
+    cstart,
+    cobst,
+    bl,
+    bb,
+    b,
+    D,
+    noise_dt,
+    tol,
+    times,
+    out,
+    progress,
+    stats,
+    cap,
+):
     """Fast engine over all particles in parallel (``numba.prange``)."""
     for p in numba.prange(x0.shape[0]):
-        fast_particle(p, x0[p], y0[p], th0[p], centers, lx, ly, nx, ny, cstart, cobst, bl, bb,
-                      b, D, noise_dt, tol, times, rng_states[p], out, progress, stats, cap)
+        fast_particle(
+            p,
+            x0[p],
+            y0[p],
+            th0[p],
+            centers,
+            lx,
+            ly,
+            nx,
+            ny,
+            cstart,
+            cobst,
+            bl,
+            bb,
+            b,
+            D,
+            noise_dt,
+            tol,
+            times,
+            rng_states[p],
+            out,
+            progress,
+            stats,
+            cap,
+        )
 
 
 @numba.njit(cache=True, nogil=True, parallel=True)
-def run_reference(x0, y0, th0, rng_states, centers, lx, ly, nx, ny, cstart, cobst, bl, bb, b,
-                  D, dt_scale, times, out, progress, stats, cap):
+def run_reference(
+    x0,
+    y0,
+    th0,
+    rng_states,
+    centers,
+    lx,
+    ly,
+    nx,
+    ny,
+    cstart,
+    cobst,
+    bl,
+    bb,
+    b,
+    D,
+    dt_scale,
+    times,
+    out,
+    progress,
+    stats,
+    cap,
+):
     """Reference engine over all particles in parallel (``numba.prange``)."""
     for p in numba.prange(x0.shape[0]):
-        reference_particle(p, x0[p], y0[p], th0[p], centers, lx, ly, nx, ny, cstart, cobst, bl,
-                           bb, b, D, dt_scale, times, rng_states[p], out, progress, stats, cap)
+        reference_particle(
+            p,
+            x0[p],
+            y0[p],
+            th0[p],
+            centers,
+            lx,
+            ly,
+            nx,
+            ny,
+            cstart,
+            cobst,
+            bl,
+            bb,
+            b,
+            D,
+            dt_scale,
+            times,
+            rng_states[p],
+            out,
+            progress,
+            stats,
+            cap,
+        )

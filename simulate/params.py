@@ -116,9 +116,7 @@ class SimParams:
         check_positive("t_max", self.t_max)
         self._check_sampling()
         if self.placement not in PLACEMENTS:
-            raise InputError(
-                f"placement must be one of {list(PLACEMENTS)}, got {self.placement!r}"
-            )
+            raise InputError(f"placement must be one of {list(PLACEMENTS)}, got {self.placement!r}")
         if not isinstance(self.seed, int | np.integer) or self.seed < 0:
             raise InputError(f"seed must be a non-negative integer, got {self.seed!r}")
         check_positive("tol", self.tol)
@@ -164,11 +162,11 @@ class SimParams:
         ``log_t_min * 10**(k / points_per_decade)`` up to ``t_max`` (``t_max`` included).
         """
         if self.dt_out is not None:
-            n = int(math.floor(self.t_max / self.dt_out * (1 + 1e-12)))
+            n = math.floor(self.t_max / self.dt_out * (1 + 1e-12))
             return np.arange(n + 1) * self.dt_out
         ppd = int(self.points_per_decade)  # type: ignore[arg-type]
         decades = math.log10(self.t_max / self.log_t_min)
-        k = np.arange(int(math.floor(decades * ppd * (1 + 1e-12))) + 1)
+        k = np.arange(math.floor(decades * ppd * (1 + 1e-12)) + 1)
         times = self.log_t_min * 10.0 ** (k / ppd)
         if times[-1] < self.t_max * (1 - 1e-12):
             times = np.append(times, self.t_max)

@@ -137,7 +137,11 @@ def simulate_trajectories(
         extra = (float(dt_scale),)
     args = (start[:, 0].copy(), start[:, 1].copy(), heading, rng_states, *common, *extra, times)
     seconds = _run_with_progress(
-        kernel, (*args, out, written, counters, cap), written, n_p * times.shape[0], progress,
+        kernel,
+        (*args, out, written, counters, cap),
+        written,
+        n_p * times.shape[0],
+        progress,
         threads,
     )
     stats = {
@@ -188,9 +192,7 @@ def simulate(
         raise InputError(f"engine must be one of {list(ENGINES)}, got {engine!r}")
     times = params.output_times()
     frames = []
-    bar = tqdm(
-        total=params.n_realizations, desc="realisations", unit="real", disable=not progress
-    )
+    bar = tqdm(total=params.n_realizations, desc="realisations", unit="real", disable=not progress)
     for realization in range(params.n_realizations):
         lattice, start_xy, start_theta, noise_seed = realization_setup(params, realization)
         traj = simulate_trajectories(

@@ -65,7 +65,13 @@ def test_noise_grid_converges_to_continuous_msd():
     rng = np.random.default_rng(0)
     times = np.array([0.0, 1.0, 4.0])
     traj = simulate_trajectories(
-        lattice, rng.random((n, 2)), rng.random(n) * 6.28, times, B=5.0, D=D, noise_dt=1e-3,
+        lattice,
+        rng.random((n, 2)),
+        rng.random(n) * 6.28,
+        times,
+        B=5.0,
+        D=D,
+        noise_dt=1e-3,
         seed=5,
     )
     sq = (traj.x - traj.x[:, :1]) ** 2 + (traj.y - traj.y[:, :1]) ** 2

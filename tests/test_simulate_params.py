@@ -5,8 +5,8 @@ import pandas as pd
 import pytest
 
 from analysis import validate_table
-from simulate import SimParams, realization_setup, simulate
 from rollers_core import InputError
+from simulate import SimParams, realization_setup, simulate
 
 SMALL = {"box": 12.0, "n_particles": 6, "t_max": 3.0, "dt_out": 0.5, "rho_pi_l2": 1.0}
 
