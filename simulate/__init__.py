@@ -14,6 +14,7 @@ from simulate.run import (
     realization_setup,
     simulate,
     simulate_trajectories,
+    to_physical_units,
 )
 
 __all__ = [
@@ -24,4 +25,5 @@ __all__ = [
     "realization_setup",
     "simulate",
     "simulate_trajectories",
+    "to_physical_units",
 ]

@@ -192,7 +192,12 @@ def simulate(
         raise InputError(f"engine must be one of {list(ENGINES)}, got {engine!r}")
     times = params.output_times()
     frames = []
-    bar = tqdm(total=params.n_realizations, desc="realisations", unit="real", disable=not progress)
+    bar = tqdm(
+        total=params.n_realizations,
+        desc="realisations",
+        unit="real",
+        disable=not progress or params.n_realizations == 1,
+    )
     for realization in range(params.n_realizations):
         lattice, start_xy, start_theta, noise_seed = realization_setup(params, realization)
         traj = simulate_trajectories(
@@ -350,3 +355,33 @@ def _run_with_progress(kernel, args, written, total, progress, threads) -> float
     if failure:
         raise failure[0]
     return time.perf_counter() - start
+
+
+def to_physical_units(table: pd.DataFrame, l_um: float, v0_um_s: float) -> pd.DataFrame:
+    """Convert a simulated table from reduced units (l, l/v0) to micrometres and seconds.
+
+    Positions are multiplied by ``l_um`` and times by ``l_um / v0_um_s``; ``theta`` is
+    unchanged. ``l_um`` and ``v0_um_s`` join ``attrs["params"]`` so the conversion is
+    recorded (the experiment of DESIGN.md: l ~ 20 um, v0 ~ 225-250 um/s).
+    """
+    from rollers_core import check_positive
+
+    l_um = check_positive("l_um (interaction range in um)", l_um)
+    v0_um_s = check_positive("v0_um_s (roller speed in um/s)", v0_um_s)
+    if table.attrs.get("length_unit") != "l" or table.attrs.get("time_unit") != "l/v0":
+        raise InputError("to_physical_units needs a table in reduced units (l, l/v0)")
+    time_s = l_um / v0_um_s
+    data = table.copy()
+    data["x"] = data["x"] * l_um
+    data["y"] = data["y"] * l_um
+    if "t" in data:
+        data["t"] = data["t"] * time_s
+    return make_table(
+        data,
+        length_unit="um",
+        time_unit="s",
+        dt=float(table.attrs["dt"]) * time_s,
+        uniform=bool(table.attrs["uniform"]),
+        source=table.attrs.get("source"),
+        params={**table.attrs.get("params", {}), "l_um": l_um, "v0_um_s": v0_um_s},
+    )

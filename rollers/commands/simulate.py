@@ -1,0 +1,122 @@
+"""``rollers simulate -o OUT.parquet [model options]``: simulate rollers among random posts."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+
+from analysis import write_table
+from rollers_core import InputError
+from simulate import ENGINES, SimParams, simulate, to_physical_units
+
+_DEFAULTS = SimParams()
+
+DESCRIPTION = f"""\
+Simulate Quincke rollers among Poisson posts (Morin et al. eqs. 1-2): constant speed v0,
+heading turned away from every post within the interaction range l at rate B, plus an
+optional hard core (radius b, strength B_hc) and rotational noise D. Writes a trajectory
+table (Parquet, written atomically) with every parameter in its metadata.
+
+Units. Every model option is in reduced units: lengths in l, times in l/v0, so B, B_hc and
+D are B l/v0, B_hc l/v0 and D l/v0, and the density is rho pi l^2. The output is in the
+same units (length unit "l", time unit "l/v0") unless both --l-um and --v0-um-s are given:
+positions are then written in um and times in s (the experiment: l ~ 20 um, v0 ~ 240 um/s).
+
+Defaults: B = {_DEFAULTS.B:g}, rho pi l^2 = {_DEFAULTS.rho_pi_l2:g}, no hard core,
+B_hc = {_DEFAULTS.B_hc:g}, D = 0, a {_DEFAULTS.box:g} l periodic box,
+{_DEFAULTS.n_particles} rollers, t_max = {_DEFAULTS.t_max:g}, output every
+{_DEFAULTS.dt_out:g}, rollers placed outside every hard core (or interaction disc), the fast
+engine. Example (the paper's strong-repulsion study, log-sampled):
+
+  rollers simulate -o b100.parquet --B 100 --rho-pi-l2 1.17 --n-particles 1000 \\
+      --t-max 1e4 --points-per-decade 20
+"""
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``simulate`` subcommand."""
+    parser = subparsers.add_parser(
+        "simulate",
+        help="simulate rollers among random posts (fast or reference engine)",
+        description=DESCRIPTION,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("-o", "--output", required=True, help="output table (.parquet)")
+    model = parser.add_argument_group("model (reduced units: l, l/v0)")
+    model.add_argument("--B", type=float, default=_DEFAULTS.B, help="repulsion B l/v0")
+    model.add_argument(
+        "--rho-pi-l2", type=float, default=_DEFAULTS.rho_pi_l2, help="density rho pi l^2"
+    )
+    model.add_argument("--b", type=float, default=None, help="hard-core radius in l (<= 1)")
+    model.add_argument("--B-hc", type=float, default=_DEFAULTS.B_hc, help="hard core B_hc l/v0")
+    model.add_argument("--D", type=float, default=0.0, help="rotational noise D l/v0")
+    model.add_argument("--box", type=float, default=_DEFAULTS.box, help="periodic box side, l")
+    run = parser.add_argument_group("ensemble and sampling")
+    run.add_argument("--n-particles", type=int, default=_DEFAULTS.n_particles)
+    run.add_argument("--n-realizations", type=int, default=1, help="obstacle draws")
+    run.add_argument("--t-max", type=float, default=_DEFAULTS.t_max, help="duration, l/v0")
+    run.add_argument("--dt-out", type=float, default=None, help="uniform output step, l/v0")
+    run.add_argument(
+        "--points-per-decade", type=int, default=None, help="log-spaced output instead"
+    )
+    run.add_argument("--log-t-min", type=float, default=_DEFAULTS.log_t_min)
+    run.add_argument("--placement", choices=("outside", "anywhere"), default="outside")
+    run.add_argument("--seed", type=int, default=0)
+    engine = parser.add_argument_group("engine")
+    engine.add_argument("--engine", choices=ENGINES, default="fast")
+    engine.add_argument("--tol", type=float, default=_DEFAULTS.tol, help="fast: step tolerance")
+    engine.add_argument("--noise-dt", type=float, default=_DEFAULTS.noise_dt)
+    engine.add_argument("--dt-scale", type=float, default=1.0, help="reference: step factor")
+    engine.add_argument("--threads", type=int, default=None, help="numba threads (all cores)")
+    units = parser.add_argument_group("physical output units (give both)")
+    units.add_argument("--l-um", type=float, default=None, help="interaction range l in um")
+    units.add_argument("--v0-um-s", type=float, default=None, help="roller speed v0 in um/s")
+    parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    parser.set_defaults(func=_main)
+
+
+def params_from_args(args: argparse.Namespace) -> SimParams:
+    """The :class:`SimParams` described by parsed command-line arguments."""
+    dt_out = args.dt_out
+    if dt_out is None and args.points_per_decade is None:
+        dt_out = _DEFAULTS.dt_out
+    values = {
+        "B": args.B,
+        "rho_pi_l2": args.rho_pi_l2,
+        "b": args.b,
+        "B_hc": args.B_hc,
+        "D": args.D,
+        "box": args.box,
+        "n_particles": args.n_particles,
+        "n_realizations": args.n_realizations,
+        "t_max": args.t_max,
+        "dt_out": dt_out,
+        "points_per_decade": args.points_per_decade,
+        "log_t_min": args.log_t_min,
+        "placement": args.placement,
+        "seed": args.seed,
+        "tol": args.tol,
+        "noise_dt": args.noise_dt,
+        "dt_scale": args.dt_scale,
+    }
+    assert set(values) == {f.name for f in dataclasses.fields(SimParams)}
+    return SimParams(**values)
+
+
+def _main(args: argparse.Namespace) -> int:
+    if not str(args.output).lower().endswith(".parquet"):
+        raise InputError(f"{args.output}: the output table must end in .parquet")
+    if (args.l_um is None) != (args.v0_um_s is None):
+        raise InputError("give both --l-um and --v0-um-s for physical units, or neither")
+    params = params_from_args(args)
+    table = simulate(
+        params, engine=args.engine, progress=not args.no_progress, threads=args.threads
+    )
+    if args.l_um is not None:
+        table = to_physical_units(table, args.l_um, args.v0_um_s)
+    write_table(table, args.output)
+    print(
+        f"simulated {table['particle'].nunique()} rollers, {table['frame'].nunique()} frames "
+        f"-> {args.output} ({table.attrs['length_unit']}, {table.attrs['time_unit']})"
+    )
+    return 0
