@@ -203,16 +203,22 @@ class TiffMovie(Movie):
         shape = series.shape
         colour = axes.endswith("S") and shape[-1] in (3, 4)
         spatial = shape[:-1] if colour else shape
+        self._page_mode = False
         if len(spatial) == 2:
-            _check_length(path, 1)
+            # One page per series (pages written separately): the pages are the frames.
+            n_pages = len(self._tiff.pages)
+            if n_pages > 1:
+                self._page_mode = True
+                spatial = (n_pages, *spatial)
+            else:
+                _check_length(path, 1)
         if len(spatial) < 2:
             raise InputError(f"{path}: TIFF holds no 2-D frames (shape {shape}, axes {axes})")
-        self._frame_shape = tuple(shape[len(spatial) - 2 :])
+        self._frame_shape = tuple(shape) if self._page_mode else tuple(shape[len(spatial) - 2 :])
         self.n_frames = _check_length(path, int(np.prod(spatial[:-2])))
         self.shape = tuple(int(v) for v in spatial[-2:])  # type: ignore[assignment]
         self.dtype = _check_dtype(path, series.dtype)
-        self._pages_per_frame = max(1, len(self._tiff.pages) // self.n_frames) if not colour else 1
-        self._memmap = self._try_memmap(series)
+        self._memmap = None if self._page_mode else self._try_memmap(series)
 
     def _try_memmap(self, series: Any) -> np.ndarray | None:
         offset = getattr(series, "dataoffset", None)
@@ -237,10 +243,17 @@ class TiffMovie(Movie):
             frame = np.asarray(self._memmap[index])
         else:
             try:
-                frame = self._tiff.series[0].asarray(key=index)
+                if self._page_mode:
+                    frame = self._tiff.pages[index].asarray()
+                else:
+                    frame = self._tiff.series[0].asarray(key=index)
             except Exception as error:
                 raise InputError(f"{name}: cannot read the frame ({error})") from None
-            frame = np.asarray(frame).reshape(self._frame_shape)
+            frame = np.asarray(frame)
+            if frame.shape != self._frame_shape:
+                raise InputError(
+                    f"{name}: shape {frame.shape}, but the movie's frames are {self._frame_shape}"
+                )
         if frame.dtype.byteorder not in ("=", "|"):
             frame = frame.astype(frame.dtype.newbyteorder("="))
         return to_grey(frame, name=name)
