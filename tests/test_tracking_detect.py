@@ -21,7 +21,6 @@ from tracking import (
 )
 from tracking.detect import _percentile_nonzero
 
-
 _TRUTH = {}
 
 

@@ -82,7 +82,7 @@ def test_truncated_tiff_names_file_and_frame(tmp_path):
 def test_garbage_tiff_is_an_input_error(tmp_path):
     path = tmp_path / "bad.tif"
     path.write_bytes(b"not a tiff at all" * 10)
-    with pytest.raises(InputError, match="bad.tif"):
+    with pytest.raises(InputError, match=r"bad\.tif"):
         open_movie(path)
 
 
