@@ -97,8 +97,10 @@ def match_model(summary: Mapping[str, Any], post_radius_um: float) -> ModelMatch
     if not (rho_pi_b2 >= 0):
         raise InputError("cannot match the model: the obstacle density was not measured")
     l_measured = _finite(summary.get("radial_range_l"))
-    # The hard core must sit inside the interaction disc (b <= l); the paper finds l ~ 2 b.
-    if l_measured > b:
+    # The plateau is only meaningful around isolated posts (the analysis says when it had
+    # to use all of them); the hard core must sit inside the interaction disc (b < l).
+    isolated = not any("no post is isolated" in note for note in summary.get("assumed", []))
+    if isolated and l_measured > b:
         l, source = l_measured, "radial density"
     else:
         l, source = 2.0 * b, "2 b (radial-density plateau not measured)"

@@ -57,7 +57,7 @@ class SyntheticSettings:
     B: float = 5.0
     B_hc: float = 100.0
     snr: float = 12.0
-    movie_suffix: str = ".tif"
+    movie_suffix: str = ".avi"  # MJPG: the bundled demo stays a few MB
     seed: int = 2026
 
     @property
@@ -139,7 +139,9 @@ def periodic_copies(lattice: Lattice, margin: float) -> Lattice:
     """The posts plus their periodic images within ``margin`` of the box (for drawing)."""
     side_x, side_y = lattice.box  # type: ignore[misc]
     shifted = [
-        lattice.centers + [dx * side_x, dy * side_y] for dx in (-1, 0, 1) for dy in (-1, 0, 1)
+        lattice.centers + np.array([dx * side_x, dy * side_y])
+        for dx in (-1, 0, 1)
+        for dy in (-1, 0, 1)
     ]
     centers = np.concatenate(shifted)
     keep = (

@@ -190,7 +190,12 @@ def read_numbers(folder: Path) -> list[Number]:
 def read_curve(folder: Path, name: str) -> pd.DataFrame | None:
     """One curve of an analysis (or compare) stage folder, None if it was not measured."""
     path = Path(folder) / f"{name}.parquet"
-    return pd.read_parquet(path) if path.is_file() else None
+    if not path.is_file():
+        return None
+    frame = pd.read_parquet(path)
+    # Tracking writes um and s; the plots read the units from attrs.
+    frame.attrs = {"length_unit": "um", "time_unit": "s"}
+    return frame
 
 
 def _radial_bin(result: Any) -> float | None:

@@ -1,0 +1,81 @@
+"""The bundled demo end to end through the command line, as the README runs it.
+
+``rollers run data/demo/experiment.toml --out DIR`` must finish, print the report's path
+last, recover the demo's known parameters (data/demo/truth.json) and, run again, take
+every stage from the cache.
+"""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+DEMO = ROOT / "data" / "demo" / "experiment.toml"
+
+
+def _rollers(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "rollers", *args],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        check=False,
+        cwd=ROOT,
+    )
+
+
+@pytest.fixture(scope="module")
+def demo_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("demo") / "out"
+    return out, _rollers("run", str(DEMO), "--out", str(out), "--quiet")
+
+
+def test_demo_runs_and_prints_the_report_path(demo_run):
+    out, result = demo_run
+    assert result.returncode == 0, result.stderr[-2000:]
+    report = Path(result.stdout.strip().splitlines()[-1])
+    assert report == (out / "report.html").resolve() and report.is_file()
+    assert (out / "summary.json").is_file()
+
+
+def test_demo_recovers_the_known_parameters(demo_run):
+    out, _ = demo_run
+    truth = json.loads((DEMO.parent / "truth.json").read_text())
+    results = json.loads((out / "summary.json").read_text())["results"]
+    alphas = []
+    for movie in truth["movies"]:
+        measured = results[movie["name"]]
+        v0 = measured["v0"]["value"]
+        assert v0 == pytest.approx(movie["v0_um_s"], rel=0.03)
+        # A 230 um field holds 27 to 149 posts: counting errors of a few posts.
+        assert measured["rho_pi_b2"]["value"] == pytest.approx(movie["rho_pi_b2"], rel=0.15)
+        alphas.append(measured["alpha"]["value"])
+    assert alphas == sorted(alphas, reverse=True)  # alpha falls as the density rises
+    assert results["all"]["rho_c_pi_b2"]["value"] == pytest.approx(0.73, abs=0.01)
+
+
+def test_demo_report_has_every_figure(demo_run):
+    out, _ = demo_run
+    summary = json.loads((out / "summary.json").read_text())
+    titles = [f["title"] for f in summary["figures"]]
+    for expected in ("Fig. 2a", "Fig. 2b", "Fig. 2c", "Fig. 2d", "Fig. 1e"):
+        assert any(expected in t for t in titles), expected
+    assert sum("beside the model" in t for t in titles) == 3
+    from test_report_browser import CHROMIUM, render_check
+
+    if CHROMIUM is None:
+        pytest.skip("chromium is not installed (apt-get install -y chromium)")
+    check = render_check(out / "report.html")
+    assert check["figures"] == check["decoded"] == len(titles)
+    n_numbers = sum(len(v) for v in summary["results"].values())
+    assert check["rows"] == n_numbers
+
+
+def test_demo_rerun_takes_everything_from_the_cache(demo_run):
+    out, _ = demo_run
+    result = _rollers("run", str(DEMO), "--out", str(out), "--quiet")
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert "0 stage(s) computed, 12 from cache" in result.stderr
