@@ -35,7 +35,7 @@ def test_tiff_stack_memory_mapped(tmp_path, bigtiff):
     _write_tiff(path, frames, bigtiff=bigtiff)
     with open_movie(path) as movie:
         assert (movie.n_frames, movie.shape, movie.dtype) == (5, (24, 32), np.uint16)
-        assert movie._memmap is not None
+        np.testing.assert_array_equal(movie.as_memmap(), frames)
         np.testing.assert_array_equal(movie[3], frames[3])
         np.testing.assert_array_equal(movie[-1], frames[4])
         np.testing.assert_array_equal(np.stack(list(movie)), frames)
@@ -49,7 +49,7 @@ def test_compressed_tiff_read_page_by_page(tmp_path):
     path = tmp_path / "c.tiff"
     _write_tiff(path, frames, compression="zlib", contiguous=False)
     with open_movie(path) as movie:
-        assert movie._memmap is None and movie.n_frames == 5 and movie.dtype == np.uint8
+        assert movie._contiguous is None and movie.n_frames == 5 and movie.dtype == np.uint8
         np.testing.assert_array_equal(movie[2], frames[2])
 
 

@@ -183,11 +183,14 @@ class ArrayMovie(Movie):
 
 
 class TiffMovie(Movie):
-    """A multi-page TIFF or BigTIFF stack; memory-mapped when stored contiguously.
+    """A multi-page TIFF or BigTIFF stack; direct reads when stored contiguously.
 
     Uncompressed contiguous stacks (what cameras and :func:`simulate.movie.render_movie`
-    write) are read through a ``numpy.memmap``: frames cost no copy until touched.
-    Other stacks are read page by page with tifffile.
+    write) have every frame at a known offset: :meth:`as_memmap` gives the whole stack as a
+    ``numpy.memmap``, and frames are read with one ``pread`` each (no tifffile overhead).
+    Streaming deliberately does not go through the mapping: mapped pages stay resident
+    and count towards the process memory, which would then grow with the movie length.
+    Other stacks (compressed, tiled, scattered pages) are read page by page with tifffile.
     """
 
     def __init__(self, path: str) -> None:
@@ -218,17 +221,25 @@ class TiffMovie(Movie):
         self.n_frames = _check_length(path, int(np.prod(spatial[:-2])))
         self.shape = tuple(int(v) for v in spatial[-2:])  # type: ignore[assignment]
         self.dtype = _check_dtype(path, series.dtype)
-        self._memmap = None if self._page_mode else self._try_memmap(series)
+        self._contiguous = None if self._page_mode else self._contiguous_layout(series)
+        self._fd = os.open(path, os.O_RDONLY) if self._contiguous is not None else None
 
-    def _try_memmap(self, series: Any) -> np.ndarray | None:
+    def _contiguous_layout(self, series: Any) -> tuple[int, int, np.dtype] | None:
+        """(offset, frame bytes, file dtype) of an uncompressed contiguous stack, else None."""
         offset = getattr(series, "dataoffset", None)
         if offset is None:
             return None
-        frame_bytes = int(np.prod(self._frame_shape)) * series.dtype.itemsize
-        needed = offset + frame_bytes * self.n_frames
-        if os.path.getsize(self.path) < needed:
+        dtype = np.dtype(self._tiff.byteorder + series.dtype.str[1:])
+        frame_bytes = int(np.prod(self._frame_shape)) * dtype.itemsize
+        if os.path.getsize(self.path) < offset + frame_bytes * self.n_frames:
             return None  # truncated: fall back to page reading, which names the frame
-        dtype = self._tiff.byteorder + series.dtype.str[1:]
+        return int(offset), frame_bytes, dtype
+
+    def as_memmap(self) -> np.memmap:
+        """The whole stack as a read-only ``numpy.memmap`` (contiguous stacks only)."""
+        if self._contiguous is None:
+            raise InputError(f"{self.path}: not stored contiguously; cannot memory-map it")
+        offset, _, dtype = self._contiguous
         return np.memmap(
             self.path,
             dtype=dtype,
@@ -239,8 +250,12 @@ class TiffMovie(Movie):
 
     def _read(self, index: int) -> np.ndarray:
         name = f"{self.path} frame {index}"
-        if self._memmap is not None:
-            frame = np.asarray(self._memmap[index])
+        if self._contiguous is not None:
+            offset, frame_bytes, dtype = self._contiguous
+            frame = np.empty(self._frame_shape, dtype)
+            got = os.preadv(self._fd, [memoryview(frame).cast("B")], offset + index * frame_bytes)
+            if got != frame_bytes:
+                raise InputError(f"{name}: file ends inside the frame (truncated)")
         else:
             try:
                 if self._page_mode:
@@ -259,7 +274,9 @@ class TiffMovie(Movie):
         return to_grey(frame, name=name)
 
     def close(self) -> None:
-        self._memmap = None
+        if self._fd is not None:
+            os.close(self._fd)
+            self._fd = None
         self._tiff.close()
 
 
