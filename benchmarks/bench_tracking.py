@@ -1,0 +1,235 @@
+"""Benchmark of tracking (issue 4): our detection and `rollers track` against trackpy.
+
+Renders a movie at the reference scale (2048 x 2048 px at 1.15 um/px, ~200 rollers, posts
+at rho pi b^2 = 0.45, 16-bit, SNR 10) and prints, side by side in one run:
+
+1. detection on one core: frames/s of ``tracking.locate(engine="fast")`` and of
+   ``trackpy.locate`` on the same frames and parameters, their ratio, and the fraction of
+   trackpy's features matched by ours within 0.01 px;
+2. the whole ``rollers track`` (2 worker processes) against ``trackpy.batch(processes=2)``
+   + ``trackpy.link`` + ``filter_stubs`` on the same movie, frames/s and the implied hours
+   for a 56,400-frame movie;
+3. peak memory (RSS summed over the process tree, sampled every 20 ms) of
+   ``rollers track`` on the movie and on one half as long, to show it does not grow with
+   the length.
+
+Run: ``.venv/bin/python benchmarks/bench_tracking.py [--frames 128] [--detect-frames 20]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+MOVIE_FRAMES_5MIN = 56_400
+
+
+def _render(path: Path, size: int, n_frames: int, n_rollers: int, seed: int) -> None:
+    from simulate.movie import movie_lattice, render_movie, roller_motion
+
+    pixel = 1.15
+    field = (size * pixel, size * pixel)
+    posts = movie_lattice(field, rho_pi_b2=0.45, seed=seed)
+    motion = roller_motion(
+        n_rollers, n_frames, fps=188.0, field_um=field, lattice=posts, seed=seed + 1
+    )
+    render_movie(
+        motion,
+        posts,
+        path,
+        pixel_size_um=pixel,
+        fps=188.0,
+        shape=(size, size),
+        snr=10.0,
+        seed=seed + 2,
+        progress=False,
+    )
+
+
+def _peak_rss(command: list[str]) -> tuple[float, float, float]:
+    """Run ``command``; return (wall seconds, peak RSS, peak PSS), MB summed over its tree.
+
+    RSS counts the pages workers share with the forkserver once per process; PSS (the
+    proportional set size) splits shared pages between their users, so its sum is the
+    memory the tree really occupies.
+    """
+    import psutil
+
+    start = time.perf_counter()
+    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    watched = psutil.Process(process.pid)
+    peak = peak_pss = 0.0
+    done = threading.Event()
+
+    def sample() -> None:
+        nonlocal peak, peak_pss
+        while not done.is_set():
+            try:
+                tree = [watched, *watched.children(recursive=True)]
+                infos = [p.memory_full_info() for p in tree if p.is_running()]
+                peak = max(peak, sum(i.rss for i in infos) / 2**20)
+                peak_pss = max(peak_pss, sum(i.pss for i in infos) / 2**20)
+            except psutil.Error:
+                pass
+            time.sleep(0.05)
+
+    thread = threading.Thread(target=sample, daemon=True)
+    thread.start()
+    _, stderr = process.communicate()
+    done.set()
+    thread.join()
+    if process.returncode != 0:
+        raise RuntimeError(f"{command} failed: {stderr.decode()[-2000:]}")
+    return time.perf_counter() - start, peak, peak_pss
+
+
+def _detection_one_core(path: Path, n_frames: int) -> dict:
+    import cv2
+    import trackpy
+    from scipy.spatial import cKDTree
+
+    from tracking import auto_minmass, locate, open_movie
+
+    trackpy.quiet()
+    cv2.setNumThreads(1)
+    with open_movie(path) as movie:
+        minmass = auto_minmass(movie, diameter=7)
+        frames = [movie[k] for k in range(n_frames)]
+    locate(frames[0], 7, minmass=minmass)  # compile and warm both engines
+    trackpy.locate(frames[0], 7, minmass=minmass)
+    start = time.perf_counter()
+    ours = [locate(f, 7, minmass=minmass, engine="fast") for f in frames]
+    t_fast = time.perf_counter() - start
+    start = time.perf_counter()
+    theirs = [trackpy.locate(f, 7, minmass=minmass) for f in frames]
+    t_trackpy = time.perf_counter() - start
+    matched = total = 0
+    for a, b in zip(theirs, ours, strict=True):
+        total += len(a)
+        if len(a) and len(b):
+            distance, _ = cKDTree(b[["y", "x"]].to_numpy()).query(a[["y", "x"]].to_numpy())
+            matched += int(np.sum(distance < 0.01))
+    return {
+        "minmass": minmass,
+        "fps_fast": n_frames / t_fast,
+        "fps_trackpy": n_frames / t_trackpy,
+        "agreement": matched / max(total, 1),
+        "features_per_frame": total / n_frames,
+    }
+
+
+def _trackpy_batch(path: Path, minmass: float) -> float:
+    """trackpy.batch(processes=2) + link + filter_stubs, timed (frames read by our reader)."""
+    import trackpy
+
+    from tracking import open_movie
+    from tracking.link import default_search_range, expected_step_px
+
+    trackpy.quiet()
+    step = expected_step_px(240.0, 188.0, 1.15)
+    start = time.perf_counter()
+    with open_movie(path) as movie:
+        features = trackpy.batch(movie, 7, minmass=minmass, processes=2)
+    linked = trackpy.link(features, default_search_range(step, 3, None), memory=3)
+    trackpy.filter_stubs(linked, 10)
+    return time.perf_counter() - start
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--size", type=int, default=2048)
+    parser.add_argument("--rollers", type=int, default=200)
+    parser.add_argument("--frames", type=int, default=128, help="frames of the main movie")
+    parser.add_argument("--detect-frames", type=int, default=20)
+    parser.add_argument("--workdir", default=None)
+    args = parser.parse_args()
+    workdir = Path(args.workdir or tempfile.mkdtemp(prefix="bench_tracking_"))
+    workdir.mkdir(parents=True, exist_ok=True)
+    long_movie = workdir / "long.tif"
+    short_movie = workdir / "short.tif"
+    print(f"load average before: {os.getloadavg()}", flush=True)
+    start = time.perf_counter()
+    _render(long_movie, args.size, args.frames, args.rollers, seed=1)
+    _render(short_movie, args.size, args.frames // 2, args.rollers, seed=1)
+    print(
+        f"rendered {args.frames} + {args.frames // 2} frames of {args.size}^2 px in "
+        f"{time.perf_counter() - start:.0f} s: {long_movie.stat().st_size / 2**30:.2f} GiB "
+        f"and {short_movie.stat().st_size / 2**30:.2f} GiB",
+        flush=True,
+    )
+
+    det = _detection_one_core(long_movie, args.detect_frames)
+    ratio = det["fps_fast"] / det["fps_trackpy"]
+    print(
+        f"\n[1] detection, one core, {args.detect_frames} frames, diameter 7, minmass "
+        f"{det['minmass']:.1f} ({det['features_per_frame']:.0f} features/frame)"
+    )
+    print(f"    fast engine     : {det['fps_fast']:7.2f} frames/s")
+    print(f"    trackpy.locate  : {det['fps_trackpy']:7.2f} frames/s")
+    print(f"    ratio           : {ratio:7.1f} x   (goal >= 10 x)")
+    print(
+        f"    agreement       : {100 * det['agreement']:.3f} % of trackpy's features within "
+        "0.01 px (goal >= 99.5 %)",
+        flush=True,
+    )
+
+    rollers = str(Path(sys.executable).with_name("rollers"))
+    command = [
+        rollers,
+        "track",
+        "",
+        "--pixel-size",
+        "1.15",
+        "--fps",
+        "188",
+        "--processes",
+        "2",
+        "--minmass",
+        f"{det['minmass']}",
+        "--no-progress",
+        "-o",
+        "",
+    ]
+
+    def track(movie: Path) -> tuple[float, float, float]:
+        command[2], command[-1] = str(movie), str(movie.with_suffix(".parquet"))
+        return _peak_rss(command)
+
+    t_ours, peak_long, pss_long = track(long_movie)
+    t_theirs = _trackpy_batch(long_movie, det["minmass"])
+    fps_ours, fps_theirs = args.frames / t_ours, args.frames / t_theirs
+    print(f"\n[2] whole tracking, 2 processes, {args.frames} frames (wall clock, incl. start-up)")
+    print(
+        f"    rollers track               : {fps_ours:6.2f} frames/s -> "
+        f"{MOVIE_FRAMES_5MIN / fps_ours / 3600:6.2f} h for {MOVIE_FRAMES_5MIN} frames"
+    )
+    print(
+        f"    trackpy.batch(2) + link     : {fps_theirs:6.2f} frames/s -> "
+        f"{MOVIE_FRAMES_5MIN / fps_theirs / 3600:6.2f} h for {MOVIE_FRAMES_5MIN} frames"
+    )
+    print(f"    ratio                       : {fps_ours / fps_theirs:6.1f} x", flush=True)
+
+    _, peak_short, pss_short = track(short_movie)
+    print("\n[3] peak memory of `rollers track` (main + forkserver + 2 workers)")
+    for label, size, rss, pss in (
+        (f"{args.frames} frames", long_movie.stat().st_size, peak_long, pss_long),
+        (f"{args.frames // 2} frames", short_movie.stat().st_size, peak_short, pss_short),
+    ):
+        print(f"    {size / 2**30:.2f} GiB TIFF ({label}): PSS {pss:6.0f} MB, RSS {rss:6.0f} MB")
+    print(
+        f"    growth for twice the length: PSS {pss_long - pss_short:+.0f} MB, "
+        f"RSS {peak_long - peak_short:+.0f} MB"
+    )
+    print(f"\nload average after: {os.getloadavg()}")
+
+
+if __name__ == "__main__":
+    main()
