@@ -36,8 +36,12 @@ CONTROL = "rho_pi_l2"
 
 
 def crossing_times(t_max: float) -> list[float]:
-    """Half-decade times from 10 l/v0 (past the ballistic regime) up to t_max / 2."""
-    times = 10.0 ** np.arange(1.0, np.log10(t_max / 2) + 1e-9, 0.5)
+    """Half-decade times from 100 l/v0 up to t_max / 2.
+
+    Below ~100 l/v0 alpha(t) still carries the ballistic flight and the rattling in the
+    first cages (a dip near t ~ 30), which are not the long-time fixed point sought.
+    """
+    times = 10.0 ** np.arange(2.0, np.log10(t_max / 2) + 1e-9, 0.5)
     return [float(t) for t in times]
 
 

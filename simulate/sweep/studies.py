@@ -56,10 +56,11 @@ def pool_curves(curves: pd.DataFrame, by: Sequence[str] | None = None) -> pd.Dat
     by = list(point_columns(curves) if by is None else by)
     parts = []
     for key, group in curves.groupby(by, sort=True, dropna=False):
+        key = key if isinstance(key, tuple) else (key,)  # values keep their own types
         wide = group.pivot_table(index="t", columns="task_id", values="msd")
         if wide.isna().any().any():
             raise InputError(
-                f"sweep tasks of point {dict(zip(by, np.atleast_1d(key), strict=False))} "
+                f"sweep tasks of point {dict(zip(by, key, strict=True))} "
                 "are sampled at different times"
             )
         times = wide.index.to_numpy(dtype=float)
@@ -77,7 +78,7 @@ def pool_curves(curves: pd.DataFrame, by: Sequence[str] | None = None) -> pd.Dat
                 "n_tasks": len(msd_tasks),
             }
         )
-        for column, value in zip(by, np.atleast_1d(key), strict=True):
+        for column, value in zip(by, key, strict=True):
             part.insert(0, column, value)
         parts.append(part)
     return pd.concat(parts, ignore_index=True)
@@ -103,18 +104,30 @@ def _pool(times, msd_tasks, group, task_ids, local_exponent):
     return msd, within["msd_sem"], alpha, within["alpha_sem"]
 
 
-def alpha_at(pooled: pd.DataFrame, control: str, times: Sequence[float]) -> pd.DataFrame:
-    """alpha(control, t) at the given times, interpolated linearly in log t (Fig. 3b).
+def alpha_at(
+    pooled: pd.DataFrame, control: str, times: Sequence[float], window: float = 0.5
+) -> pd.DataFrame:
+    """alpha(control, t) at the given times (paper Fig. 3b).
+
+    alpha is the slope of log MSD against log t fitted over ``window`` decades centred on
+    each time (:func:`analysis.local_exponent` of the pooled MSD), interpolated linearly
+    in log t. A half-decade window averages out most of the noise of the MSD's local
+    slope at long times, where few rollers have moved far, while staying narrow next to
+    the two decades over which the crossing is followed.
 
     Returns
     -------
     DataFrame
         Index: control values; columns: the times.
     """
+    from analysis import local_exponent
+
     rows = {}
     for value, group in pooled.groupby(control, sort=True):
-        log_t = np.log(group["t"].to_numpy(float))
-        rows[value] = np.interp(np.log(times), log_t, group["alpha"].to_numpy(float))
+        t = group["t"].to_numpy(float)
+        alpha = np.asarray(local_exponent(t, group["msd"].to_numpy(float), window=window))
+        ok = np.isfinite(alpha)
+        rows[value] = np.interp(np.log(times), np.log(t[ok]), alpha[ok])
     return pd.DataFrame.from_dict(rows, orient="index", columns=list(times)).sort_index()
 
 
@@ -125,11 +138,12 @@ class Crossing:
     Attributes
     ----------
     control_c, alpha_c : float
-        Mean crossing point over consecutive pairs of times.
+        Least-squares common point of the alpha(c, t) lines.
     control_c_err, alpha_c_err : float
         Jackknife (over seeds) standard errors; NaN with fewer than two seeds.
     pairs : DataFrame
-        Crossing of each pair of consecutive times: ``t1``, ``t2``, ``control``, ``alpha``.
+        Crossing of the lines of each pair of times: ``t1``, ``t2``, ``control``,
+        ``alpha`` (a diagnostic of how well the lines share one point).
     """
 
     control_c: float
@@ -140,15 +154,21 @@ class Crossing:
 
 
 def alpha_crossing(
-    curves: pd.DataFrame, control: str, times: Sequence[float], by: Sequence[str] | None = None
+    curves: pd.DataFrame,
+    control: str,
+    times: Sequence[float],
+    by: Sequence[str] | None = None,
+    window: float = 0.5,
 ) -> Crossing:
     """Locate where alpha(control, t) stops depending on t: the localisation transition.
 
-    For each pair of consecutive ``times`` the difference alpha(c, t2) - alpha(c, t1) is
-    positive on the diffusive side (alpha rising to 1) and negative on the localised side
-    (alpha falling to 0); its zero, interpolated linearly between grid values of the
-    control, is a crossing. The transition is the mean crossing (paper: rho_c pi l^2 =
-    1.17, alpha_c = 0.60 +- 0.02 at B l/v0 = 100).
+    At each time alpha(c, t) is fitted by a straight line in the control c over the swept
+    range (alpha rises towards 1 on the diffusive side and falls towards 0 on the
+    localised side, ever more steeply as t grows); the transition is the point closest,
+    in least squares, to all the lines at once (paper: rho_c pi l^2 = 1.17,
+    alpha_c = 0.60 +- 0.02 at B l/v0 = 100). Fitting lines over every density, rather
+    than locating sign changes between neighbouring densities, keeps the estimate stable
+    against the noise of alpha at single points.
 
     Parameters
     ----------
@@ -160,44 +180,47 @@ def alpha_crossing(
         Increasing times at which alpha is compared (in l/v0).
     by : list of str, optional
         Point columns (default: :func:`point_columns`).
+    window : float
+        Fitting window of alpha in decades of t (see :func:`alpha_at`).
     """
     times = sorted(float(t) for t in times)
     if len(times) < 2:
         raise InputError("alpha_crossing needs at least two times")
-    estimate = _crossing_estimate(curves, control, times, by)
+    estimate = _crossing_estimate(curves, control, times, by, window)
     seeds = sorted(curves[SEED].unique()) if SEED in curves else []
     errors = (np.nan, np.nan)
     if len(seeds) >= 2:
-        loo = [_crossing_estimate(curves[curves[SEED] != s], control, times, by) for s in seeds]
+        loo = [
+            _crossing_estimate(curves[curves[SEED] != s], control, times, by, window) for s in seeds
+        ]
         values = np.array([[e[0], e[1]] for e in loo])
         n = len(seeds)
         errors = tuple(np.sqrt((n - 1) / n * ((values - values.mean(0)) ** 2).sum(0)))
     return Crossing(estimate[0], estimate[1], float(errors[0]), float(errors[1]), estimate[2])
 
 
-def _crossing_estimate(curves, control, times, by):
+def _crossing_estimate(curves, control, times, by, window):
     pooled = pool_curves(curves, by)
-    alphas = alpha_at(pooled, control, times)
+    alphas = alpha_at(pooled, control, times, window)
     grid = alphas.index.to_numpy(float)
+    centre = grid.mean()
+    # alpha(c, t) ~ a_t + s_t (c - centre) near the transition, one line per time.
+    fits = np.array([np.polyfit(grid - centre, alphas[t].to_numpy(), 1) for t in times])
+    slopes, offsets = fits[:, 0], fits[:, 1]
     rows = []
-    for t1, t2 in itertools.pairwise(times):
-        diff = alphas[t2].to_numpy() - alphas[t1].to_numpy()
-        crossing = _first_sign_change(grid, diff)
-        if crossing is None:
+    for i, j in itertools.combinations(range(len(times)), 2):
+        if slopes[i] == slopes[j]:
             continue
-        alpha = np.interp(crossing, grid, 0.5 * (alphas[t1].to_numpy() + alphas[t2].to_numpy()))
-        rows.append({"t1": t1, "t2": t2, "control": crossing, "alpha": float(alpha)})
+        x = (offsets[j] - offsets[i]) / (slopes[i] - slopes[j])
+        alpha = offsets[i] + slopes[i] * x
+        rows.append({"t1": times[i], "t2": times[j], "control": centre + x, "alpha": alpha})
     pairs = pd.DataFrame(rows, columns=["t1", "t2", "control", "alpha"])
-    if pairs.empty:
+    var_s = np.var(slopes)
+    if not var_s > 0:
         return np.nan, np.nan, pairs
-    return float(pairs["control"].mean()), float(pairs["alpha"].mean()), pairs
-
-
-def _first_sign_change(grid: np.ndarray, diff: np.ndarray) -> float | None:
-    for i in range(len(grid) - 1):
-        if diff[i] > 0 >= diff[i + 1]:
-            return float(grid[i] + (grid[i + 1] - grid[i]) * diff[i] / (diff[i] - diff[i + 1]))
-    return None
+    # The common point of the lines: minimise sum_t (a_t + s_t x - alpha)^2 over x, alpha.
+    x = -np.cov(offsets, slopes, bias=True)[0, 1] / var_s
+    return float(centre + x), float(np.mean(offsets + slopes * x)), pairs
 
 
 def scaled_msd(
