@@ -206,23 +206,43 @@ def _contents(content: ReportContent) -> str:
 
 
 def _numbers_table(numbers: Sequence[Number]) -> str:
+    """One row per quantity, one column per movie (value and error), then the global ones."""
+    movies = _unique(n.acquisition for n in numbers if n.acquisition != "all")
+    keys = _unique(n.key for n in numbers if n.acquisition != "all")
+    cell = {(n.acquisition, n.key): n for n in numbers}
+    head = "".join(f"<th>{_e(m)}</th>" for m in movies)
     rows = []
-    for n in numbers:
+    for key in keys:
+        first = next(n for n in numbers if n.key == key and n.acquisition != "all")
+        cells = "".join(_cell(cell.get((m, key))) for m in movies)
         rows.append(
-            f'<tr title="{_e(n.note)}"><td>{_e(n.acquisition)}</td><td>{_e(n.label)}</td>'
-            f"<td><code>{_e(n.key)}</code></td><td class=num>{_fmt(n.value)}</td>"
-            f"<td class=num>{_fmt_error(n.error)}</td><td>{_e(n.unit)}</td></tr>"
+            f'<tr title="{_e(first.note)}"><td>{_e(first.label)}</td><td><code>{_e(key)}</code>'
+            f"</td><td>{_e(first.unit)}</td>{cells}</tr>"
+        )
+    for n in (n for n in numbers if n.acquisition == "all"):
+        rows.append(
+            f'<tr class="global" title="{_e(n.note)}"><td>{_e(n.label)}</td>'
+            f"<td><code>{_e(n.key)}</code></td><td>{_e(n.unit)}</td>"
+            f"{_cell(n, colspan=max(1, len(movies)))}</tr>"
         )
     return (
         '<section id="numbers"><h2>Numbers</h2>'
-        "<p>Every measured number, with one standard deviation (or the stated uncertainty) "
-        "as error; hover a row for how it was obtained. The same numbers are in "
-        "<code>summary.json</code>.</p>"
-        '<table id="numbers-table"><thead><tr><th>movie</th><th>quantity</th><th>key</th>'
-        "<th>value</th><th>error</th><th>unit</th></tr></thead><tbody>"
-        + "".join(rows)
-        + "</tbody></table></section>"
+        "<p>Every measured number with its error (one standard deviation, or the stated "
+        "uncertainty) and unit, one column per movie; hover a row for how it was obtained. "
+        "The same numbers are in <code>summary.json</code>.</p>"
+        '<table id="numbers-table"><thead><tr><th>quantity</th><th>key</th><th>unit</th>'
+        f"{head}</tr></thead><tbody>" + "".join(rows) + "</tbody></table></section>"
     )
+
+
+def _cell(number: Number | None, colspan: int = 1) -> str:
+    span = f' colspan="{colspan}"' if colspan > 1 else ""
+    if number is None:
+        return f"<td class=num{span}>&ndash;</td>"
+    shown = _fmt(number.value)
+    error = "" if shown == "&ndash;" or number.error is None else f" {_fmt_error(number.error)}"
+    error = "" if error.strip() == "&ndash;" else error
+    return f'<td class=num data-value="{_e(number.value)}"{span}>{shown}{error}</td>'
 
 
 def _figures(figures: Sequence[ReportFigure]) -> str:
@@ -280,8 +300,6 @@ def _fmt(value: Any) -> str:
         return _e(str(value))
     if not math.isfinite(number):
         return "&ndash;"
-    if number != 0 and (abs(number) >= 1e5 or abs(number) < 1e-3):
-        return f"{number:.4g}"
     return f"{number:.4g}"
 
 
@@ -350,6 +368,7 @@ th, td { border: 1px solid #ddd; padding: 0.25em 0.6em; text-align: left; }
 th { background: #f3f3f3; }
 td.num { text-align: right; font-variant-numeric: tabular-nums; white-space: nowrap; }
 tbody tr:nth-child(even) { background: #fafafa; }
+tr.global td { background: #eef4fb; }
 figure { display: inline-block; vertical-align: top; margin: 0.6em; max-width: 520px; }
 figure img { max-width: 100%; border: 1px solid #eee; }
 figcaption { font-size: 0.88em; color: #333; }
@@ -363,10 +382,10 @@ window.addEventListener('load', function () {
   var images = document.querySelectorAll('img.report-figure');
   var decoded = 0;
   images.forEach(function (img) { if (img.complete && img.naturalWidth > 0) decoded++; });
-  var rows = document.querySelectorAll('#numbers-table tbody tr').length;
+  var rows = document.querySelectorAll('#numbers-table td[data-value]').length;
   var check = document.getElementById('render-check');
   check.setAttribute('data-figures', String(images.length));
   check.setAttribute('data-decoded', String(decoded));
-  check.setAttribute('data-rows', String(rows));
+  check.setAttribute('data-numbers', String(rows));
 });
 """

@@ -71,7 +71,7 @@ def test_demo_report_has_every_figure(demo_run):
     check = render_check(out / "report.html")
     assert check["figures"] == check["decoded"] == len(titles)
     n_numbers = sum(len(v) for v in summary["results"].values())
-    assert check["rows"] == n_numbers
+    assert check["numbers"] == n_numbers
 
 
 def test_demo_rerun_takes_everything_from_the_cache(demo_run):

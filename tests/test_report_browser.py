@@ -112,7 +112,7 @@ def test_report_is_self_contained_with_json_twin(tmp_path):
 def test_report_renders_in_headless_chromium(tmp_path):
     html_path, _ = write_report(_content(4), tmp_path)
     check = render_check(html_path)
-    assert check == {"figures": 4, "decoded": 4, "rows": 3}
+    assert check == {"figures": 4, "decoded": 4, "numbers": 3}
     shot = tmp_path / "shot.png"
     result = chromium("--window-size=1100,1400", f"--screenshot={shot}", html_path.as_uri())
     assert shot.is_file(), result.stderr[-500:]

@@ -30,6 +30,8 @@ from rollers_core import InputError, __version__
 
 MANIFEST = "manifest.json"
 _SAMPLE_BYTES = 1 << 20  # head and tail bytes hashed per file: cheap on a 10 GB movie
+_N_BLOCKS = 16  # blocks hashed through the middle of a large file
+_BLOCK_BYTES = 1 << 16
 
 
 @dataclass(frozen=True)
@@ -91,11 +93,13 @@ class StageResult:
 
 
 def fingerprint(path: str | os.PathLike[str]) -> dict[str, Any]:
-    """Identity of a file or folder of frames: path, sizes, mtimes and a sampled content hash.
+    """Identity of a file or folder of frames from its content: sizes and sampled hashes.
 
-    Hashing a whole 10 GB movie on every run would cost minutes; the head and tail
-    megabyte plus size and modification time catch every edit a lab makes in practice
-    (re-export, truncation, a different file under the same name).
+    Hashing a whole 10 GB movie on every run would cost minutes; the size plus the head
+    and tail megabyte and a few blocks spread through the file catch every edit a lab
+    makes in practice (re-export, truncation, another file under the same name). Paths
+    and modification times are left out on purpose, so that moving, copying or cloning
+    an experiment folder keeps its cache valid.
 
     Parameters
     ----------
@@ -113,28 +117,26 @@ def fingerprint(path: str | os.PathLike[str]) -> dict[str, Any]:
         digest = hashlib.sha256()
         for file in files:
             digest.update(json.dumps(_file_identity(file), sort_keys=True).encode())
-        return {"path": str(target.resolve()), "n_files": len(files), "sha": digest.hexdigest()}
+        return {"kind": "folder", "n_files": len(files), "sha": digest.hexdigest()}
     if not target.is_file():
         raise InputError(f"{target}: no such file or folder")
-    return {"path": str(target.resolve()), **_file_identity(target)}
+    return {"kind": "file", **_file_identity(target)}
 
 
 def _file_identity(file: Path) -> dict[str, Any]:
-    stat = file.stat()
+    size = file.stat().st_size
     digest = hashlib.sha256()
     with open(file, "rb") as handle:
-        digest.update(handle.read(_SAMPLE_BYTES))
-        if stat.st_size > 2 * _SAMPLE_BYTES:
+        if size <= 2 * _SAMPLE_BYTES + _N_BLOCKS * _BLOCK_BYTES:
+            digest.update(handle.read())
+        else:
+            digest.update(handle.read(_SAMPLE_BYTES))
+            for k in range(1, _N_BLOCKS + 1):
+                handle.seek(k * size // (_N_BLOCKS + 1))
+                digest.update(handle.read(_BLOCK_BYTES))
             handle.seek(-_SAMPLE_BYTES, os.SEEK_END)
             digest.update(handle.read(_SAMPLE_BYTES))
-        else:
-            digest.update(handle.read())
-    return {
-        "name": file.name,
-        "size": stat.st_size,
-        "mtime_ns": stat.st_mtime_ns,
-        "sha": digest.hexdigest(),
-    }
+    return {"name": file.name, "size": size, "sha": digest.hexdigest()}
 
 
 class StageCache:
