@@ -4,13 +4,18 @@ Two engines behind :func:`locate`:
 
 - ``engine="trackpy"`` calls :func:`trackpy.locate` itself;
 - ``engine="fast"`` runs the same pipeline (Crocker & Grier 1996, as trackpy 0.7 implements
-  it) with OpenCV for the full-frame steps -- the band-pass (Gaussian low-pass with zero
-  padding minus a boxcar with edge replication, truncated to integers per axis as scipy
-  does for integer images), the percentile threshold (from a histogram, with numpy's
-  linear interpolation), the grey dilation (``cv2.dilate`` with scipy's origin for even
-  sizes) and the background noise estimate -- and trackpy's own functions for the rest:
+  it) with faster full-frame steps: the Gaussian low-pass with ``cv2.sepFilter2D`` (zero
+  padding, trackpy's kernel, float64), the boxcar background as exact integer running sums
+  truncated per axis as scipy does for integer images (numba, fused with the subtraction
+  and the threshold), the conversion to integers fused with the histogram that gives the
+  percentile threshold exactly (numpy's linear interpolation), the grey dilation with
+  ``cv2.dilate`` (scipy's origin for even sizes), the maxima with ``cv2.compare`` and the
+  background noise with ``cv2.meanStdDev``; and trackpy's own functions for the rest:
   :func:`trackpy.refine.refine_com` (numba), :func:`trackpy.find.where_close`,
-  :func:`trackpy.preprocessing.convert_to_int`, :func:`trackpy.masks.gaussian_kernel`.
+  :func:`trackpy.masks.gaussian_kernel`, trackpy.uncertainty's static error. Candidates
+  at or below ``minmass`` are dropped before ``where_close`` (they can never remove a
+  brighter feature), which changes nothing but the cost. On 16-bit frames with
+  ``noise_size=1`` the features are those of trackpy.locate to ~1e-12 px.
 
 Both return trackpy's columns ``y, x, mass, size, ecc, signal, raw_mass, ep, frame``.
 :func:`locate_frames` runs either engine over a whole movie in chunks on several processes,
@@ -359,8 +364,9 @@ def _bandpass_cv(
     if image.dtype in (np.uint8, np.uint16):
         # Exact integer box sums and floor division (numba): scipy's in-place integer
         # filtering truncates each pass, which these reproduce bit for bit.
-        vertical = _box_vertical(image, int(smoothing_size[0]))
-        _box_horizontal_subtract(lowpass, vertical, int(smoothing_size[1]), float(threshold))
+        _subtract_boxcar(
+            lowpass, image, int(smoothing_size[0]), int(smoothing_size[1]), float(threshold)
+        )
         return lowpass
     box_depth = cv2.CV_32F if integer else cv2.CV_64F
     background = source
@@ -388,51 +394,48 @@ def _floor_div(total, size, inverse):  # pragma: no cover - numba
 
 
 @numba.njit(cache=True, nogil=True)
-def _box_vertical(image, size):  # pragma: no cover - numba
-    """Running mean over ``size`` rows (edge rows repeated), truncated to an integer."""
+def _subtract_boxcar(lowpass, image, size_y, size_x, threshold):  # pragma: no cover - numba
+    """``lowpass -= boxcar(image)``, then zero below ``threshold``, in place, row by row.
+
+    The boxcar is trackpy's: a running mean over ``size_y`` rows, truncated to an integer,
+    then over ``size_x`` columns, truncated again, edges repeated (scipy's "nearest").
+    Integer running sums make both truncations exact; the column sums are carried from row
+    to row, so each row is touched once and the intermediate image is never stored.
+    """
     height, width = image.shape
-    half = size // 2
-    inverse = 1.0 / size
-    out = np.empty((height, width), np.int32)
-    total = np.zeros(width, np.int64)
-    for d in range(-half, half + 1):
+    half_y = size_y // 2
+    half_x = size_x // 2
+    inverse_y = 1.0 / size_y
+    inverse_x = 1.0 / size_x
+    column = np.zeros(width, np.int64)
+    for d in range(-half_y, half_y + 1):
         row = min(max(d, 0), height - 1)
         for j in range(width):
-            total[j] += image[row, j]
+            column[j] += image[row, j]
+    mean_y = np.empty(width, np.int64)
+    prefix = np.zeros(width + 2 * half_x + 1, np.int64)
     for i in range(height):
         for j in range(width):
-            out[i, j] = _floor_div(total[j], size, inverse)
-        add = min(i + half + 1, height - 1)
-        sub = max(i - half, 0)
-        for j in range(width):
-            total[j] += np.int64(image[add, j]) - np.int64(image[sub, j])
-    return out
-
-
-@numba.njit(cache=True, nogil=True)
-def _box_horizontal_subtract(lowpass, vertical, size, threshold):  # pragma: no cover
-    """``lowpass -= floor(running mean over size columns of vertical)``, zero below
-    ``threshold`` (np.where's rule in trackpy.bandpass), in place, row by row."""
-    height, width = lowpass.shape
-    half = size // 2
-    inverse = 1.0 / size
-    prefix = np.zeros(width + 2 * half + 1, np.int64)
-    for i in range(height):
-        row = vertical[i]
+            mean_y[j] = _floor_div(column[j], size_y, inverse_y)
         total = 0
-        for k in range(half):
-            total += row[0]
+        for k in range(half_x):
+            total += mean_y[0]
             prefix[k + 1] = total
         for k in range(width):
-            total += row[k]
-            prefix[half + k + 1] = total
-        for k in range(half):
-            total += row[width - 1]
-            prefix[half + width + k + 1] = total
+            total += mean_y[k]
+            prefix[half_x + k + 1] = total
+        for k in range(half_x):
+            total += mean_y[width - 1]
+            prefix[half_x + width + k + 1] = total
         out = lowpass[i]
         for j in range(width):
-            value = out[j] - _floor_div(prefix[j + size] - prefix[j], size, inverse)
+            box = _floor_div(prefix[j + size_x] - prefix[j], size_x, inverse_x)
+            value = out[j] - box
             out[j] = value if value >= threshold else 0.0
+        add = min(i + half_y + 1, height - 1)
+        sub = max(i - half_y, 0)
+        for j in range(width):
+            column[j] += np.int64(image[add, j]) - np.int64(image[sub, j])
 
 
 @numba.njit(cache=True, nogil=True)
