@@ -65,6 +65,7 @@ def compare(name: str, model: dict, n_particles: int, horizon: float) -> None:
     check = run("fast", tol=1e-12)
     fast, fast_s = _timed(lambda: run("fast"))
     loose, loose_s = _timed(lambda: run("fast", tol=1e-6))
+    coarse, coarse_s = _timed(lambda: run("fast", tol=1e-4))
     ref, ref_s = _timed(lambda: run("reference"), min_seconds=0.0)
     work = n_particles * horizon
     print(f"\n{name}: {n_particles} rollers x {horizon:g} l/v0, box 50 l, one core")
@@ -72,7 +73,12 @@ def compare(name: str, model: dict, n_particles: int, horizon: float) -> None:
         f"  converged run (tol 1e-13) vs tol 1e-12: max |dr| = {_errors(check, converged)[1]:.1e} l"
     )
     print("  engine      particle-l/v0 per s   median |dr|   max |dr|   median |dtheta|")
-    rows = (("fast", fast, fast_s), ("fast 1e-6", loose, loose_s), ("reference", ref, ref_s))
+    rows = (
+        ("fast", fast, fast_s),
+        ("fast 1e-6", loose, loose_s),
+        ("fast 1e-4", coarse, coarse_s),
+        ("reference", ref, ref_s),
+    )
     for label, traj, seconds in rows:
         med, worst, dth = _errors(traj, converged)
         print(
@@ -80,7 +86,8 @@ def compare(name: str, model: dict, n_particles: int, horizon: float) -> None:
         )
     print(
         f"  speed ratio fast (tol 1e-9, default) / reference = {ref_s / fast_s:.0f}x; "
-        f"fast (tol 1e-6) / reference = {ref_s / loose_s:.0f}x"
+        f"fast (tol 1e-6) / reference = {ref_s / loose_s:.0f}x; "
+        f"fast (tol 1e-4) / reference = {ref_s / coarse_s:.0f}x"
     )
     print(
         f"  work: "

@@ -297,6 +297,8 @@ def _first_entry(x, y, c, s, s_max, centers, lx, ly, nx, ny, cstart, cobst, qidx
     The ray is cut in chunks of one cell side; obstacles whose disc meets a chunk have
     their centre within half a chunk + 1 of its middle. Returns ``(s, j)`` or (inf, -1).
     """
+    if centers.shape[0] == 0:
+        return math.inf, -1
     chunk = min(lx / nx, ly / ny)
     best = math.inf
     best_j = -1
