@@ -2,8 +2,42 @@
 
 This package owns the trajectory table (:mod:`analysis.table`); tracking and simulate
 produce it, nothing here imports them.
+
+========================================  =================================================
+function                                  figure of the paper
+========================================  =================================================
+:func:`velocities`, :func:`speed_pdf`,    2a: speed PDF and typical speed v0
+:func:`typical_speed`
+:func:`vacf`, :func:`angular_diffusivity` 2b: heading autocorrelation, D = 1 / t_half
+:func:`diffusivity_vs_density`            2b: D versus rho pi b^2, linear fit
+:func:`msd`, :func:`msd_from_origin`      2c, 3a: mean squared displacement
+:func:`local_exponent`                    3b: alpha(t) = dlog MSD / dlog t
+:func:`windowed_exponent`                 2d: alpha from 7 windowed power-law fits
+:func:`cluster_extent`                    1b-e: explored clusters, l_c / L
+:func:`radial_density`,                   1a: density around isolated posts, range l
+:func:`plateau_range`
+:func:`summarize`                         the numbers of ``rollers analyze``
+:mod:`analysis.plots`                     the figures (matplotlib Figures)
+========================================  =================================================
 """
 
+from analysis.clusters import ClusterExtent, cluster_extent
+from analysis.correlations import (
+    AngularDiffusivity,
+    PerParticle,
+    angular_diffusivity,
+    half_time,
+    msd,
+    msd_from_origin,
+    msd_per_particle,
+    msd_vacf,
+    vacf,
+    vacf_per_particle,
+)
+from analysis.density import disc_rectangle_area, isolated_obstacles, plateau_range, radial_density
+from analysis.exponent import WindowedExponent, local_exponent, windowed_exponent
+from analysis.kinematics import speed_pdf, typical_speed, velocities
+from analysis.summary import Analysis, analyze_table, summarize
 from analysis.table import (
     LENGTH_UNITS,
     META_KEYS,
@@ -18,18 +52,56 @@ from analysis.table import (
     validate_table,
     write_table,
 )
+from analysis.trends import LinearFit, diffusivity_vs_density, linear_fit
 
 __all__ = [
     "LENGTH_UNITS",
     "META_KEYS",
     "REQUIRED_COLUMNS",
     "TIME_UNITS",
+    "Analysis",
+    "AngularDiffusivity",
+    "ClusterExtent",
+    "LinearFit",
+    "PerParticle",
+    "WindowedExponent",
+    "analyze_table",
+    "angular_diffusivity",
+    "cluster_extent",
     "concat_tables",
     "cut_window",
+    "diffusivity_vs_density",
+    "disc_rectangle_area",
     "frame_times",
+    "half_time",
+    "isolated_obstacles",
+    "linear_fit",
+    "local_exponent",
     "make_table",
+    "msd",
+    "msd_from_origin",
+    "msd_per_particle",
+    "msd_vacf",
+    "plateau_range",
+    "radial_density",
     "read_table",
+    "speed_pdf",
+    "summarize",
     "table_meta",
+    "typical_speed",
+    "vacf",
+    "vacf_per_particle",
     "validate_table",
+    "velocities",
+    "windowed_exponent",
     "write_table",
 ]
+
+
+def __getattr__(name: str):
+    # analysis.plots (matplotlib) and analysis.theory load on first use.
+    if name in ("plots", "theory"):
+        import importlib
+
+        return importlib.import_module(f"analysis.{name}")
+    raise AttributeError(f"module 'analysis' has no attribute {name!r}")

@@ -1,0 +1,306 @@
+"""One table in, the paper's numbers out: what ``rollers analyze`` computes and writes.
+
+:func:`analyze_table` runs every statistic of the package on one trajectory table and keeps
+the curves (for the figures, :func:`analysis.plots.analysis_figures`); :func:`summarize`
+returns only the JSON-ready numbers.
+
+Defaults that depend on the experiment come from the table, then from the obstacle
+lattice, then from the reference experiment of DESIGN.md section 2 (roller radius
+a = 2.4 um, post radius b = 10 um, interaction range l = 2b); every default taken is
+listed under ``"assumed"`` in the summary.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import pandas as pd
+from tqdm.auto import tqdm
+
+from analysis.clusters import ClusterExtent, cluster_extent
+from analysis.correlations import AngularDiffusivity, angular_diffusivity, msd_vacf
+from analysis.density import isolated_obstacles, plateau_range, radial_density
+from analysis.exponent import WindowedExponent, local_exponent, windowed_exponent
+from analysis.kinematics import speed_pdf, typical_speed
+from analysis.table import validate_table
+from rollers_core import InputError, __version__
+
+# Reference experiment (DESIGN.md section 2), in um.
+ROLLER_RADIUS_UM = 2.4
+POST_RADIUS_UM = 10.0
+
+
+@dataclass
+class Analysis:
+    """Everything :func:`analyze_table` measured: the summary and the curves behind it."""
+
+    summary: dict[str, Any]
+    speed_pdf: tuple[np.ndarray, np.ndarray]
+    msd: pd.DataFrame
+    vacf: pd.DataFrame
+    alpha_t: pd.DataFrame
+    diffusivity: AngularDiffusivity
+    exponent: WindowedExponent
+    clusters: ClusterExtent | None
+    radial: pd.DataFrame | None = None
+    obstacles: Any = None
+    notes: list[str] = field(default_factory=list)
+
+
+def analyze_table(
+    table: pd.DataFrame,
+    obstacles=None,
+    *,
+    radius: float | None = None,
+    b: float | None = None,
+    n_bootstrap: int = 200,
+    seed: int = 0,
+    lag_frames: int = 1,
+    progress: bool | None = False,
+) -> Analysis:
+    """Run every statistic on one table (Figs. 1-3 of the paper) and keep the curves.
+
+    Parameters
+    ----------
+    table : DataFrame
+        Trajectory table with uniform frames.
+    obstacles : Lattice or array (n, 2), optional
+        Post centres, in the table's length unit: enables the radial density (Fig. 1a)
+        and the reduced density ``rho pi b^2``.
+    radius : float, optional
+        Roller radius ``a`` for the cluster extent (default: ``params["a"]``, else 2.4 um
+        converted to the table's unit).
+    b : float, optional
+        Post radius for the reduced time ``v0 t / (2 b)`` of the windowed exponent and the
+        radial-density range (default: the lattice's ``b``, ``params["b"]``, else 10 um).
+    n_bootstrap, seed
+        Bootstrap of D over trajectories.
+    lag_frames : int
+        Frames over which velocities are taken.
+    progress : bool or None
+        Progress bars (None: only on a terminal).
+
+    Returns
+    -------
+    Analysis
+    """
+    validate_table(table)
+    if not table.attrs["uniform"]:
+        raise InputError(
+            "rollers analyze needs uniformly spaced frames; this table is log-sampled "
+            "(use analysis.msd_from_origin for its MSD)"
+        )
+    if len(table) < 3:
+        raise InputError(f"the table has {len(table)} row(s): too few for any statistic")
+    assumed: list[str] = []
+    unit = table.attrs["length_unit"]
+    tunit = table.attrs["time_unit"]
+    a = _length_default(table, radius, "a", ROLLER_RADIUS_UM, assumed, None)
+    b = _length_default(table, b, "b", POST_RADIUS_UM, assumed, getattr(obstacles, "b", None))
+    n_steps = 5 + (obstacles is not None)
+    bar = tqdm(
+        total=n_steps,
+        desc="analyze",
+        unit="step",
+        disable=(not progress) if progress is not None else None,
+    )
+
+    def step(done, following=None):
+        bar.update(1)
+        if following:
+            bar.set_postfix_str(following)
+
+    bar.set_postfix_str("speed")
+    pdf = speed_pdf(table, lag_frames=lag_frames)
+    v0 = typical_speed(pdf)
+    step("speed", "MSD+VACF")
+    msd_frame, vacf_frame = msd_vacf(table, lag_frames=lag_frames, progress=progress)
+    step("MSD+VACF", "D (bootstrap)")
+    diff = angular_diffusivity(table, n_bootstrap=n_bootstrap, seed=seed, lag_frames=lag_frames)
+    step("D", "alpha")
+    t = msd_frame["t"].to_numpy()
+    m = msd_frame["msd"].to_numpy()
+    alpha_t = pd.DataFrame({"t": t, "alpha": local_exponent(t, m)})
+    alpha_t.attrs = dict(msd_frame.attrs)
+    exponent, width_note = _windowed(t, m, v0, b)
+    if width_note:
+        assumed.append(width_note)
+    step("alpha", "clusters")
+    clusters = None
+    if a is not None:
+        window = table.attrs.get("window") or getattr(obstacles, "window", None)
+        clusters = cluster_extent(table, a, window=window)
+    step("clusters", "radial density" if obstacles is not None else None)
+    radial = None
+    l_range = math.nan
+    used = 0
+    if obstacles is not None:
+        radial, l_range, used, note = _radial(table, obstacles, b)
+        if note:
+            assumed.append(note)
+        step("radial")
+    bar.close()
+
+    summary: dict[str, Any] = {
+        "version": __version__,
+        "source": table.attrs.get("source"),
+        "units": {
+            "length": unit,
+            "time": tunit,
+            "speed": f"{unit}/{tunit}",
+            "D": f"1/{tunit}",
+            "msd": f"{unit}^2",
+        },
+        "dt": float(table.attrs["dt"]),
+        "counts": _counts(table, msd_frame),
+        "v0": v0,
+        "D_half": diff.D_half,
+        "D_half_sd": diff.D_half_sd,
+        "D_fit": diff.D_fit,
+        "D_fit_sd": diff.D_fit_sd,
+        "t_half": diff.t_half,
+        "n_bootstrap": diff.n_bootstrap,
+        "alpha": exponent.alpha,
+        "alpha_sd": exponent.alpha_sd,
+        "alpha_windows": {
+            "reduced_time": "v0 t / (2 b)",
+            "b": b,
+            "start": exponent.start,
+            "width": exponent.width,
+            "fitted": int(exponent.windows["alpha"].notna().sum()),
+            "windows": exponent.windows.to_dict(orient="list"),
+        },
+        "l_c": clusters.l_c if clusters else None,
+        "L": clusters.L if clusters else None,
+        "l_c_over_L": clusters.l_c_over_L if clusters else None,
+        "cluster_radius_a": a,
+        "n_clusters": clusters.n_components if clusters else None,
+        "assumed": assumed,
+    }
+    if obstacles is not None:
+        summary["obstacles"] = _describe_obstacles(obstacles, b)
+        summary["radial_range_l"] = l_range
+        summary["radial_isolated_obstacles"] = used
+    return Analysis(
+        summary=jsonable(summary),
+        speed_pdf=pdf,
+        msd=msd_frame,
+        vacf=vacf_frame,
+        alpha_t=alpha_t,
+        diffusivity=diff,
+        exponent=exponent,
+        clusters=clusters,
+        radial=radial,
+        obstacles=obstacles,
+        notes=assumed,
+    )
+
+
+def summarize(table: pd.DataFrame, obstacles=None, **kwargs) -> dict[str, Any]:
+    """The numbers of ``summary.json`` for one table (see :func:`analyze_table`).
+
+    Keys: ``v0``; ``D_half``, ``D_fit`` and their bootstrap ``*_sd``; ``t_half``;
+    ``alpha``, ``alpha_sd`` and the windows used; ``l_c``, ``L``, ``l_c_over_L``;
+    ``counts`` (rows, particles, frames, missing frames, pairs); ``units``; with obstacles,
+    their description and the radial-density range ``radial_range_l``; ``assumed`` lists
+    the defaults taken. NaN becomes null.
+    """
+    return analyze_table(table, obstacles, **kwargs).summary
+
+
+def jsonable(value: Any) -> Any:
+    """Plain JSON types: NaN/inf -> None, numpy scalars and arrays -> Python."""
+    if isinstance(value, dict):
+        return {str(k): jsonable(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return jsonable(value.tolist())
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def _length_default(table, given, name, reference_um, assumed, from_lattice):
+    if given is not None:
+        return float(given)
+    if from_lattice is not None:
+        return float(from_lattice)
+    params = table.attrs.get("params") or {}
+    if isinstance(params.get(name), int | float):
+        return float(params[name])
+    unit = table.attrs["length_unit"]
+    if unit == "um":
+        value = reference_um
+    elif unit == "px" and table.attrs.get("pixel_size"):
+        value = reference_um / float(table.attrs["pixel_size"])
+    elif unit == "l":
+        value = reference_um / (2 * POST_RADIUS_UM)  # l = 2b = 20 um
+    else:
+        assumed.append(f"{name}: unknown (pixel size missing); skipped what needs it")
+        return None
+    assumed.append(f"{name} = {value:g} {unit} (reference experiment, DESIGN.md section 2)")
+    return value
+
+
+def _windowed(t, m, v0, b):
+    if b is None or not (v0 > 0):
+        return windowed_exponent([1.0], [1.0], 1.0, 1.0), "alpha: no post radius b"
+    # Fit where the statistics are good: lags up to half of the longest.
+    usable = v0 * t.max() / 2 / (2 * b)
+    start, width, n = 10.0, 50.0, 7
+    note = None
+    if start + n * width > usable:
+        if usable > 2 * start:
+            width = (usable - start) / n
+        else:
+            start = usable / 4
+            width = (usable - start) / n
+        note = (
+            f"alpha: the paper's windows (7 x 50 in v0 t/(2b) from 10) exceed the data "
+            f"(good statistics up to {usable:.3g}); used 7 x {width:.3g} from {start:.3g}"
+        )
+    return windowed_exponent(t, m, v0, b, n_windows=n, width=width, start=start), note
+
+
+def _radial(table, obstacles, b):
+    if b is None:
+        raise InputError("the radial density needs the post radius b (give it)")
+    r_max = 5.0 * b
+    centers = np.asarray(getattr(obstacles, "centers", obstacles), dtype=np.float64)
+    isolated = isolated_obstacles(centers, 2 * r_max)
+    note = None
+    if not isolated.any():
+        isolated[:] = True
+        note = f"radial density: no post is isolated (nothing within {2 * r_max:g}); used all"
+    window = table.attrs.get("window") or getattr(obstacles, "window", None)
+    frame = radial_density(table, centers[isolated], r_max, bins=50, window=window)
+    return frame, plateau_range(frame), int(isolated.sum()), note
+
+
+def _describe_obstacles(obstacles, b):
+    if hasattr(obstacles, "describe"):
+        return obstacles.describe()
+    centers = np.asarray(obstacles, dtype=np.float64).reshape(-1, 2)
+    return {"n": len(centers), "b": b}
+
+
+def _counts(table: pd.DataFrame, msd_frame: pd.DataFrame) -> dict[str, int]:
+    particle = table["particle"].to_numpy()
+    frame = table["frame"].to_numpy()
+    starts = np.r_[0, np.flatnonzero(np.diff(particle)) + 1]
+    stops = np.r_[starts[1:], len(particle)]
+    spans = frame[stops - 1] - frame[starts] + 1
+    return {
+        "rows": len(table),
+        "particles": len(starts),
+        "frames": int(frame.max() - frame.min() + 1),
+        "missing_frames": int(spans.sum() - len(table)),
+        "longest_trajectory_frames": int(spans.max()),
+        "msd_pairs_lag1": int(msd_frame.loc[msd_frame["lag_frames"] == 1, "n_pairs"].sum()),
+    }
