@@ -6,6 +6,7 @@ that logs its start and end into a file, so that the tests can count how often e
 ran. Worker processes import it from this module (tests/ is put on PYTHONPATH).
 """
 
+import json
 import os
 import signal
 import subprocess
@@ -70,14 +71,19 @@ def _log_lines(log: Path) -> list[tuple[str, int]]:
     return [(w[0], int(w[1])) for w in (line.split() for line in log.read_text().splitlines())]
 
 
-@pytest.fixture
-def tests_on_path(monkeypatch):
+@pytest.fixture(scope="module")
+def tests_on_path():
     # Local-cluster workers are spawned processes: they need tests/ on their path too.
-    monkeypatch.setenv("PYTHONPATH", _env()["PYTHONPATH"])
-    monkeypatch.syspath_prepend(str(TESTS_DIR))
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv("PYTHONPATH", _env()["PYTHONPATH"])
+        patch.syspath_prepend(str(TESTS_DIR))
+        yield
 
 
-def test_killed_sweep_resumes_without_running_a_finished_task_twice(tmp_path, tests_on_path):
+@pytest.fixture(scope="module")
+def local_sweep(tmp_path_factory, tests_on_path):
+    """A sweep on the default local cluster, killed midway and resumed (shared by tests)."""
+    tmp_path = tmp_path_factory.mktemp("local")
     log, out = tmp_path / "runs.log", tmp_path / "out"
     config = tmp_path / "walk.toml"
     config.write_text(_config_text(log, sleep=0.5))
@@ -103,7 +109,21 @@ def test_killed_sweep_resumes_without_running_a_finished_task_twice(tmp_path, te
     (out / f".{damaged}.junk.part.parquet").write_bytes(b"partial")
 
     report = run_sweep(config, out, progress=False)
+    return {
+        "config": config,
+        "out": out,
+        "log": log,
+        "report": report,
+        "finished_first": finished_first,
+        "damaged": damaged,
+        "lines_first": lines_first,
+    }
 
+
+def test_killed_sweep_resumes_without_running_a_finished_task_twice(local_sweep):
+    config, out, log = local_sweep["config"], local_sweep["out"], local_sweep["log"]
+    report, damaged = local_sweep["report"], local_sweep["damaged"]
+    finished_first, lines_first = local_sweep["finished_first"], local_sweep["lines_first"]
     tasks = expand_tasks(load_config(config))
     seed_of = {t.task_id: t.params["seed"] for t in tasks}
     assert report.complete and not report.failed
@@ -139,50 +159,77 @@ def _wait_for(path: Path, timeout: float = 60.0) -> None:
         time.sleep(0.1)
 
 
-def test_external_scheduler_on_loopback_gives_the_local_results(tmp_path, tests_on_path):
-    log = tmp_path / "runs.log"
-    config = tmp_path / "walk.toml"
-    config.write_text(_config_text(log, sleep=0.0))
-    local = run_sweep(config, tmp_path / "local", progress=False)
-    assert local.complete
+TINY_REAL = {
+    "sweep": {"name": "tiny"},
+    "params": {"B": 5.0, "box": 20.0, "n_particles": 8, "n_realizations": 2},
+    "grid": {"rho_pi_l2": [0.5, 2.0], "t_max": [20.0], "points_per_decade": [10]},
+}
 
+
+@pytest.fixture(scope="module")
+def external_cluster(tmp_path_factory, tests_on_path):
+    """``dask scheduler`` + ``dask worker`` (2 processes, 1 thread) on 127.0.0.1."""
+    tmp_path = tmp_path_factory.mktemp("external")
     dask = Path(sys.executable).with_name("dask")
     scheduler_file = tmp_path / "scheduler.json"
     common = ["--no-dashboard", "--scheduler-file", str(scheduler_file)]
     threads = ["--nthreads", "1"]
+    quiet = {"env": _env(), "stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL}
     scheduler = subprocess.Popen(
-        [str(dask), "scheduler", "--host", "127.0.0.1", "--port", "0", *common],
-        env=_env(),
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
+        [str(dask), "scheduler", "--host", "127.0.0.1", "--port", "0", *common], **quiet
     )
     worker = None
     try:
         _wait_for(scheduler_file)
-        import json
-
-        address = json.loads(scheduler_file.read_text())["address"]
-        assert address.startswith("tcp://127.0.0.1:")
         worker = subprocess.Popen(
             [str(dask), "worker", "--host", "127.0.0.1", "--nworkers", "2", *threads, *common],
-            env=_env(),
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.DEVNULL,
+            **quiet,
         )
-        remote = run_sweep(config, tmp_path / "remote", scheduler=address, progress=False)
+        yield json.loads(scheduler_file.read_text())["address"]
     finally:
         for process in (worker, scheduler):
             if process is not None:
                 process.terminate()
         for process in (worker, scheduler):
             if process is not None:
-                process.wait(timeout=30)
-    assert remote.complete and remote.task_ids == local.task_ids
-    local_curves, local_summary = collect_results(tmp_path / "local")
+                process.wait(timeout=60)
+
+
+def test_external_scheduler_on_loopback_gives_the_local_results(
+    local_sweep, external_cluster, tmp_path
+):
+    assert external_cluster.startswith("tcp://127.0.0.1:")
+    lines_before = len(_log_lines(local_sweep["log"]))
+    remote = run_sweep(
+        local_sweep["config"], tmp_path / "remote", scheduler=external_cluster, progress=False
+    )
+    assert remote.complete and remote.task_ids == local_sweep["report"].task_ids
+    local_curves, local_summary = collect_results(local_sweep["out"])
     remote_curves, remote_summary = collect_results(tmp_path / "remote")
     pd.testing.assert_frame_equal(local_curves, remote_curves)
     columns = [c for c in local_summary if c != "wall_time_s"]
     pd.testing.assert_frame_equal(local_summary[columns], remote_summary[columns])
-    # The worker pids in the log show the remote run really ran on the external workers.
-    pids = {pid for _, pid in _log_lines(log)}
-    assert len(pids) >= 2
+    # The remote run really ran every task, on the external workers' own processes.
+    remote_runs = _log_lines(local_sweep["log"])[lines_before:]
+    assert [kind for kind, _ in remote_runs].count("end") == N_TASKS
+
+
+def test_default_task_runs_the_simulator_through_the_analysis(external_cluster, tmp_path):
+    from simulate.sweep.tasks import simulate_and_analyse
+
+    report = run_sweep(TINY_REAL, tmp_path, scheduler=external_cluster, progress=False)
+    assert report.complete and report.n_run == 2
+    curves, summaries = collect_results(tmp_path)
+    assert {"t", "msd", "msd_sem", "alpha", "alpha_sem", "n"} <= set(curves)
+    assert (summaries["summary.n_particles"] == 16).all()
+    assert (summaries["summary.error_blocks"] == "realizations").all()
+    # Unit speed: |r(t) - r(0)| <= t, with equality until the first turn (t << 1/B).
+    assert (curves["msd"] <= curves["t"] ** 2 * (1 + 1e-9)).all()
+    early = curves[curves["t"] <= 0.02]
+    assert len(early) >= 8 and (early["msd"] >= 0.99 * early["t"] ** 2).all()
+    # The task is deterministic: a worker process gives what this process gives.
+    task = expand_tasks(load_config(TINY_REAL))[1]
+    here, _ = simulate_and_analyse(task.params)
+    there = read_result(tmp_path / f"{task.task_id}.parquet")
+    there.attrs = {}
+    pd.testing.assert_frame_equal(here, there)

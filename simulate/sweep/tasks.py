@@ -181,7 +181,8 @@ def _jackknife(
 
 def _summary(table: pd.DataFrame, curves: pd.DataFrame, n_blocks: int, kind: str) -> dict:
     t = curves["t"].to_numpy()
-    last_decade = t >= t[-1] / 10
+    late_alpha = curves["alpha"].to_numpy()[t >= t[-1] / 10]
+    late_alpha = late_alpha[np.isfinite(late_alpha)]
     n_real = int(table["realization"].nunique()) if "realization" in table else 1
     return {
         "n_particles": int(table["particle"].nunique()),
@@ -190,5 +191,5 @@ def _summary(table: pd.DataFrame, curves: pd.DataFrame, n_blocks: int, kind: str
         "error_blocks": kind,
         "t_last": float(t[-1]),
         "msd_last": float(curves["msd"].iloc[-1]),
-        "alpha_last": float(np.nanmean(curves["alpha"].to_numpy()[last_decade])),
+        "alpha_last": float(late_alpha.mean()) if len(late_alpha) else float("nan"),
     }
