@@ -150,6 +150,7 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=128, help="frames of the main movie")
     parser.add_argument("--detect-frames", type=int, default=20)
     parser.add_argument("--workdir", default=None)
+    parser.add_argument("--reuse", action="store_true", help="keep movies already in workdir")
     args = parser.parse_args()
     workdir = Path(args.workdir or tempfile.mkdtemp(prefix="bench_tracking_"))
     workdir.mkdir(parents=True, exist_ok=True)
@@ -157,8 +158,9 @@ def main() -> None:
     short_movie = workdir / "short.tif"
     print(f"load average before: {os.getloadavg()}", flush=True)
     start = time.perf_counter()
-    _render(long_movie, args.size, args.frames, args.rollers, seed=1)
-    _render(short_movie, args.size, args.frames // 2, args.rollers, seed=1)
+    for movie, n_frames in ((long_movie, args.frames), (short_movie, args.frames // 2)):
+        if not (args.reuse and movie.exists()):
+            _render(movie, args.size, n_frames, args.rollers, seed=1)
     print(
         f"rendered {args.frames} + {args.frames // 2} frames of {args.size}^2 px in "
         f"{time.perf_counter() - start:.0f} s: {long_movie.stat().st_size / 2**30:.2f} GiB "

@@ -238,20 +238,29 @@ def locate_frames(
     return features
 
 
-def suggest_minmass(features: pd.DataFrame) -> float:
-    """A minmass that separates rollers from noise maxima: Otsu's threshold on log(mass).
+def suggest_minmass(features: pd.DataFrame, noise_sigmas: float = 4.0) -> float:
+    """A minmass above the noise maxima: ``median + noise_sigmas * sigma`` of their mass.
 
-    Noise and post edges give many faint maxima; rollers form a separate, brighter
-    population in ``log(mass)``. Otsu's method (scikit-image) puts the cut between them.
-    Use features found with ``minmass=0`` on a few frames.
+    With ``minmass=0`` the band-passed noise gives thousands of faint local maxima per
+    frame, far more than there are rollers; their masses form a bell whose median and
+    width (``sigma = (q84 - q16) / 2``) barely feel the few bright rollers. The default
+    of 4 sigma puts the cut above the noise (about 3.4 sigma is the largest of 20,000
+    noise maxima in a 2048^2 frame) and below rollers down to SNR ~ 4 (tests). Otsu's
+    threshold, tried first, fails here: the classes are too unequal in size.
+
+    Parameters
+    ----------
+    features : DataFrame
+        Features found with ``minmass=0`` on a few frames (``mass`` column).
+    noise_sigmas : float
+        How many noise widths above the median the cut sits.
     """
-    from skimage.filters import threshold_otsu
-
     mass = features["mass"].to_numpy()
-    mass = mass[np.isfinite(mass) & (mass > 0)]
-    if len(mass) < 2 or np.ptp(np.log(mass)) == 0:
+    mass = mass[np.isfinite(mass)]
+    if len(mass) < 10:
         return 0.0
-    return float(np.exp(threshold_otsu(np.log(mass))))
+    q16, q50, q84 = np.percentile(mass, [16, 50, 84])
+    return float(q50 + noise_sigmas * (q84 - q16) / 2)
 
 
 # --------------------------------------------------------------------------- fast engine

@@ -50,7 +50,7 @@ def track_movie(
         Feature diameter in px (odd); default from the roller diameter.
     minmass : float, "auto" or None
         trackpy's ``minmass``; "auto" picks it on five frames spread over the movie with
-        :func:`tracking.detect.suggest_minmass` (Otsu on log mass).
+        :func:`tracking.detect.suggest_minmass` (4 noise widths above the median mass of all maxima).
     engine : {"fast", "trackpy"}
         Detection engine (same features, the fast one several times faster).
     processes, chunk_size : int
@@ -127,7 +127,7 @@ def _resolve_params(
 
 
 def auto_minmass(movie: Movie, *, n_sample: int = 5, engine: str = "fast", **params: Any) -> float:
-    """minmass from ``n_sample`` frames spread over the movie (Otsu on log mass)."""
+    """minmass from ``n_sample`` frames spread over the movie (see suggest_minmass)."""
     sample = np.unique(np.linspace(0, movie.n_frames - 1, n_sample).round().astype(int))
     options = {**params, "minmass": 0}
     diameter = options.pop("diameter")
