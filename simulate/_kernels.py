@@ -201,42 +201,47 @@ def _g_after(x, y, th, w1, tau, ccx, ccy, in_l, in_b, n, bl, bb, k, r2):
 
 @numba.njit(cache=True, nogil=True)
 def _locate_event(
-    x, y, th, w1, h, s_post, s_end_post, ccx, ccy, in_l, in_b, n, bl, bb, k, r2, inside
+    x, y, th, w1, h, s_cross, s_post, end_post, ccx, ccy, in_l, in_b, n, bl, bb, k, r2, inside
 ):
-    """Locate a boundary crossing on true RK sub-steps (Illinois). Returns
-    ``(tau, x, y, th, found)``: the state just past the boundary, or, when the Hermite
-    estimate was a false graze, the state at the estimate with ``found`` False."""
-    g_lo = (x - ccx[k]) ** 2 + (y - ccy[k]) ** 2 - r2
+    """Locate a boundary crossing on true RK sub-steps.
+
+    Newton on ``g(tau) = |r(tau) - c|^2 - R^2`` (its slope ``2 (r - c).v`` is exact),
+    started from the Hermite estimate and safeguarded by bisection of the bracket, so a
+    crossing costs two or three sub-steps. Returns ``(tau, x, y, th, found)``: the state on
+    the boundary (to ~1e-13 l), or, when the Hermite estimate was a false graze, the state
+    at the last sample with ``found`` False.
+    """
+    cx, cy = ccx[k], ccy[k]
     lo = 0.0
     hi = h
-    tau = s_post * h
-    g, xs, ys, ts = _g_after(x, y, th, w1, tau, ccx, ccy, in_l, in_b, n, bl, bb, k, r2)
-    if _is_post(g, inside):
-        hi, g_hi, xh, yh, th_h = tau, g, xs, ys, ts
-    elif s_end_post:
-        lo, g_lo = tau, g
-        g_hi, xh, yh, th_h = _g_after(x, y, th, w1, h, ccx, ccy, in_l, in_b, n, bl, bb, k, r2)
-    else:
-        return tau, xs, ys, ts, False
-    side = 0
-    for _ in range(60):
-        if hi - lo <= 1e-14:
-            break
-        tau = hi - g_hi * (hi - lo) / (g_hi - g_lo)
-        if not (lo < tau < hi):
-            tau = 0.5 * (lo + hi)
+    if not end_post:
+        tau = s_post * h
         g, xs, ys, ts = _g_after(x, y, th, w1, tau, ccx, ccy, in_l, in_b, n, bl, bb, k, r2)
+        if not _is_post(g, inside):
+            return tau, xs, ys, ts, False
+        hi = tau
+    tau = min(max(s_cross * h, lo), hi)
+    for _ in range(40):
+        g, xs, ys, ts = _g_after(x, y, th, w1, tau, ccx, ccy, in_l, in_b, n, bl, bb, k, r2)
+        if abs(g) <= 1e-12:
+            break
         if _is_post(g, inside):
-            hi, g_hi, xh, yh, th_h = tau, g, xs, ys, ts
-            if side == 1:
-                g_lo *= 0.5
-            side = 1
+            hi = tau
         else:
-            lo, g_lo = tau, g
-            if side == -1:
-                g_hi *= 0.5
-            side = -1
-    return hi, xh, yh, th_h, True
+            lo = tau
+        slope = 2.0 * ((xs - cx) * math.cos(ts) + (ys - cy) * math.sin(ts))
+        step = g / slope if slope != 0.0 else math.inf
+        following = tau - step
+        if not (lo <= following <= hi):
+            following = 0.5 * (lo + hi)
+        elif abs(step) <= 1e-13:
+            tau = following
+            g, xs, ys, ts = _g_after(x, y, th, w1, tau, ccx, ccy, in_l, in_b, n, bl, bb, k, r2)
+            break
+        if hi - lo <= 1e-15:
+            break
+        tau = following
+    return tau, xs, ys, ts, True
 
 
 @numba.njit(cache=True, nogil=True)
@@ -562,6 +567,7 @@ def fast_particle(
                 th,
                 w1,
                 h_try,
+                s_cross,
                 s_post,
                 end_post,
                 ccx,
