@@ -319,13 +319,14 @@ def squared_residual(cobs, logfree):  # pragma: no cover - numba
 
 
 @numba.njit(cache=True)
-def split_gains(centres, active, radius, s, cobs, logfree, deltas):  # pragma: no cover
+def split_gains(centres, active, radius, s, cobs, logfree, deltas, threshold):  # pragma: no cover
     """Best replacement of each disc by two at ``x -+ delta e``: (gain, delta, ex, ey).
 
     Two posts closer than a fraction of their radius look like one slightly elongated
     disc; one fitted disc between them leaves positive residual at both ends of the pair
     axis. ``e`` is the major axis of that positive residual about the centre; the gain is
-    the exact decrease of the squared residual for the best ``delta``.
+    the exact decrease of the squared residual for the best ``delta``. Discs with less
+    than ``threshold`` of positive residual around them are skipped.
     """
     height, width = cobs.shape
     n = centres.shape[0]
@@ -340,6 +341,7 @@ def split_gains(centres, active, radius, s, cobs, logfree, deltas):  # pragma: n
         mxx = 0.0
         mxy = 0.0
         myy = 0.0
+        mass = 0.0
         for i in range(i0, i1 + 1):
             for j in range(j0, j1 + 1):
                 resid = cobs[i, j] - (1.0 - math.exp(logfree[i, j]))
@@ -347,9 +349,12 @@ def split_gains(centres, active, radius, s, cobs, logfree, deltas):  # pragma: n
                     continue
                 dx = j - x
                 dy = i - y
+                mass += resid
                 mxx += resid * dx * dx
                 mxy += resid * dx * dy
                 myy += resid * dy * dy
+        if mass < threshold:
+            continue  # too little unexplained area around this disc to gain from a split
         angle = 0.5 * math.atan2(2.0 * mxy, mxx - myy)
         ex = math.cos(angle)
         ey = math.sin(angle)

@@ -162,6 +162,9 @@ def _window_network(centres: np.ndarray, window: tuple[float, ...]) -> VoronoiNe
     points.append(np.c_[2 * xmax - centres[:, 0], centres[:, 1]])
     points.append(np.c_[centres[:, 0], 2 * ymin - centres[:, 1]])
     points.append(np.c_[centres[:, 0], 2 * ymax - centres[:, 1]])
+    for x_side in (xmin, xmax):  # corner images keep the sides exact near the corners
+        for y_side in (ymin, ymax):
+            points.append(np.c_[2 * x_side - centres[:, 0], 2 * y_side - centres[:, 1]])
     mirrored = np.vstack(points)
     if len(centres) < 1:
         raise InputError("void percolation needs at least 1 obstacle in the window")

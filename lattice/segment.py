@@ -46,6 +46,7 @@ from rollers_core import InputError, atomic_output, check_positive
 
 DEFAULT_INTERACTION_FACTOR = 2.0  # l ~ 2b (DESIGN.md section 2)
 ADD_FRACTION = 0.5  # proposal threshold of a new disc, relative to the keep threshold
+RESIDUAL_VOTES = 0.08  # residual Hough: a proposal needs 8% of a full circle's votes
 
 
 @dataclass(frozen=True)
@@ -126,7 +127,7 @@ def segment_posts(
     interaction_range_um: float | None = None,
     background_degree: int = 3,
     min_exposed_fraction: float = 0.005,
-    max_rounds: int = 4,
+    max_rounds: int = 8,
     keep_outside: bool = False,
 ) -> Segmentation:
     """Find every post of a picture of the lattice, with sub-pixel centres.
@@ -282,8 +283,8 @@ def _poly_level(image, post_core, free_core, free_level, degree) -> np.ndarray:
 def _has_two_levels(values: np.ndarray) -> bool:
     """True when an Otsu split gives two levels far apart compared with their spread."""
     flat = values.ravel()
-    if flat.max() == flat.min():
-        return False
+    if flat.max() - flat.min() <= 1e-9 * max(abs(flat).max(), 1e-300):
+        return False  # a uniform picture (up to rounding)
     sample = flat[:: max(1, flat.size // 200000)]
     cut = threshold_otsu(sample)
     low, high = sample[sample < cut], sample[sample >= cut]
@@ -348,7 +349,11 @@ def _robust_std(values: np.ndarray) -> float:
 
 
 def _fit_discs(coverage, radius_px, noise, min_exposed_fraction, max_rounds) -> dict[str, Any]:
-    """Seeds, then rounds of refit / remove / add; the radius is fitted when not given."""
+    """Seeds, then rounds of refit / remove / add / split; ``R`` fitted when not given.
+
+    After the first full refit, each round refits only the discs near a change (an added,
+    split or removed disc), so that late rounds cost little.
+    """
     estimate_radius = radius_px is None
     mask = ndimage.gaussian_filter(coverage, 0.7) > 0.5
     radius = radius_px if radius_px is not None else _radius_guess(mask)
@@ -356,24 +361,28 @@ def _fit_discs(coverage, radius_px, noise, min_exposed_fraction, max_rounds) -> 
         return {"centres": np.zeros((0, 2)), "radius": radius or math.nan, "s": 1.0}
     s = 1.0
     centres = hough_seeds(coverage, radius)
-    n_seeds = len(centres)
-    info: dict[str, Any] = {"n_seeds": n_seeds, "added": 0, "removed": 0, "rounds": 0}
+    info: dict[str, Any] = {"n_seeds": len(centres), "added": 0, "removed": 0, "split": 0}
+    changed = None  # None: refit every disc
     for round_index in range(max_rounds):
-        centres, radius, s = _refine(coverage, centres, radius, s, estimate_radius)
+        centres, radius, s = _refine(coverage, centres, radius, s, estimate_radius, changed)
         threshold = min_exposed_fraction * math.pi * radius**2
+        before = centres
         centres, removed = _remove_weak(coverage, centres, radius, s, threshold)
-        # propose generously (a disc between two close posts hides most of their gain),
-        # the refit and removal of the next round decide
-        added = _gain_peaks(coverage, centres, radius, s, ADD_FRACTION * threshold)
-        centres, split = _split_pairs(coverage, centres, radius, s, ADD_FRACTION * threshold)
-        info["split"] = info.get("split", 0) + split
+        gone = _missing_rows(before, centres)
+        # propose generously (a disc between two close posts hides most of their gain,
+        # and neighbours that drifted over a hidden post hide it): the refit and the
+        # removal of the next round decide
+        added = _proposals(coverage, centres, radius, s, ADD_FRACTION * threshold)
+        kept, pairs = _split_pairs(coverage, centres, radius, s, ADD_FRACTION * threshold)
         info["added"] += len(added)
         info["removed"] += removed
+        info["split"] += len(pairs) // 2
         info["rounds"] = round_index + 1
-        if len(added) == 0 and removed == 0 and split == 0:
+        if len(added) == 0 and removed == 0 and len(pairs) == 0:
             break
-        centres = np.vstack([centres, added]) if len(added) else centres
-    centres, radius, s = _refine(coverage, centres, radius, s, estimate_radius)
+        centres = np.vstack([kept, pairs, added])
+        changed = np.vstack([gone, pairs, added])
+    centres, radius, s = _refine(coverage, centres, radius, s, estimate_radius, changed)
     centres, removed = _remove_weak(
         coverage, centres, radius, s, min_exposed_fraction * math.pi * radius**2
     )
@@ -391,6 +400,50 @@ def _fit_discs(coverage, radius_px, noise, min_exposed_fraction, max_rounds) -> 
         "radius_weights": weights,
         "info": info,
     }
+
+
+def _missing_rows(before: np.ndarray, after: np.ndarray) -> np.ndarray:
+    """Rows of ``before`` absent from ``after`` (the removed discs)."""
+    if len(before) == len(after):
+        return np.zeros((0, 2))
+    keep = {tuple(row) for row in after.tolist()}
+    return np.array([row for row in before.tolist() if tuple(row) not in keep]).reshape(-1, 2)
+
+
+def _proposals(coverage, centres, radius, s, threshold) -> np.ndarray:
+    """New discs: gain-map peaks, and Hough peaks of the unexplained post area.
+
+    The residual Hough transform votes with the edges of the positive residual: the
+    exposed arc of a post that no disc explains points at its centre even when
+    neighbouring discs have drifted over most of its area (where the gain of a new disc
+    with the others held fixed is small).
+    """
+    gain = _gain_peaks(coverage, centres, radius, s, threshold)
+    active = np.ones(len(centres), dtype=np.bool_)
+    logfree = model.log_free_map(
+        np.ascontiguousarray(centres, dtype=np.float64).reshape(-1, 2),
+        active,
+        radius,
+        s,
+        *coverage.shape,
+    )
+    unexplained = np.clip(coverage - (1.0 - np.exp(logfree)), 0.0, None)
+    seeds = hough_seeds(unexplained, radius, min_votes=RESIDUAL_VOTES)
+    if len(seeds) and len(centres):
+        from scipy.spatial import cKDTree
+
+        # a peak on an existing disc is its own residual edge, not a new post
+        distance = cKDTree(centres).query(seeds)[0]
+        seeds = seeds[distance > 1.0]
+    candidates = np.vstack([gain, seeds]) if len(seeds) else gain
+    if len(candidates) < 2:
+        return candidates
+    from scipy.spatial import cKDTree
+
+    pairs = cKDTree(candidates).query_pairs(1.0, output_type="ndarray")
+    drop = np.zeros(len(candidates), bool)
+    drop[pairs[:, 1]] = True  # the same proposal from both maps
+    return candidates[~drop]
 
 
 def hough_seeds(coverage: np.ndarray, radius_px: float, min_votes: float = 0.05) -> np.ndarray:
@@ -476,18 +529,32 @@ def _erfc(values: np.ndarray) -> np.ndarray:
     return erfc(values)
 
 
-def _refine(coverage, centres, radius, s, estimate_radius, sweeps=15, tol=1e-2):
-    """Least-squares refinement: centres by Gauss-Seidel sweeps, then ``R`` and ``s``."""
+def _refine(coverage, centres, radius, s, estimate_radius, changed=None, sweeps=15, tol=2e-2):
+    """Least-squares refinement: centres by Gauss-Seidel sweeps, then ``R`` and ``s``.
+
+    ``changed`` (positions of added or removed discs) limits the first sweep to the discs
+    near them; None sweeps all.
+    """
     centres = np.ascontiguousarray(centres, dtype=np.float64).reshape(-1, 2).copy()
     active = np.ones(len(centres), dtype=np.bool_)
     if len(centres) == 0:
         return centres, radius, s
-    for outer in range(4):
+    reach = 2.0 * radius + 8.0 * s + 2.0
+    neighbours = _neighbour_matrix(centres, reach)
+    start = np.ones(len(centres), dtype=bool)
+    if changed is not None and len(changed):
+        from scipy.spatial import cKDTree
+
+        start = cKDTree(changed).query(centres, distance_upper_bound=reach)[0] < np.inf
+    elif changed is not None:
+        start = np.zeros(len(centres), dtype=bool)
+    for _outer in range(4):
         logfree = model.log_free_map(centres, active, radius, s, *coverage.shape)
-        neighbours = _neighbour_matrix(centres, 2.0 * radius + 8.0 * s + 2.0)
-        moving = np.ones(len(centres), dtype=bool)
+        moving = start.copy()
         for _ in range(sweeps):
             order = np.flatnonzero(moving).astype(np.int64)
+            if len(order) == 0:
+                break
             shifts = model.sweep_centres(
                 centres, active, radius, s, coverage, logfree, order, 0.1, 0.5 * radius
             )
@@ -499,9 +566,11 @@ def _refine(coverage, centres, radius, s, estimate_radius, sweeps=15, tol=1e-2):
         new_radius, new_s = _global_step(
             coverage, centres, active, radius, s, logfree, estimate_radius
         )
-        converged = abs(new_radius - radius) < 1e-3 and abs(new_s - s) < 1e-3
+        converged = abs(new_radius - radius) < 2e-3 and abs(new_s - s) < 2e-3
+        if abs(new_radius - radius) > 0.02 or abs(new_s - s) > 0.02:
+            start = np.ones(len(centres), dtype=bool)  # a new R or s moves every disc
         radius, s = new_radius, new_s
-        if converged and outer > 0:
+        if converged:
             break
     return centres, radius, s
 
@@ -563,22 +632,22 @@ def _convolve_same(image: np.ndarray, kernel: np.ndarray) -> np.ndarray:
     return full[half : half + image.shape[0], half : half + image.shape[1]]
 
 
-def _split_pairs(coverage, centres, radius, s, threshold) -> tuple[np.ndarray, int]:
+def _split_pairs(coverage, centres, radius, s, threshold) -> tuple[np.ndarray, np.ndarray]:
     """Replace each disc that two close discs explain better by that pair (see
     :func:`lattice._disc_model.split_gains`); the next refit and removal decide."""
     if len(centres) == 0:
-        return centres, 0
+        return centres, np.zeros((0, 2))
     centres = np.ascontiguousarray(centres, dtype=np.float64)
     active = np.ones(len(centres), dtype=np.bool_)
     logfree = model.log_free_map(centres, active, radius, s, *coverage.shape)
     deltas = np.array([0.35, 0.6, 1.0, 1.5, 2.2]) * (radius / 8.7)
-    gains = model.split_gains(centres, active, radius, s, coverage, logfree, deltas)
+    gains = model.split_gains(centres, active, radius, s, coverage, logfree, deltas, threshold)
     chosen = gains[:, 0] > threshold
     if not chosen.any():
-        return centres, 0
+        return centres, np.zeros((0, 2))
     axis = gains[chosen, 2:4] * gains[chosen, 1:2]
     pairs = np.vstack([centres[chosen] - axis, centres[chosen] + axis])
-    return np.vstack([centres[~chosen], pairs]), int(chosen.sum())
+    return centres[~chosen], pairs
 
 
 def _gain_peaks(coverage, centres, radius, s, threshold) -> np.ndarray:

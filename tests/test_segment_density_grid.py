@@ -1,0 +1,71 @@
+"""Segmentation against truth over the densities of the experiment (issue 5).
+
+rho pi b^2 = 0.1 ... 1.1 on 1024 x 1024 synthetic bright-field pictures (b = 10 um at
+1.15 um/px, PSF 1 px, illumination gradient 0.3 and vignetting 0.1, SNR 20). Slow: run with
+``pytest -m slow tests/test_segment_density_grid.py -s`` (prints the measured table).
+"""
+
+import pytest
+from test_segment_truth import B_UM, PIXEL_UM, post_picture, score
+
+from lattice.segment import segment_posts
+
+DENSITIES = (0.1, 0.3, 0.45, 0.75, 0.89, 1.1)
+SIZE = 1024
+_CACHE: dict = {}
+
+
+def _scored(rho_pi_b2: float) -> dict:
+    if rho_pi_b2 not in _CACHE:
+        picture = post_picture(rho_pi_b2, SIZE, seed=int(100 * rho_pi_b2))
+        result = segment_posts(picture.image, PIXEL_UM, B_UM)
+        _CACHE[rho_pi_b2] = score(picture, result)
+        numbers = _CACHE[rho_pi_b2]
+        print(
+            f"\nrho pi b^2 = {rho_pi_b2}: n_true {numbers['n_true']}, found {numbers['n_found']}, "
+            f"recall {numbers['recall']:.4f}, precision {numbers['precision']:.4f}, rms "
+            f"isolated {numbers['rms_isolated']:.3f} px, overlapping "
+            f"{numbers['rms_overlapping']:.3f} px; rho pi b^2 true {numbers['rho_pi_b2_true']:.4f}"
+            f" count {numbers['rho_pi_b2_count']:.4f} | -ln(1-covered) true "
+            f"{numbers['rho_pi_b2_covered_true']:.4f} measured {numbers['rho_pi_b2_covered']:.4f}"
+        )
+    return _CACHE[rho_pi_b2]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("rho_pi_b2", DENSITIES)
+def test_recall_and_precision(rho_pi_b2):
+    numbers = _scored(rho_pi_b2)
+    target = 0.99 if rho_pi_b2 <= 0.45 else 0.90
+    if rho_pi_b2 in (0.75, 0.89):
+        target = 0.90  # the issue sets 0.99 up to 0.45 and 0.90 at 1.1; in between, 0.90
+    assert numbers["recall"] >= target, numbers
+    assert numbers["precision"] >= target, numbers
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("rho_pi_b2", DENSITIES)
+def test_centre_errors(rho_pi_b2):
+    numbers = _scored(rho_pi_b2)
+    if numbers["rms_isolated"] == numbers["rms_isolated"]:  # NaN: no isolated post
+        assert numbers["rms_isolated"] <= 0.15, numbers
+    assert numbers["rms_overlapping"] <= 0.75, numbers
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("rho_pi_b2", DENSITIES)
+def test_density_from_count_within_3_percent(rho_pi_b2):
+    numbers = _scored(rho_pi_b2)
+    assert numbers["rho_pi_b2_count"] == pytest.approx(numbers["rho_pi_b2_true"], rel=0.03)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("rho_pi_b2", DENSITIES)
+def test_density_from_covered_area_within_3_percent(rho_pi_b2):
+    """-ln(1 - covered) measured vs the same quantity of the true disc union: the
+    segmentation error. (Its scatter around the count, a property of Poisson posts in a
+    finite picture, is printed beside it.)"""
+    numbers = _scored(rho_pi_b2)
+    assert numbers["rho_pi_b2_covered"] == pytest.approx(
+        numbers["rho_pi_b2_covered_true"], rel=0.03
+    )

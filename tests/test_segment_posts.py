@@ -1,0 +1,174 @@
+"""Post segmentation on small synthetic pictures (fast); the density grid is in
+test_segment_density_grid.py (slow)."""
+
+import math
+
+import cv2
+import numpy as np
+import pytest
+from test_segment_truth import B_UM, PIXEL_UM, post_picture, score
+
+from lattice.core import load_lattice
+from lattice.segment import background_from_frames, segment_posts
+from rollers.cli import main
+from rollers_core import InputError
+
+
+@pytest.fixture(scope="module")
+def sparse():
+    picture = post_picture(0.1, 384, seed=21)
+    return picture, segment_posts(picture.image, PIXEL_UM, B_UM)
+
+
+def test_isolated_posts_found_to_sub_pixel_accuracy(sparse):
+    numbers = score(*sparse)
+    print(numbers)
+    assert numbers["recall"] >= 0.99 and numbers["precision"] >= 0.99
+    assert numbers["rms_isolated"] <= 0.15
+
+
+def test_densities_side_by_side(sparse):
+    picture, result = sparse
+    numbers = score(picture, result)
+    assert result.rho_pi_b2 == pytest.approx(numbers["rho_pi_b2_true"], rel=0.03)
+    assert result.rho_pi_b2_covered == pytest.approx(numbers["rho_pi_b2_covered_true"], rel=0.03)
+    assert result.rho == pytest.approx(result.lattice.n / result.lattice.area)
+    summary = result.summary()
+    assert {"rho_pi_b2_count", "rho_pi_b2_covered", "covered_fraction"} <= set(summary)
+
+
+def test_lattice_is_in_um_with_window_and_edge_flags(sparse, tmp_path):
+    picture, result = sparse
+    lattice = result.lattice
+    assert lattice.length_unit == "um" and lattice.b == B_UM
+    assert lattice.window == pytest.approx(picture.window_um)
+    radius = B_UM / PIXEL_UM
+    x, y = (lattice.centers / PIXEL_UM).T
+    cut = (x - radius < -0.5) | (x + radius > 383.5) | (y - radius < -0.5) | (y + radius > 383.5)
+    assert lattice.edge.tolist() == cut.tolist() and cut.any()
+    save = tmp_path / "lattice.parquet"
+    from lattice.core import save_lattice
+
+    save_lattice(lattice, save)
+    back = load_lattice(save)
+    np.testing.assert_allclose(back.centers, lattice.centers)
+    assert back.edge.tolist() == lattice.edge.tolist()
+
+
+def test_overlapping_posts_and_fitted_radius():
+    picture = post_picture(0.3, 384, seed=22)
+    result = segment_posts(picture.image, PIXEL_UM)  # b not given: fitted
+    numbers = score(picture, result)
+    print(numbers, result.b_um, result.b_spread_um)
+    assert result.b_estimated
+    assert result.b_um == pytest.approx(B_UM, rel=0.02)
+    assert 0 < result.b_spread_um < 0.05 * B_UM
+    assert numbers["recall"] >= 0.99 and numbers["precision"] >= 0.99
+    assert numbers["rms_overlapping"] <= 0.75
+
+
+@pytest.mark.parametrize("rho_pi_b2", [0.3, 1.1])
+def test_bright_posts_found_with_automatic_polarity(rho_pi_b2):
+    picture = post_picture(rho_pi_b2, 256, seed=23, mode="fluorescence")
+    result = segment_posts(picture.image, PIXEL_UM, B_UM)
+    assert result.polarity == "bright"
+    numbers = score(picture, result)
+    print(numbers)
+    assert result.rho_pi_b2_covered == pytest.approx(numbers["rho_pi_b2_covered_true"], rel=0.03)
+
+
+def test_picture_without_posts_gives_an_empty_lattice():
+    picture = post_picture(0.0, 256, seed=24)
+    result = segment_posts(picture.image, PIXEL_UM, B_UM)
+    assert result.lattice.n == 0 and result.rho == 0.0 and result.rho_pi_b2 == 0.0
+    flat = segment_posts(np.full((64, 64), 7.0), PIXEL_UM)
+    assert flat.lattice.n == 0 and flat.rho == 0.0
+
+
+@pytest.mark.parametrize(
+    ("args", "kwargs", "message"),
+    [
+        ((np.zeros((64, 64)), 0.0), {}, "pixel size"),
+        ((np.zeros((64, 64)), -1.0), {}, "pixel size"),
+        ((np.zeros((64, 64)), 1.0, 40.0), {}, "larger than the image"),
+        ((np.zeros(64), 1.0), {}, "2-D"),
+        ((np.full((64, 64), np.nan), 1.0), {}, "NaN"),
+        ((np.zeros((64, 64)), 1.0), {"polarity": "grey"}, "polarity"),
+    ],
+)
+def test_bad_inputs_are_clear_errors(args, kwargs, message):
+    with pytest.raises(InputError, match=message):
+        segment_posts(*args, **kwargs)
+
+
+def test_background_of_a_movie_removes_moving_rollers():
+    picture = post_picture(0.3, 128, seed=25, snr=None)
+    rng = np.random.default_rng(0)
+    frames = []
+    for _ in range(15):
+        frame = picture.image.copy()
+        for x, y in rng.integers(3, 125, (6, 2)):
+            frame[y - 2 : y + 3, x - 2 : x + 3] = 3000.0  # bright rollers, moving
+        frames.append(frame)
+    median = background_from_frames(frames, "median")
+    np.testing.assert_allclose(median, picture.image)
+    streamed = background_from_frames(iter(frames), "median", max_frames=9, seed=1)
+    assert np.abs(streamed - picture.image).max() < 1e-9
+    low = background_from_frames(iter(frames), "min")
+    np.testing.assert_allclose(low, picture.image)
+    with pytest.raises(InputError, match="no frames"):
+        background_from_frames(iter([]), "median")
+    with pytest.raises(InputError, match="method"):
+        background_from_frames(frames, "mean")
+
+
+def test_command_writes_lattice_and_overlay(tmp_path, capsys):
+    picture = post_picture(0.3, 192, seed=26)
+    image_path = tmp_path / "posts.png"
+    cv2.imwrite(str(image_path), np.clip(picture.image, 0, 65535).astype(np.uint16))
+    output = tmp_path / "out" / "lattice.parquet"
+    code = main(
+        [
+            "lattice",
+            str(image_path),
+            "--pixel-size",
+            "1.15",
+            "--post-radius-um",
+            "10",
+            "-o",
+            str(output),
+        ]
+    )
+    assert code == 0
+    printed = capsys.readouterr().out
+    assert "from the count" in printed and "-ln(1 - covered)" in printed
+    lattice = load_lattice(output)
+    assert lattice.length_unit == "um" and lattice.n > 20
+    assert (tmp_path / "out" / "lattice_overlay.png").stat().st_size > 1000
+    assert not list((tmp_path / "out").glob(".*part*"))
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
+        (["--pixel-size", "0"], "pixel-size"),
+        (["--pixel-size", "1.15", "--post-radius-um", "500"], "larger than the image"),
+    ],
+)
+def test_command_errors(tmp_path, capsys, extra, message):
+    image_path = tmp_path / "posts.png"
+    cv2.imwrite(str(image_path), np.zeros((64, 64), np.uint8))
+    code = main(["lattice", str(image_path), *extra, "-o", str(tmp_path / "l.parquet")])
+    assert code == 2
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "l.parquet").exists()
+
+
+def test_command_unreadable_file(tmp_path, capsys):
+    bad = tmp_path / "broken.png"
+    bad.write_text("not an image")
+    assert main(["lattice", str(bad), "--pixel-size", "1", "-o", str(tmp_path / "l.parquet")]) == 2
+    assert "not a readable image" in capsys.readouterr().err
+    missing = tmp_path / "missing.tif"
+    assert main(["lattice", str(missing), "--pixel-size", "1"]) == 2
+    assert math.isfinite(1.0)
