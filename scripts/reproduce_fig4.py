@@ -15,6 +15,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 from reproduce_common import cost_line, parse_args, run_and_collect, save_figure, save_numbers
 
+from analysis import local_exponent
 from simulate.sweep.studies import late_alpha, pool_curves
 
 CONTROL = "rho_pi_l2"
@@ -29,7 +30,7 @@ def main() -> int:
     dips = pooled[pooled["t"] >= 1.0].groupby(CONTROL)["alpha"].min()
     numbers = {"late_window": [t_max / 10, t_max], "points": []}
     print(f"Fig. 4 (B l/v0 = 5): alpha over t in [{t_max / 10:g}, {t_max:g}] (paper: -> 1)")
-    for _, row in late.iterrows():
+    for row in late.to_dict("records"):
         rho = row[CONTROL]
         print(
             f"  rho pi l^2 = {rho:5.2f}: alpha_late = {row['alpha_late']:.3f} +- "
@@ -56,7 +57,9 @@ def _figure(pooled):
     colors = plt.cm.viridis(np.linspace(0, 1, pooled[CONTROL].nunique()))
     for color, (rho, group) in zip(colors, pooled.groupby(CONTROL), strict=True):
         ax_msd.loglog(group["t"], group["msd"], color=color, label=f"{rho:g}")
-        ax_alpha.semilogx(group["t"], group["alpha"], color=color)
+        # Half-decade fits: the 0.2-decade alpha column is too noisy to read by eye.
+        smooth = local_exponent(group["t"].to_numpy(), group["msd"].to_numpy(), window=0.5)
+        ax_alpha.semilogx(group["t"], smooth, color=color)
     ax_msd.set(xlabel="t v0/l", ylabel="MSD / l^2", title="(a) B l/v0 = 5")
     ax_msd.legend(title="rho pi l^2", fontsize=7)
     ax_alpha.axhline(1.0, ls="--", color="k")

@@ -16,6 +16,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 from reproduce_common import cost_line, parse_args, run_and_collect, save_figure, save_numbers
 
+from analysis import local_exponent
 from simulate.sweep.studies import alpha_crossing, late_alpha, point_columns, pool_curves
 
 CONTROL = "phi"
@@ -34,7 +35,7 @@ def main() -> int:
     crossing = alpha_crossing(curves, CONTROL, times, by)
     print(f"Fig. 5: alpha over t in [{t_max / 10:g}, {t_max:g}] against phi = rho pi b^2")
     numbers = {"late_window": [t_max / 10, t_max], "points": []}
-    for _, row in late.sort_values(CONTROL).iterrows():
+    for row in late.sort_values(CONTROL).to_dict("records"):
         side = "below" if row[CONTROL] < PHI_LORENTZ else "above"
         print(
             f"  b = {row['b']:.3f} l, phi = {row[CONTROL]:.3f} ({side} phi_L): alpha_late = "
@@ -74,7 +75,9 @@ def _figure(pooled):
     colors = plt.cm.plasma(np.linspace(0, 0.9, pooled[CONTROL].nunique()))
     for color, (phi, group) in zip(colors, pooled.groupby(CONTROL), strict=True):
         ax_msd.loglog(group["t"], group["msd"], color=color, label=f"{phi:.2f}")
-        ax_alpha.semilogx(group["t"], group["alpha"], color=color)
+        # Half-decade fits: the 0.2-decade alpha column is too noisy to read by eye.
+        smooth = local_exponent(group["t"].to_numpy(), group["msd"].to_numpy(), window=0.5)
+        ax_alpha.semilogx(group["t"], smooth, color=color)
     ax_msd.set(xlabel="t v0/l", ylabel="MSD / l^2", title="(a) B l/v0 = 5, hard core b")
     ax_msd.legend(title="rho pi b^2", fontsize=7)
     ax_alpha.axhline(0.5, ls="--", color="k")
