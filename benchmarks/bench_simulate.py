@@ -4,7 +4,7 @@ For each set-up (B l/v0 = 100 at rho pi l^2 = 1.17; B l/v0 = 5 with a hard core 
 at rho pi l^2 = 2.05) both engines run the same lattice and the same starts on one core
 over a short horizon; accuracy is the distance of the final positions (and headings) to a
 converged run (fast engine at tol = 1e-13, itself checked against tol = 1e-12).
-Throughput is simulated particle-time per wall second (particles x l/v0 per s).
+Throughput is simulated particle-time per CPU second of one core (particles x l/v0 per s).
 Then the wall time of the paper's B l/v0 = 100 study (1000 rollers to t = 1e4 l/v0 at one
 density) on 2 cores is extrapolated from a shorter run (or run for real with --full).
 
@@ -30,14 +30,18 @@ SETUPS = {
 
 
 def _timed(run, min_seconds: float = 0.5):
-    """Result of ``run()`` and its best wall time over repeats lasting >= min_seconds."""
+    """Result of ``run()`` and its best CPU time over repeats lasting >= min_seconds.
+
+    CPU time of this process (one numba thread), not wall time: the benchmark machine is
+    shared, and waiting for a core is not work done by the engine.
+    """
     best = np.inf
     spent = 0.0
     result = None
     while spent < min_seconds or result is None:
-        start = time.perf_counter()
+        start = time.process_time()
         result = run()
-        elapsed = time.perf_counter() - start
+        elapsed = time.process_time() - start
         best = min(best, elapsed)
         spent += elapsed
     return result, best
@@ -68,7 +72,7 @@ def compare(name: str, model: dict, n_particles: int, horizon: float) -> None:
     coarse, coarse_s = _timed(lambda: run("fast", tol=1e-4))
     ref, ref_s = _timed(lambda: run("reference"), min_seconds=0.0)
     work = n_particles * horizon
-    print(f"\n{name}: {n_particles} rollers x {horizon:g} l/v0, box 50 l, one core")
+    print(f"\n{name}: {n_particles} rollers x {horizon:g} l/v0, box 50 l, one core (CPU time)")
     print(
         f"  converged run (tol 1e-13) vs tol 1e-12: max |dr| = {_errors(check, converged)[1]:.1e} l"
     )

@@ -51,19 +51,19 @@ E5, E6, E7 = -17253.0 / 339200.0, 22.0 / 525.0, -1.0 / 40.0
 
 
 @numba.njit(cache=True, nogil=True)
-def _torque(x, y, th, ccx, ccy, in_l, in_b, n, strength_l, strength_b):
-    """Angular velocity from the active discs and cores (paper eq. 2)."""
+def _torque(x, y, th, ccx, ccy, act, in_b, n_act, strength_l, strength_b):
+    """Angular velocity from the active discs ``act[:n_act]`` and their cores (paper eq. 2)."""
     s = math.sin(th)
     c = math.cos(th)
     w = 0.0
-    for k in range(n):
-        if in_l[k]:
-            dx = ccx[k] - x
-            dy = ccy[k] - y
-            d = math.sqrt(dx * dx + dy * dy)
-            if d > 0.0:
-                strength = strength_l + strength_b if in_b[k] else strength_l
-                w += strength * (s * dx - c * dy) / d
+    for m in range(n_act):
+        k = act[m]
+        dx = ccx[k] - x
+        dy = ccy[k] - y
+        d = math.sqrt(dx * dx + dy * dy)
+        if d > 0.0:
+            strength = strength_l + strength_b if in_b[k] else strength_l
+            w += strength * (s * dx - c * dy) / d
     return w
 
 
@@ -128,23 +128,28 @@ def _is_post(g, inside):
 
 
 @numba.njit(cache=True, nogil=True)
-def _hermite_g(s, x0, y0, th0, x1, y1, th1, h, cx, cy, r2):
-    xs = _hermite(s, x0, math.cos(th0), x1, math.cos(th1), h)
-    ys = _hermite(s, y0, math.sin(th0), y1, math.sin(th1), h)
+def _hermite_g(s, x0, y0, c0, s0, x1, y1, c1, s1, h, cx, cy, r2):
+    xs = _hermite(s, x0, c0, x1, c1, h)
+    ys = _hermite(s, y0, s0, y1, s1, h)
     return (xs - cx) ** 2 + (ys - cy) ** 2 - r2
 
 
 @numba.njit(cache=True, nogil=True)
-def _scan_crossing(x0, y0, th0, x1, y1, th1, h, cx, cy, r2, inside):
-    """First crossing of one boundary on the Hermite path: ``(s_cross, s_post)`` or (2, 2)."""
+def _scan_crossing(x0, y0, c0, s0, x1, y1, c1, s1, h, cx, cy, r2, inside):
+    """First crossing of one boundary on the Hermite path: ``(s_cross, s_post)`` or (2, 2).
+
+    ``(c, s)`` are the unit tangents at the step ends. The crossing is bisected to
+    ~1e-5 of the step only: Newton on true sub-steps refines it (:func:`_locate_event`).
+    """
     s_prev = 0.0
     for i in range(1, N_SAMPLES + 1):
         s = i / N_SAMPLES
-        if _is_post(_hermite_g(s, x0, y0, th0, x1, y1, th1, h, cx, cy, r2), inside):
+        if _is_post(_hermite_g(s, x0, y0, c0, s0, x1, y1, c1, s1, h, cx, cy, r2), inside):
             lo, hi = s_prev, s
-            for _ in range(40):
+            for _ in range(13):
                 mid = 0.5 * (lo + hi)
-                if _is_post(_hermite_g(mid, x0, y0, th0, x1, y1, th1, h, cx, cy, r2), inside):
+                g_mid = _hermite_g(mid, x0, y0, c0, s0, x1, y1, c1, s1, h, cx, cy, r2)
+                if _is_post(g_mid, inside):
                     hi = mid
                 else:
                     lo = mid
@@ -163,6 +168,8 @@ def _earliest_event(x0, y0, th0, x1, y1, th1, h, kappa, ccx, ccy, in_l, in_b, n,
     ``kappa h^2 / 8`` (path length h, curvature <= kappa) is searched for a graze.
     """
     delta = 0.125 * kappa * h * h + 1e-13
+    c0, s0 = math.cos(th0), math.sin(th0)
+    c1, s1 = math.cos(th1), math.sin(th1)
     best_s, best_post, best_k, best_w = 2.0, 2.0, -1, -1
     ux, uy = x1 - x0, y1 - y0
     chord2 = ux * ux + uy * uy
@@ -187,7 +194,9 @@ def _earliest_event(x0, y0, th0, x1, y1, th1, h, kappa, ccx, ccy, in_l, in_b, n,
             elif not search:
                 search = max(d0sq, d1sq) > (radius - delta) ** 2
             if search:
-                s_cross, s_post = _scan_crossing(x0, y0, th0, x1, y1, th1, h, cx, cy, r2, inside)
+                s_cross, s_post = _scan_crossing(
+                    x0, y0, c0, s0, x1, y1, c1, s1, h, cx, cy, r2, inside
+                )
                 if s_cross < best_s:
                     best_s, best_post, best_k, best_w = s_cross, s_post, k, which
     return best_s, best_post, best_k, best_w
@@ -348,10 +357,12 @@ def _first_entry(x, y, c, s, s_max, centers, lx, ly, nx, ny, cstart, cobst, qidx
 
 
 @numba.njit(cache=True, nogil=True)
-def _count_active(in_l, n):
+def _fill_active(in_l, n, act):
+    """Write the indices of the active candidates into ``act``; return how many."""
     count = 0
     for k in range(n):
         if in_l[k]:
+            act[count] = k
             count += 1
     return count
 
@@ -400,6 +411,7 @@ def fast_particle(
     ccy = np.empty(cap)
     in_l = np.zeros(cap, dtype=np.bool_)
     in_b = np.zeros(cap, dtype=np.bool_)
+    act = np.zeros(cap, dtype=np.int64)
     oin_l = np.zeros(cap, dtype=np.bool_)
     oin_b = np.zeros(cap, dtype=np.bool_)
     b2 = b * b if b > 0.0 else 0.0
@@ -434,7 +446,7 @@ def fast_particle(
         oin_b,
     )
     list_x, list_y = x, y
-    n_active = _count_active(in_l, n)
+    n_active = _fill_active(in_l, n, act)
     h = min(H_MAX, 0.1 / (bl + bb))
     w1 = 0.0
     w1_valid = False
@@ -497,7 +509,7 @@ def fast_particle(
             for k in range(n):
                 if cid[k] == j:
                     in_l[k] = True
-            n_active = _count_active(in_l, n)
+            n_active = _fill_active(in_l, n, act)
             w1_valid = False
             stats[p, 2] += 1
             continue
@@ -527,8 +539,9 @@ def fast_particle(
                 oin_b,
             )
             list_x, list_y = x, y
+            n_active = _fill_active(in_l, n, act)  # candidate indices changed
         if not w1_valid:
-            w1 = _torque(x, y, th, ccx, ccy, in_l, in_b, n, bl, bb)
+            w1 = _torque(x, y, th, ccx, ccy, act, in_b, n_active, bl, bb)
             w1_valid = True
         remaining = t_stop - t
         h_try = min(h, H_MAX)
@@ -536,7 +549,9 @@ def fast_particle(
         if last:
             h_try = remaining
         while True:
-            x1, y1, th1, w7, err = _dp_step(x, y, th, w1, h_try, ccx, ccy, in_l, in_b, n, bl, bb)
+            x1, y1, th1, w7, err = _dp_step(
+                x, y, th, w1, h_try, ccx, ccy, act, in_b, n_active, bl, bb
+            )
             ratio = err / tol
             if ratio <= 1.0 or h_try < 1e-13:
                 break
@@ -572,9 +587,9 @@ def fast_particle(
                 end_post,
                 ccx,
                 ccy,
-                in_l,
+                act,
                 in_b,
-                n,
+                n_active,
                 bl,
                 bb,
                 k,
@@ -587,7 +602,7 @@ def fast_particle(
                 in_l[k] = not in_l[k]
             else:
                 in_b[k] = not in_b[k]
-            n_active = _count_active(in_l, n)
+            n_active = _fill_active(in_l, n, act)
         w1_valid = False
 
 
