@@ -48,7 +48,7 @@ class SyntheticSettings:
     n_frames: int = 300
     fps: float = 100.0
     pixel_size_um: float = 1.15
-    n_rollers: int = 16
+    n_rollers: int = 24
     v0_um_s: float = 240.0
     D_rot: float = 1.5
     post_radius_um: float = 10.0
@@ -198,7 +198,9 @@ def render_acquisition(
         drawn, shape, settings.pixel_size_um, radius_um=settings.post_radius_um, seed=seed + 2
     )
     with atomic_output(folder / f"{name}_posts.png") as tmp:
-        image = np.clip(picture.image / 4.0, 0, 255).astype(np.uint8)  # 8-bit camera
+        # An 8-bit camera: the background (1000 counts, +-15 % illumination) at about half
+        # of full scale, so that nothing saturates.
+        image = np.clip(picture.image / 8.0, 0, 255).astype(np.uint8)
         Image.fromarray(image).save(tmp, format="PNG")
     area = settings.field_um**2
     return {
