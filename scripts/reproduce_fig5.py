@@ -31,7 +31,9 @@ def main() -> int:
     pooled = pool_curves(curves, by)
     t_max = float(curves["t"].max())
     late = late_alpha(curves, t_max / 10, by)
-    times = [float(t) for t in 10.0 ** np.arange(1.0, np.log10(t_max / 2) + 1e-9, 0.5)]
+    # Half-decade times from 100 l/v0 (past the ballistic and first-cage transient, as
+    # for Fig. 3) up to t_max / 2.
+    times = [float(t) for t in 10.0 ** np.arange(2.0, np.log10(t_max / 2) + 1e-9, 0.5)]
     crossing = alpha_crossing(curves, CONTROL, times, by)
     print(f"Fig. 5: alpha over t in [{t_max / 10:g}, {t_max:g}] against phi = rho pi b^2")
     numbers = {"late_window": [t_max / 10, t_max], "points": []}
