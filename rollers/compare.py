@@ -126,7 +126,7 @@ def reference_model_curves(match: ModelMatch) -> tuple[dict[str, pd.DataFrame], 
     info : dict
         The study and the bundled point used (its rho pi b^2, rho pi l^2, b/l).
     """
-    from simulate.reference_curves import list_references, load_reference, nearest_point
+    from simulate.reference_curves import list_references, load_reference
 
     if REFERENCE_STUDY not in list_references():
         raise InputError(
@@ -134,17 +134,37 @@ def reference_model_curves(match: ModelMatch) -> tuple[dict[str, pd.DataFrame], 
             "(use --compare simulate to simulate the matching model on the spot)"
         )
     curves = load_reference(REFERENCE_STUDY, l=match.l, v0=match.v0, b=match.b)
-    point = nearest_point(curves, rho_pi_b2=match.rho_pi_b2)
+    point = _nearest_hard_core_point(curves, match)
     by = curves.attrs.get("point_columns", [])
     info = {
         "source": "reference",
         "study": REFERENCE_STUDY,
         "point": {c: _plain(point[c].iloc[0]) for c in by if c in point},
-        "rho_pi_b2_used": _plain(point["rho_pi_b2"].iloc[0]),
+        "hard_core_rho_pi_b2_used": _plain(point["phi_hard_core"].iloc[0]),
     }
     msd = point[["t", "msd"] + (["msd_sem"] if "msd_sem" in point else [])]
     alpha = point[["t", "alpha"] + (["alpha_sem"] if "alpha_sem" in point else [])]
     return {"msd": msd.reset_index(drop=True), "alpha_t": alpha.reset_index(drop=True)}, info
+
+
+def _nearest_hard_core_point(curves: pd.DataFrame, match: ModelMatch) -> pd.DataFrame:
+    """The bundled curve whose hard-core density rho pi b^2 (b the model's own hard core)
+    is nearest the experiment's; ties broken by rho pi l^2.
+
+    Localisation is set by the hard cores alone (paper, last section), so the model's
+    ``rho_pi_l2 * b**2`` (b in l) is matched to the measured rho pi b^2 first.
+    """
+    by = curves.attrs.get("point_columns", [])
+    if "b" not in curves or "rho_pi_l2" not in curves:
+        raise InputError(f"reference study {REFERENCE_STUDY}: needs 'b' and 'rho_pi_l2' columns")
+    curves = curves.assign(phi_hard_core=curves["rho_pi_l2"] * curves["b"] ** 2)
+    points = curves.drop_duplicates(by)
+    target = max(match.rho_pi_b2, 1e-9)
+    distance = (points["phi_hard_core"] - target).abs() / target + 0.1 * (
+        points["rho_pi_l2"] - match.rho_pi_l2
+    ).abs() / max(match.rho_pi_l2, 1e-9)
+    best = points.loc[distance.idxmin(), by]
+    return curves[(curves[by] == best).all(axis=1)].reset_index(drop=True)
 
 
 def simulated_model_curves(
