@@ -68,39 +68,60 @@ def _torque(x, y, th, ccx, ccy, act, in_b, n_act, strength_l, strength_b):
 
 
 @numba.njit(cache=True, nogil=True)
-def _dp_step(x, y, th, w1, h, ccx, ccy, in_l, in_b, n, bl, bb):
-    """One Dormand-Prince 5(4) step; returns the 5th-order state, its torque, the error."""
+def _torque_cs(x, y, c, s, ccx, ccy, act, in_b, n_act, strength_l, strength_b):
+    """:func:`_torque` with the heading given as the vector ``(c, s)``."""
+    w = 0.0
+    for m in range(n_act):
+        k = act[m]
+        dx = ccx[k] - x
+        dy = ccy[k] - y
+        d = math.sqrt(dx * dx + dy * dy)
+        if d > 0.0:
+            strength = strength_l + strength_b if in_b[k] else strength_l
+            w += strength * (s * dx - c * dy) / d
+    return w
+
+
+@numba.njit(cache=True, nogil=True)
+def _dp_step(x, y, th, w1, h, ccx, ccy, act, in_b, n_act, bl, bb):
+    """One Dormand-Prince 5(4) step; returns the 5th-order state, its torque, the error.
+
+    The stages carry the heading also as the vector (c, s) = (cos, sin)(theta), with
+    c' = -s w and s' = c w, so that no stage needs a sine or cosine; the system is
+    equivalent on c^2 + s^2 = 1 and the step starts on it (``th`` is authoritative).
+    """
     c1, s1 = math.cos(th), math.sin(th)
     x2 = x + h * A21 * c1
     y2 = y + h * A21 * s1
-    t2 = th + h * A21 * w1
-    c2, s2 = math.cos(t2), math.sin(t2)
-    w2 = _torque(x2, y2, t2, ccx, ccy, in_l, in_b, n, bl, bb)
+    c2 = c1 + h * A21 * (-s1 * w1)
+    s2 = s1 + h * A21 * (c1 * w1)
+    w2 = _torque_cs(x2, y2, c2, s2, ccx, ccy, act, in_b, n_act, bl, bb)
     x3 = x + h * (A31 * c1 + A32 * c2)
     y3 = y + h * (A31 * s1 + A32 * s2)
-    t3 = th + h * (A31 * w1 + A32 * w2)
-    c3, s3 = math.cos(t3), math.sin(t3)
-    w3 = _torque(x3, y3, t3, ccx, ccy, in_l, in_b, n, bl, bb)
+    c3 = c1 - h * (A31 * s1 * w1 + A32 * s2 * w2)
+    s3 = s1 + h * (A31 * c1 * w1 + A32 * c2 * w2)
+    w3 = _torque_cs(x3, y3, c3, s3, ccx, ccy, act, in_b, n_act, bl, bb)
     x4 = x + h * (A41 * c1 + A42 * c2 + A43 * c3)
     y4 = y + h * (A41 * s1 + A42 * s2 + A43 * s3)
-    t4 = th + h * (A41 * w1 + A42 * w2 + A43 * w3)
-    c4, s4 = math.cos(t4), math.sin(t4)
-    w4 = _torque(x4, y4, t4, ccx, ccy, in_l, in_b, n, bl, bb)
+    c4 = c1 - h * (A41 * s1 * w1 + A42 * s2 * w2 + A43 * s3 * w3)
+    s4 = s1 + h * (A41 * c1 * w1 + A42 * c2 * w2 + A43 * c3 * w3)
+    w4 = _torque_cs(x4, y4, c4, s4, ccx, ccy, act, in_b, n_act, bl, bb)
     x5 = x + h * (A51 * c1 + A52 * c2 + A53 * c3 + A54 * c4)
     y5 = y + h * (A51 * s1 + A52 * s2 + A53 * s3 + A54 * s4)
-    t5 = th + h * (A51 * w1 + A52 * w2 + A53 * w3 + A54 * w4)
-    c5, s5 = math.cos(t5), math.sin(t5)
-    w5 = _torque(x5, y5, t5, ccx, ccy, in_l, in_b, n, bl, bb)
+    c5 = c1 - h * (A51 * s1 * w1 + A52 * s2 * w2 + A53 * s3 * w3 + A54 * s4 * w4)
+    s5 = s1 + h * (A51 * c1 * w1 + A52 * c2 * w2 + A53 * c3 * w3 + A54 * c4 * w4)
+    w5 = _torque_cs(x5, y5, c5, s5, ccx, ccy, act, in_b, n_act, bl, bb)
     x6 = x + h * (A61 * c1 + A62 * c2 + A63 * c3 + A64 * c4 + A65 * c5)
     y6 = y + h * (A61 * s1 + A62 * s2 + A63 * s3 + A64 * s4 + A65 * s5)
-    t6 = th + h * (A61 * w1 + A62 * w2 + A63 * w3 + A64 * w4 + A65 * w5)
-    c6, s6 = math.cos(t6), math.sin(t6)
-    w6 = _torque(x6, y6, t6, ccx, ccy, in_l, in_b, n, bl, bb)
+    c6 = c1 - h * (A61 * s1 * w1 + A62 * s2 * w2 + A63 * s3 * w3 + A64 * s4 * w4 + A65 * s5 * w5)
+    s6 = s1 + h * (A61 * c1 * w1 + A62 * c2 * w2 + A63 * c3 * w3 + A64 * c4 * w4 + A65 * c5 * w5)
+    w6 = _torque_cs(x6, y6, c6, s6, ccx, ccy, act, in_b, n_act, bl, bb)
     x7 = x + h * (B1 * c1 + B3 * c3 + B4 * c4 + B5 * c5 + B6 * c6)
     y7 = y + h * (B1 * s1 + B3 * s3 + B4 * s4 + B5 * s5 + B6 * s6)
     t7 = th + h * (B1 * w1 + B3 * w3 + B4 * w4 + B5 * w5 + B6 * w6)
-    c7, s7 = math.cos(t7), math.sin(t7)
-    w7 = _torque(x7, y7, t7, ccx, ccy, in_l, in_b, n, bl, bb)
+    c7 = c1 - h * (B1 * s1 * w1 + B3 * s3 * w3 + B4 * s4 * w4 + B5 * s5 * w5 + B6 * s6 * w6)
+    s7 = s1 + h * (B1 * c1 * w1 + B3 * c3 * w3 + B4 * c4 * w4 + B5 * c5 * w5 + B6 * c6 * w6)
+    w7 = _torque_cs(x7, y7, c7, s7, ccx, ccy, act, in_b, n_act, bl, bb)
     ex = h * (E1 * c1 + E3 * c3 + E4 * c4 + E5 * c5 + E6 * c6 + E7 * c7)
     ey = h * (E1 * s1 + E3 * s3 + E4 * s4 + E5 * s5 + E6 * s6 + E7 * s7)
     et = h * (E1 * w1 + E3 * w3 + E4 * w4 + E5 * w5 + E6 * w6 + E7 * w7)
@@ -754,6 +775,112 @@ def run_reference(
 ):
     """Reference engine over all particles in parallel (``numba.prange``)."""
     for p in numba.prange(x0.shape[0]):
+        reference_particle(
+            p,
+            x0[p],
+            y0[p],
+            th0[p],
+            centers,
+            lx,
+            ly,
+            nx,
+            ny,
+            cstart,
+            cobst,
+            bl,
+            bb,
+            b,
+            D,
+            dt_scale,
+            times,
+            rng_states[p],
+            out,
+            progress,
+            stats,
+            cap,
+        )
+
+
+@numba.njit(cache=True, nogil=True)
+def run_fast_serial(
+    x0,
+    y0,
+    th0,
+    rng_states,
+    centers,
+    lx,
+    ly,
+    nx,
+    ny,
+    cstart,
+    cobst,
+    bl,
+    bb,
+    b,
+    D,
+    noise_dt,
+    tol,
+    times,
+    out,
+    progress,
+    stats,
+    cap,
+):
+    """Fast engine over all particles on the calling thread (one core, no thread pool)."""
+    for p in range(x0.shape[0]):
+        fast_particle(
+            p,
+            x0[p],
+            y0[p],
+            th0[p],
+            centers,
+            lx,
+            ly,
+            nx,
+            ny,
+            cstart,
+            cobst,
+            bl,
+            bb,
+            b,
+            D,
+            noise_dt,
+            tol,
+            times,
+            rng_states[p],
+            out,
+            progress,
+            stats,
+            cap,
+        )
+
+
+@numba.njit(cache=True, nogil=True)
+def run_reference_serial(
+    x0,
+    y0,
+    th0,
+    rng_states,
+    centers,
+    lx,
+    ly,
+    nx,
+    ny,
+    cstart,
+    cobst,
+    bl,
+    bb,
+    b,
+    D,
+    dt_scale,
+    times,
+    out,
+    progress,
+    stats,
+    cap,
+):
+    """Reference engine over all particles on the calling thread (one core)."""
+    for p in range(x0.shape[0]):
         reference_particle(
             p,
             x0[p],

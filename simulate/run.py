@@ -105,6 +105,8 @@ def simulate_trajectories(
     """
     if engine not in ENGINES:
         raise InputError(f"engine must be one of {list(ENGINES)}, got {engine!r}")
+    if threads is not None and (not isinstance(threads, int) or threads < 1):
+        raise InputError(f"threads must be a positive integer, got {threads!r}")
     if lattice.box is None:
         raise InputError("the simulator needs a periodic lattice (a box, not a window)")
     scale = 1.0 / lattice.l
@@ -129,11 +131,12 @@ def simulate_trajectories(
     written = np.zeros(n_p, dtype=np.int64)
     counters = np.zeros((n_p, 4), dtype=np.int64)
     common = (centers, lx, ly, nx, ny, cstart, cobst, float(B), float(B_hc), b, float(D))
+    serial = threads == 1  # one core: skip the thread pool (and its spin-waits) entirely
     if engine == "fast":
-        kernel = _kernels.run_fast
+        kernel = _kernels.run_fast_serial if serial else _kernels.run_fast
         extra = (float(noise_dt), float(tol))
     else:
-        kernel = _kernels.run_reference
+        kernel = _kernels.run_reference_serial if serial else _kernels.run_reference
         extra = (float(dt_scale),)
     args = (start[:, 0].copy(), start[:, 1].copy(), heading, rng_states, *common, *extra, times)
     seconds = _run_with_progress(
@@ -335,8 +338,8 @@ def _run_with_progress(kernel, args, written, total, progress, threads) -> float
 
     def work() -> None:
         try:
-            if threads is not None:
-                numba.set_num_threads(int(threads))
+            if threads is not None and threads > 1:
+                numba.set_num_threads(min(int(threads), numba.config.NUMBA_NUM_THREADS))
             kernel(*args)
         except BaseException as error:  # re-raised in the caller's thread
             failure.append(error)
