@@ -162,3 +162,28 @@ def test_parse_quantity_conversions():
     assert parse_quantity("f", 25, RATE_UNITS_HZ, "Hz") == 25.0
     with pytest.raises(InputError, match="r: unit 'px' is not one of"):
         parse_quantity("r", "3 px", LENGTH_UNITS_UM, "um")
+
+
+@pytest.mark.parametrize(
+    ("body", "message"),
+    [
+        (BASE + '[[movie]]\npath = "missing.tif"\n', "missing.tif: movie not found"),
+        ("unknown = 1\n" + BASE + '[[movie]]\npath = "m0.tif"\n', "unknown key 'unknown'"),
+        (
+            BASE.replace("fps = 188", 'fps = "188 um"') + '[[movie]]\npath = "m0.tif"\n',
+            "camera.fps",
+        ),
+        (BASE + '[analysis]\nbins = 3\n[[movie]]\npath = "m0.tif"\n', "analysis.bins"),
+        (BASE + '[[movie]]\npath = "m0.tif"\nposts = "big.png"\n', "frames are 50x40 px"),
+    ],
+)
+def test_cli_fails_before_any_work_with_one_line(folder, capsys, body, message):
+    from rollers.cli import main
+
+    _posts(folder / "big.png", shape=(60, 60))
+    out = folder / "out"
+    assert main(["run", str(_toml(folder, body)), "--out", str(out)]) == 2
+    error = capsys.readouterr().err.strip()
+    assert error.startswith("rollers run: error: ") and message in error
+    assert "\n" not in error
+    assert not out.exists()  # nothing was started
