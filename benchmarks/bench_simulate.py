@@ -70,7 +70,7 @@ def compare(name: str, model: dict, n_particles: int, horizon: float) -> None:
     fast, fast_s = _timed(lambda: run("fast"))
     loose, loose_s = _timed(lambda: run("fast", tol=1e-6))
     coarse, coarse_s = _timed(lambda: run("fast", tol=1e-4))
-    ref, ref_s = _timed(lambda: run("reference"), min_seconds=0.0)
+    ref, ref_s = _timed(lambda: run("reference"), min_seconds=1.0)
     work = n_particles * horizon
     print(f"\n{name}: {n_particles} rollers x {horizon:g} l/v0, box 50 l, one core (CPU time)")
     print(
