@@ -159,16 +159,17 @@ def alpha_crossing(
     times: Sequence[float],
     by: Sequence[str] | None = None,
     window: float = 0.5,
+    n_near: int | None = 4,
 ) -> Crossing:
     """Locate where alpha(control, t) stops depending on t: the localisation transition.
 
-    At each time alpha(c, t) is fitted by a straight line in the control c over the swept
-    range (alpha rises towards 1 on the diffusive side and falls towards 0 on the
-    localised side, ever more steeply as t grows); the transition is the point closest,
-    in least squares, to all the lines at once (paper: rho_c pi l^2 = 1.17,
-    alpha_c = 0.60 +- 0.02 at B l/v0 = 100). Fitting lines over every density, rather
-    than locating sign changes between neighbouring densities, keeps the estimate stable
-    against the noise of alpha at single points.
+    At each time alpha(c, t) is fitted by a straight line in the control c (alpha rises
+    towards 1 on the diffusive side and falls towards 0 on the localised side, ever more
+    steeply as t grows); the transition is the point closest, in least squares, to all
+    the lines at once, refined once on the ``n_near`` control values nearest to it
+    (paper: rho_c pi l^2 = 1.17, alpha_c = 0.60 +- 0.02 at B l/v0 = 100). Fitting lines
+    over several densities, rather than locating sign changes between neighbouring
+    densities, keeps the estimate stable against the noise of alpha at single points.
 
     Parameters
     ----------
@@ -182,16 +183,20 @@ def alpha_crossing(
         Point columns (default: :func:`point_columns`).
     window : float
         Fitting window of alpha in decades of t (see :func:`alpha_at`).
+    n_near : int or None
+        After a first estimate from every control value, refit the lines on the
+        ``n_near`` values nearest to it (None: no refinement).
     """
     times = sorted(float(t) for t in times)
     if len(times) < 2:
         raise InputError("alpha_crossing needs at least two times")
-    estimate = _crossing_estimate(curves, control, times, by, window)
+    estimate = _crossing_estimate(curves, control, times, by, window, n_near)
     seeds = sorted(curves[SEED].unique()) if SEED in curves else []
     errors = (np.nan, np.nan)
     if len(seeds) >= 2:
         loo = [
-            _crossing_estimate(curves[curves[SEED] != s], control, times, by, window) for s in seeds
+            _crossing_estimate(curves[curves[SEED] != s], control, times, by, window, n_near)
+            for s in seeds
         ]
         values = np.array([[e[0], e[1]] for e in loo])
         n = len(seeds)
@@ -199,9 +204,19 @@ def alpha_crossing(
     return Crossing(estimate[0], estimate[1], float(errors[0]), float(errors[1]), estimate[2])
 
 
-def _crossing_estimate(curves, control, times, by, window):
+def _crossing_estimate(curves, control, times, by, window, n_near):
     pooled = pool_curves(curves, by)
     alphas = alpha_at(pooled, control, times, window)
+    control_c, alpha_c, pairs = _common_point(alphas, times)
+    if n_near and np.isfinite(control_c) and len(alphas) > n_near:
+        # alpha(c) is sigmoidal over a wide range: refit lines on the points nearest it.
+        grid = alphas.index.to_numpy(float)
+        near = np.argsort(np.abs(grid - control_c), kind="stable")[:n_near]
+        control_c, alpha_c, pairs = _common_point(alphas.iloc[np.sort(near)], times)
+    return control_c, alpha_c, pairs
+
+
+def _common_point(alphas: pd.DataFrame, times: Sequence[float]):
     grid = alphas.index.to_numpy(float)
     centre = grid.mean()
     # alpha(c, t) ~ a_t + s_t (c - centre) near the transition, one line per time.
