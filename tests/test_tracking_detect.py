@@ -67,9 +67,11 @@ def _agreement(a, b, tol=0.01):
 def test_fast_engine_gives_trackpy_features(movie, options):
     frame = tifffile.imread(movie, key=6)
     theirs = locate(frame, 7, engine="trackpy", **options)
-    ours = locate(frame, 7, engine="fast", **options)
+    ours = locate(frame, 7, engine="fast", precision="float64", **options)
     assert len(ours) == len(theirs) > 0
     assert _agreement(theirs, ours, 1e-5) == 1.0
+    fast = locate(frame, 7, engine="fast", **options)  # float32 low-pass, the default
+    assert _agreement(theirs, fast, 0.01) >= 0.995
     # Same to rounding for sigma = 1; other widths differ in the last bits of the low-pass,
     # which moves the integer rounding of a few band-pass pixels (1e-6 relative).
     if options.get("noise_size", 1) == 1:
@@ -101,10 +103,13 @@ def test_fast_engine_other_images(movie, kind):
 
 
 def test_float32_precision_agrees_within_hundredth_of_pixel(movie):
-    frame = tifffile.imread(movie, key=4)
-    theirs = locate(frame, 7, engine="trackpy", minmass=50)
-    ours = locate(frame, 7, engine="fast", minmass=50, precision="float32")
-    assert _agreement(theirs, ours, 0.01) >= 0.995
+    matched = []
+    for key in range(12):
+        frame = tifffile.imread(movie, key=key)
+        theirs = locate(frame, 7, engine="trackpy", minmass=0)
+        ours = locate(frame, 7, engine="fast", minmass=0, precision="float32")
+        matched.append(_agreement(theirs, ours, 0.01))
+    assert np.mean(matched) >= 0.995
 
 
 def test_percentile_from_histogram_matches_numpy():

@@ -109,7 +109,7 @@ def locate(
     *,
     engine: str = "fast",
     frame_no: int = 0,
-    precision: str = "float64",
+    precision: str = "float32",
     **params: Any,
 ) -> pd.DataFrame:
     """Locate the rollers in one frame (Crocker-Grier, trackpy's parameters and columns).
@@ -127,8 +127,8 @@ def locate(
         Written to the ``frame`` column.
     precision : {"float32", "float64"}
         Arithmetic of the fast engine's Gaussian low-pass. float64 reproduces trackpy's
-        band-pass to ~1e-13 (identical features in practice); float32 is faster and moves
-        positions by ~1e-5 px.
+        band-pass to ~1e-13 (identical features in practice); float32 (default) is about
+        twice as fast for this step and moves positions by ~1e-5 px.
     **params
         trackpy's ``minmass, maxsize, separation, noise_size, smoothing_size, threshold,
         invert, percentile, topn, preprocess, max_iterations, characterize``.
@@ -282,7 +282,7 @@ def _locate_fast(
     preprocess,
     max_iterations,
     characterize,
-    precision="float64",
+    precision="float32",
 ) -> pd.DataFrame:
     """trackpy.locate's pipeline with the full-frame steps done by OpenCV (see module doc)."""
     from trackpy.find import where_close
@@ -304,7 +304,7 @@ def _locate_fast(
         else raw_image
     )
     scale_factor, image, histogram = _convert_to_int(
-        image, np.uint8 if is_float else raw_image.dtype
+        image, np.uint8 if is_float else raw_image.dtype, threshold if preprocess else -1.0
     )
     margin = tuple(
         max(r, s // 2 - 1, m // 2)
@@ -364,17 +364,32 @@ def _bandpass_cv(
     if any(n >= s for n, s in zip(noise_size, smoothing_size, strict=True)):
         raise InputError("noise_size must be smaller than smoothing_size")
     integer = np.issubdtype(image.dtype, np.integer)
-    source = image if image.dtype in (np.uint8, np.uint16, np.int16) else image.astype(np.float64)
     depth = cv2.CV_64F if precision == "float64" or not integer else cv2.CV_32F
+    # OpenCV filters float input much faster than it converts 16-bit input on the fly. In
+    # float32 the darkest level is taken out first (and its low-pass, a known border
+    # profile, added back below) so that a large camera offset costs no precision.
+    exact_box = image.dtype in (np.uint8, np.uint16)
+    offset = float(image.min()) if exact_box and depth == cv2.CV_32F else 0.0
+    source = image.astype(np.float64 if depth == cv2.CV_64F else np.float32)
+    if offset:
+        source -= np.float32(offset)
     kernels = [gaussian_kernel(s, 4) if s > 0 else np.ones(1) for s in noise_size]
     if depth == cv2.CV_32F:
         kernels = [k.astype(np.float32) for k in kernels]
     lowpass = cv2.sepFilter2D(source, depth, kernels[1], kernels[0], borderType=cv2.BORDER_CONSTANT)
-    if image.dtype in (np.uint8, np.uint16):
+    if exact_box:
         # Exact integer box sums and floor division (numba): scipy's in-place integer
         # filtering truncates each pass, which these reproduce bit for bit.
+        profiles = [_zero_padded_profile(n, k) for n, k in zip(image.shape, kernels, strict=True)]
         _subtract_boxcar(
-            lowpass, image, int(smoothing_size[0]), int(smoothing_size[1]), float(threshold)
+            lowpass,
+            image,
+            int(smoothing_size[0]),
+            int(smoothing_size[1]),
+            float(threshold),
+            offset,
+            profiles[0],
+            profiles[1],
         )
         return lowpass
     box_depth = cv2.CV_32F if integer else cv2.CV_64F
@@ -402,9 +417,18 @@ def _floor_div(total, size, inverse):  # pragma: no cover - numba
     return q
 
 
+def _zero_padded_profile(length: int, kernel: np.ndarray) -> np.ndarray:
+    """Low-pass of a row of ones with zero padding: 1 inside, less within a kernel of the
+    edges (float64)."""
+    return np.convolve(np.ones(length), np.asarray(kernel, np.float64), mode="same")
+
+
 @numba.njit(cache=True, nogil=True)
-def _subtract_boxcar(lowpass, image, size_y, size_x, threshold):  # pragma: no cover - numba
-    """``lowpass -= boxcar(image)``, then zero below ``threshold``, in place, row by row.
+def _subtract_boxcar(
+    lowpass, image, size_y, size_x, threshold, offset, profile_y, profile_x
+):  # pragma: no cover - numba
+    """``lowpass += offset * low-pass of ones; lowpass -= boxcar(image)``, then zero below
+    ``threshold``, in place, row by row.
 
     The boxcar is trackpy's: a running mean over ``size_y`` rows, truncated to an integer,
     then over ``size_x`` columns, truncated again, edges repeated (scipy's "nearest").
@@ -437,9 +461,10 @@ def _subtract_boxcar(lowpass, image, size_y, size_x, threshold):  # pragma: no c
             total += mean_y[width - 1]
             prefix[half_x + width + k + 1] = total
         out = lowpass[i]
+        row_offset = offset * profile_y[i]
         for j in range(width):
             box = _floor_div(prefix[j + size_x] - prefix[j], size_x, inverse_x)
-            value = out[j] - box
+            value = out[j] + row_offset * profile_x[j] - box
             out[j] = value if value >= threshold else 0.0
         add = min(i + half_y + 1, height - 1)
         sub = max(i - half_y, 0)
@@ -468,16 +493,19 @@ def _scale_to_int(image, scale, out, histogram):  # pragma: no cover - numba
             histogram[out[i, j]] += 1
 
 
-def _convert_to_int(image: np.ndarray, dtype: np.dtype):
+def _convert_to_int(image: np.ndarray, dtype: np.dtype, threshold_floor: float = -1.0):
     """trackpy.preprocessing.convert_to_int, in one pass for a non-negative band-pass.
 
     Returns ``(scale_factor, image, histogram)``; the histogram of the 8/16-bit result
     comes free with the conversion (None when another route was taken).
+    ``threshold_floor`` is a known lower bound of ``image`` (the band-pass threshold).
     """
     if np.issubdtype(image.dtype, np.integer):
         return 1.0, image, None
-    image_min, image_max = (float(v) for v in _min_max(image))
-    if image_min < 0 or np.dtype(dtype) not in (np.uint8, np.uint16):
+    image_max = float(image.max())
+    # The band-pass is >= 0 whenever its threshold is; check the minimum only otherwise.
+    negative = threshold_floor < 0 and float(image.min()) < 0
+    if negative or np.dtype(dtype) not in (np.uint8, np.uint16):
         from trackpy.preprocessing import convert_to_int
 
         return (*convert_to_int(image, dtype), None)
@@ -487,16 +515,6 @@ def _convert_to_int(image: np.ndarray, dtype: np.dtype):
     # numpy multiplies a float32 array by a Python float in float32: do the same.
     _scale_to_int(image, image.dtype.type(scale), out, histogram)
     return scale, out, histogram
-
-
-@numba.njit(cache=True, nogil=True)
-def _min_max(image):  # pragma: no cover - numba
-    low = image[0, 0]
-    high = image[0, 0]
-    for value in image.ravel():
-        low = min(low, value)
-        high = max(high, value)
-    return low, high
 
 
 def _local_maxima_cv(
