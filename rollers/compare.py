@@ -76,6 +76,13 @@ class ModelMatch:
         return self.l / self.v0
 
 
+def obstacle_density(segmentation: Mapping[str, Any]) -> float:
+    """rho pi b^2 as the pipeline reports it (see rollers.pipeline.analysis_adapter)."""
+    from rollers.pipeline.analysis_adapter import obstacle_density as density
+
+    return density(segmentation)
+
+
 def match_model(summary: Mapping[str, Any], post_radius_um: float) -> ModelMatch:
     """Model parameters for one movie's analysis summary (see :mod:`rollers.pipeline`).
 
@@ -83,7 +90,7 @@ def match_model(summary: Mapping[str, Any], post_radius_um: float) -> ModelMatch
     ----------
     summary : mapping
         ``summary.json`` of the analysis stage (``v0``, ``D_half``, ``radial_range_l``,
-        ``segmentation.rho_pi_b2_count``, ``segmentation.b_um``).
+        ``segmentation.rho_pi_b2_covered`` or ``rho_pi_b2_count``, ``segmentation.b_um``).
     post_radius_um : float
         Post radius given in the experiment description (used if not fitted).
     """
@@ -93,7 +100,7 @@ def match_model(summary: Mapping[str, Any], post_radius_um: float) -> ModelMatch
     segmentation = summary.get("segmentation", {})
     b = _finite(segmentation.get("b_um"))
     b = b if b > 0 else float(post_radius_um)
-    rho_pi_b2 = _finite(segmentation.get("rho_pi_b2_count"))
+    rho_pi_b2 = obstacle_density(segmentation)
     if not (rho_pi_b2 >= 0):
         raise InputError("cannot match the model: the obstacle density was not measured")
     l_measured = _finite(summary.get("radial_range_l"))
@@ -245,6 +252,7 @@ def compare_to_folder(
     name = json.loads((analyze_folder / "manifest.json").read_text()).get("label", "")
     match = match_model(summary, summary.get("alpha_windows", {}).get("b") or 10.0)
     experiment = {c: read_curve(analyze_folder, c) for c in ("speed_pdf", "msd", "vacf", "alpha_t")}
+    experiment = _well_sampled(experiment)
     source = settings.get("source", "reference")
     warnings: list[str] = []
     if source == "reference":
@@ -309,6 +317,20 @@ def overlay_figure(
     return figure
 
 
+def _well_sampled(curves: dict[str, pd.DataFrame | None], min_pairs: int = 50) -> dict:
+    """Drop the lags averaged over fewer than ``min_pairs`` pairs (noise, not physics)."""
+    msd = curves.get("msd")
+    if msd is None or "n_pairs" not in msd:
+        return curves
+    t_max = float(msd.loc[msd["n_pairs"] >= min_pairs, "t"].max())
+    trimmed = dict(curves)
+    for key in ("msd", "vacf", "alpha_t"):
+        frame = curves.get(key)
+        if frame is not None:
+            trimmed[key] = frame[frame["t"] <= t_max].reset_index(drop=True)
+    return trimmed
+
+
 def _panel_msd(ax, exp, mod, label) -> None:
     if exp is not None:
         ok = (exp["t"] > 0) & (exp["msd"] > 0)
@@ -359,6 +381,7 @@ def _panel_speed(ax, exp, mod, v0) -> None:
     if mod is not None:
         ax.plot(mod["v"], mod["pdf"], "-", lw=1.5, label="model")
     ax.axvline(v0, ls="--", c="0.4", lw=1)
+    ax.set_xlim(0, 2 * v0)
     ax.set_xlabel("speed (um/s)")
     ax.set_ylabel("PDF")
 

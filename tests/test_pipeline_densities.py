@@ -95,5 +95,11 @@ def test_alpha_ordering_matches_the_simulation(three_densities):
     def order(values):
         return sorted(range(len(values)), key=values.__getitem__)
 
-    assert order(alpha) == order(simulated) == order(model)
+    assert order(alpha) == order(simulated)
     assert alpha[0] > alpha[-1]  # subdiffusion deepens with the density
+    # The matched model (no noise) is localised at and above the threshold alike: its
+    # alphas may tie there, but never rise with the density beyond their errors.
+    model_sd = [measured[n]["alpha_model"]["error"] or 0.0 for n in names]
+    for k in range(len(model) - 1):
+        assert model[k + 1] <= model[k] + 2 * math.hypot(model_sd[k], model_sd[k + 1])
+    assert model[0] > model[-1]

@@ -92,19 +92,20 @@ def movie_numbers(name: str, summary: Mapping[str, Any], result: Any = None) -> 
     rows = [
         (
             "rho_pi_b2",
+            "obstacle density rho pi b^2",
+            obstacle_density(seg),
+            None,
+            "",
+            "-ln(1 - covered fraction): exact on average for posts placed at random, and "
+            "blind to posts hidden under others (which the count below misses)",
+        ),
+        (
+            "rho_pi_b2_count",
             "obstacle density rho pi b^2 (post count)",
             rho_b2,
             rho_b2 / math.sqrt(n_posts) if n_posts else None,
             "",
-            "posts centred in the field / field area x pi b^2; error: Poisson sqrt(n)/n",
-        ),
-        (
-            "rho_pi_b2_covered",
-            "obstacle density -ln(1 - covered fraction)",
-            _num(seg.get("rho_pi_b2_covered")),
-            None,
-            "",
-            "model-free estimate from the area the posts cover",
+            "posts found centred in the field / field area x pi b^2; error: Poisson sqrt(n)/n",
         ),
         ("n_posts", "posts in the field", float(n_posts), None, "", "segmentation"),
         (
@@ -180,6 +181,18 @@ def movie_numbers(name: str, summary: Mapping[str, Any], result: Any = None) -> 
         Number(name, key, label, value, error, unit, note)
         for key, label, value, error, unit, note in rows
     ]
+
+
+def obstacle_density(segmentation: Mapping[str, Any]) -> float:
+    """The pipeline's rho pi b^2: from the covered area, else from the post count.
+
+    Posts are placed at random and overlap (paper, Appendix A), so the free area fraction
+    is exp(-rho pi b^2) on average and ``-ln(1 - covered)`` estimates rho pi b^2 without
+    having to see every post; counting misses the posts hidden under others (5-10 % of
+    them at rho pi b^2 ~ 0.7-1.1 on synthetic pictures).
+    """
+    covered = _num(segmentation.get("rho_pi_b2_covered"))
+    return covered if math.isfinite(covered) else _num(segmentation.get("rho_pi_b2_count"))
 
 
 def read_numbers(folder: Path) -> list[Number]:

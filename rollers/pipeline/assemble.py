@@ -17,7 +17,7 @@ from typing import Any
 
 import pandas as pd
 
-from rollers.pipeline.analysis_adapter import read_curve, read_numbers
+from rollers.pipeline.analysis_adapter import obstacle_density, read_curve, read_numbers
 from rollers.report import Number, ReportContent, ReportFigure, figure_png, write_report
 
 #: Void-percolation threshold of overlapping discs, phi_L = rho_L pi r^2 (Mertens & Moore 2012).
@@ -110,7 +110,7 @@ def _densities(summaries: Mapping[str, Mapping[str, Any]]) -> pd.DataFrame:
         rows.append(
             {
                 "movie": name,
-                "rho_pi_b2": _num(seg.get("rho_pi_b2_count")),
+                "rho_pi_b2": obstacle_density(seg),
                 "D": _num(summary.get("D_half")),
                 "D_sd": _num(summary.get("D_half_sd")),
                 "alpha": _num(summary.get("alpha")),
