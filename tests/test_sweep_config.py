@@ -141,3 +141,51 @@ def test_result_curves_must_be_numeric_with_t(tmp_path):
     with pytest.raises(InputError, match="'label' must be numeric"):
         write_result(tmp_path / "x.parquet", curves=bad, **kwargs)
     assert not (tmp_path / "x.parquet").exists()
+
+
+def test_cli_reports_bad_sweeps_in_one_line(tmp_path, capsys):
+    from rollers.cli import main
+
+    bad = _write(tmp_path, "[sweep]\nname = 'x'\n[params]\nBee = 1.0\n")
+    assert main(["sweep", str(bad), "--out", str(tmp_path / "out")]) == 2
+    message = capsys.readouterr().err.strip()
+    assert message.startswith("rollers sweep: error: task ") and "'Bee'" in message
+    assert "\n" not in message
+
+
+def test_a_folder_held_by_a_live_sweep_is_refused(tmp_path):
+    import os
+    import socket
+
+    from simulate.sweep import run_sweep
+
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / ".sweep.lock").write_text(f"{socket.gethostname()} {os.getppid()}")
+    config = {"sweep": {"name": "held", "task": "test_sweep_dask:logged_walk"}}
+    with pytest.raises(InputError, match="another sweep is writing here"):
+        run_sweep(config, out, progress=False)
+    # A lock left by a dead process (a SIGKILLed sweep) is taken over and released.
+    (out / ".sweep.lock").write_text(f"{socket.gethostname()} 999999999")
+    # The task would fail if run: the finished result must be recognised by its id.
+    config = {
+        "sweep": {"name": "done", "task": "test_sweep_config:_never_called"},
+        "params": {"B": 5.0},
+    }
+    (task,) = expand_tasks(load_config(config))
+    write_result(
+        result_path(out, task.task_id),
+        task_id=task.task_id,
+        task=config["sweep"]["task"],
+        params=task.params,
+        curves=pd.DataFrame({"t": [1.0]}),
+        summary={},
+        wall_time_s=0.0,
+    )
+    report = run_sweep(config, out, progress=False)
+    assert report.n_skipped == 1 and report.n_run == 0 and report.complete
+    assert not (out / ".sweep.lock").exists()
+
+
+def _never_called(params):
+    raise AssertionError("a finished task was run again")
