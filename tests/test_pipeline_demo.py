@@ -79,3 +79,33 @@ def test_demo_rerun_takes_everything_from_the_cache(demo_run):
     result = _rollers("run", str(DEMO), "--out", str(out), "--quiet")
     assert result.returncode == 0, result.stderr[-2000:]
     assert "0 stage(s) computed, 12 from cache" in result.stderr
+
+
+@pytest.mark.slow
+def test_demo_killed_midway_resumes_with_the_real_stages(tmp_path):
+    import signal
+    import time
+
+    out = tmp_path / "out"
+    process = subprocess.Popen(
+        [sys.executable, "-m", "rollers", "run", str(DEMO), "--out", str(out), "--quiet"],
+        cwd=ROOT,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    try:
+        deadline = time.monotonic() + 300
+        while time.monotonic() < deadline and not list(out.glob("cache/segment-*/manifest.json")):
+            time.sleep(0.2)
+    finally:
+        process.send_signal(signal.SIGKILL)
+        process.wait(timeout=60)
+    done = {p.parent.name for p in out.glob("cache/*/manifest.json")}
+    assert done and not (out / "report.html").exists()
+    result = _rollers("run", str(DEMO), "--out", str(out), "--quiet")
+    assert result.returncode == 0, result.stderr[-2000:]
+    log = (out / "run.log").read_text()
+    for name in done:
+        assert f"cached ({name})" in log
+    assert not list(out.glob("cache/.tmp-*"))
+    assert json.loads((out / "summary.json").read_text())["results"]

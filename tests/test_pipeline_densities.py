@@ -57,12 +57,13 @@ def three_densities(tmp_path_factory):
 
 
 def _truth_alpha(generator, settings, rho, seed):
-    """alpha of the movie's own simulated trajectories, fitted as the pipeline fits it."""
+    """alpha (and its sd) of the movie's own simulated trajectories, fitted as the
+    pipeline fits it (same table the camera saw: cut where rollers wrap around)."""
     from analysis import analyze_table
 
     table, _ = generator.simulate_movie_tracks(settings, rho, seed)
     result = analyze_table(table, None, radius=settings.roller_radius_um, b=settings.post_radius_um)
-    return result.summary["alpha"]
+    return result.summary["alpha"], result.summary["alpha_sd"]
 
 
 @pytest.mark.slow
@@ -86,16 +87,24 @@ def test_alpha_ordering_matches_the_simulation(three_densities):
     names = [m["name"] for m in truth["movies"]]
     alpha = [measured[n]["alpha"]["value"] for n in names]
     model = [measured[n]["alpha_model"]["value"] for n in names]
-    simulated = [
+    fits = [
         _truth_alpha(generator, settings, m["rho_pi_b2_nominal"], m["seed"])
         for m in truth["movies"]
     ]
+    simulated = [a for a, _ in fits]
+    simulated_sd = [sd for _, sd in fits]
     assert all(math.isfinite(a) for a in alpha + model + simulated)
-
-    def order(values):
-        return sorted(range(len(values)), key=values.__getitem__)
-
-    assert order(alpha) == order(simulated)
+    # Wherever the simulation orders two densities beyond its own errors, the movies
+    # must order them the same way; and there must be such a pair.
+    significant = [
+        (i, j)
+        for i in range(3)
+        for j in range(i + 1, 3)
+        if abs(simulated[i] - simulated[j]) > 2 * math.hypot(simulated_sd[i], simulated_sd[j])
+    ]
+    assert significant, f"simulation alphas {simulated} +- {simulated_sd}: no ordering to test"
+    for i, j in significant:
+        assert (alpha[i] - alpha[j]) * (simulated[i] - simulated[j]) > 0, (i, j, alpha, simulated)
     assert alpha[0] > alpha[-1]  # subdiffusion deepens with the density
     # The matched model (no noise) is localised at and above the threshold alike: its
     # alphas may tie there, but never rise with the density beyond their errors.
