@@ -219,7 +219,12 @@ def main() -> None:
     )
     print(f"    ratio                       : {fps_ours / fps_theirs:6.1f} x", flush=True)
 
-    _, peak_short, pss_short = track(short_movie)
+    t_short, peak_short, pss_short = track(short_movie)
+    marginal = (args.frames - args.frames // 2) / max(t_ours - t_short, 1e-9)
+    print(
+        f"    rollers track, marginal rate (long minus short run, start-up excluded): "
+        f"{marginal:6.2f} frames/s -> {MOVIE_FRAMES_5MIN / marginal / 3600:6.2f} h"
+    )
     print("\n[3] peak memory of `rollers track` (main + forkserver + 2 workers)")
     for label, size, rss, pss in (
         (f"{args.frames} frames", long_movie.stat().st_size, peak_long, pss_long),
