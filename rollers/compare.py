@@ -30,7 +30,10 @@ from rollers_core import InputError, atomic_output
 #: The paper's model of the experiment (Fig. 5): B l/v0 = 5 plus a hard core.
 B_EXPERIMENT = 5.0
 B_HARD_CORE = 100.0
-REFERENCE_STUDY = "fig5"
+#: Bundled studies of that model (paper Fig. 5: b varied at rho pi l^2 = 2.05), best first.
+REFERENCE_STUDIES = ("fig5", "fig5_reduced")
+#: Relative mismatch of the hard-core density beyond which the report warns.
+REFERENCE_TOLERANCE = 0.2
 
 
 @dataclass(frozen=True)
@@ -135,20 +138,30 @@ def reference_model_curves(match: ModelMatch) -> tuple[dict[str, pd.DataFrame], 
     """
     from simulate.reference_curves import list_references, load_reference
 
-    if REFERENCE_STUDY not in list_references():
+    available = [study for study in REFERENCE_STUDIES if study in list_references()]
+    if not available:
         raise InputError(
-            f"no bundled reference curves '{REFERENCE_STUDY}' in data/reference "
+            f"no bundled reference curves {list(REFERENCE_STUDIES)} in data/reference "
             "(use --compare simulate to simulate the matching model on the spot)"
         )
-    curves = load_reference(REFERENCE_STUDY, l=match.l, v0=match.v0, b=match.b)
+    study = available[0]
+    curves = load_reference(study, l=match.l, v0=match.v0, b=match.b)
     point = _nearest_hard_core_point(curves, match)
     by = curves.attrs.get("point_columns", [])
+    used = float(point["phi_hard_core"].iloc[0])
     info = {
         "source": "reference",
-        "study": REFERENCE_STUDY,
+        "study": study,
         "point": {c: _plain(point[c].iloc[0]) for c in by if c in point},
-        "hard_core_rho_pi_b2_used": _plain(point["phi_hard_core"].iloc[0]),
+        "hard_core_rho_pi_b2_used": used,
+        "warnings": [],
     }
+    if abs(used - match.rho_pi_b2) > REFERENCE_TOLERANCE * max(match.rho_pi_b2, 1e-9):
+        info["warnings"].append(
+            f"the nearest bundled curve ({study}) has hard-core density rho pi b^2 = "
+            f"{used:.3g}, the movie {match.rho_pi_b2:.3g}: use --compare simulate for the "
+            "model at the movie's own density"
+        )
     msd = point[["t", "msd"] + (["msd_sem"] if "msd_sem" in point else [])]
     alpha = point[["t", "alpha"] + (["alpha_sem"] if "alpha_sem" in point else [])]
     return {"msd": msd.reset_index(drop=True), "alpha_t": alpha.reset_index(drop=True)}, info
@@ -163,7 +176,7 @@ def _nearest_hard_core_point(curves: pd.DataFrame, match: ModelMatch) -> pd.Data
     """
     by = curves.attrs.get("point_columns", [])
     if "b" not in curves or "rho_pi_l2" not in curves:
-        raise InputError(f"reference study {REFERENCE_STUDY}: needs 'b' and 'rho_pi_l2' columns")
+        raise InputError("reference curves: need 'b' and 'rho_pi_l2' columns")
     curves = curves.assign(phi_hard_core=curves["rho_pi_l2"] * curves["b"] ** 2)
     points = curves.drop_duplicates(by)
     target = max(match.rho_pi_b2, 1e-9)
@@ -258,6 +271,7 @@ def compare_to_folder(
     if source == "reference":
         try:
             model, info = reference_model_curves(match)
+            warnings.extend(info.pop("warnings", []))
         except InputError as error:
             warnings.append(f"{error}; simulated the model on the spot instead")
             source = "simulate"

@@ -241,7 +241,8 @@ def write_experiment(settings: SyntheticSettings, folder: Path, *, quiet: bool =
         f'post_radius = "{settings.post_radius_um} um"',
         "",
         "[compare]",
-        'source = "reference"',
+        # The bundled curves cover rho pi b^2 = 0.6-1.5 only: simulate the matched model.
+        'source = "simulate"',
     ]
     for truth in truths:
         toml += [

@@ -86,12 +86,12 @@ def test_reference_curves_are_rescaled_and_the_nearest_point_chosen(monkeypatch)
         )
     bundled = pd.concat(rows, ignore_index=True)
     bundled.attrs = {"point_columns": ["B", "rho_pi_l2", "b"], "length_unit": "l"}
-    monkeypatch.setattr(reference_curves, "list_references", lambda folder=None: ["fig5"])
+    monkeypatch.setattr(reference_curves, "list_references", lambda folder=None: ["fig5_reduced"])
     monkeypatch.setattr(reference_curves, "read_reference", lambda study, folder=None: bundled)
     # rho pi b^2 = rho pi l^2 (b/l)^2 with l = 20 um: 2.05 x 0.25 = 0.51 -> b = 0.5 l.
     match = ModelMatch(v0=240.0, l=20.0, b=10.0, rho_pi_b2=0.5, rho_pi_l2=2.0, b_over_l=0.5)
     curves, info = reference_model_curves(match)
-    assert info["point"]["b"] == 0.5
+    assert info["point"]["b"] == 0.5 and info["warnings"] == []
     msd = curves["msd"]
     scale = 20.0 / 240.0
     np.testing.assert_allclose(msd["t"], t * scale)

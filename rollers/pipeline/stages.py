@@ -27,7 +27,7 @@ import numpy as np
 from rollers_core import InputError
 
 #: Versions of the stage outputs; bump one to invalidate its cached outputs.
-VERSIONS = {"track": "1", "segment": "1", "analyze": "2", "compare": "2"}
+VERSIONS = {"track": "1", "segment": "1", "analyze": "2", "compare": "3"}
 
 
 # --------------------------------------------------------------------------- probing
