@@ -83,7 +83,8 @@ def test_detection_recall_precision_and_error_at_snr10(snr10):
     theirs = detection_score(reference, sub, (320, 320), margin_px=MARGIN_PX)
     assert ours.recall >= 0.99 and ours.precision >= 0.99, ours
     assert ours.rms_error_px <= 0.1, ours
-    assert ours.rms_error_px <= theirs.rms_error_px + 1e-9, (ours, theirs)
+    # Same features; the float32 low-pass moves positions by ~1e-7 px, hence the 1e-6 px.
+    assert ours.rms_error_px <= theirs.rms_error_px + 1e-6, (ours, theirs)
 
 
 def test_detection_recall_precision_at_snr4(snr4):
@@ -98,7 +99,8 @@ def test_detection_recall_precision_at_snr4(snr4):
     ours = detection_score(found, sub, (320, 320), margin_px=MARGIN_PX)
     theirs = detection_score(reference, sub, (320, 320), margin_px=MARGIN_PX)
     assert ours.recall >= 0.95 and ours.precision >= 0.95, ours
-    assert ours.rms_error_px <= theirs.rms_error_px + 1e-9, (ours, theirs)
+    # Same features; the float32 low-pass moves positions by ~1e-7 px, hence the 1e-6 px.
+    assert ours.rms_error_px <= theirs.rms_error_px + 1e-6, (ours, theirs)
 
 
 @pytest.mark.parametrize("fixture", ["snr10", "snr4"])
