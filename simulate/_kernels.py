@@ -195,6 +195,7 @@ def _earliest_event(x0, y0, th0, x1, y1, th1, h, kappa, ccx, ccy, in_l, in_b, n,
     ux, uy = x1 - x0, y1 - y0
     chord2 = ux * ux + uy * uy
     n_radii = 2 if b2 > 0.0 else 1
+    b_radius = math.sqrt(b2)
     for k in range(n):
         cx, cy = ccx[k], ccy[k]
         d0sq = (x0 - cx) ** 2 + (y0 - cy) ** 2
@@ -204,8 +205,14 @@ def _earliest_event(x0, y0, th0, x1, y1, th1, h, kappa, ccx, ccy, in_l, in_b, n,
             inside = in_l[k] if which == 0 else in_b[k]
             if _is_post(d0sq - r2, inside) and abs(d0sq - r2) > G_SLACK:
                 return 0.0, 0.0, k, which
+            radius = 1.0 if which == 0 else b_radius
+            # the path is h long, so |d(tau) - d0| <= h: far boundaries cannot be reached
+            if inside:
+                if radius > h and d0sq < (radius - h) ** 2:
+                    continue
+            elif d0sq > (radius + h) ** 2:
+                continue
             search = _is_post(d1sq - r2, inside)
-            radius = math.sqrt(r2)
             if not search and not inside:
                 u = 0.0
                 if chord2 > 0.0:
