@@ -39,7 +39,7 @@ def three_densities(tmp_path_factory):
     settings = generator.SyntheticSettings(
         densities=DENSITIES,
         size_px=384,
-        n_frames=750,
+        n_frames=2800,
         fps=188.0,
         n_rollers=40,
         movie_suffix=".tif",
