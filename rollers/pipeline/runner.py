@@ -34,7 +34,7 @@ class Stages:
     analyze: Callable[..., dict[str, Any]] = stage_functions.analyze_acquisition
     compare: Callable[..., dict[str, Any]] = stage_functions.compare_acquisition
     report: Callable[..., tuple[Path, Path]] = stage_functions.build_report
-    versions: dict[str, str] = field(default_factory=lambda: dict(stage_functions.VERSIONS))
+    versions: dict[str, str] = field(default_factory=stage_functions.stage_versions)
 
 
 @dataclass(frozen=True)

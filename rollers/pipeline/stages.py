@@ -15,6 +15,7 @@ Files per stage folder:
 
 from __future__ import annotations
 
+import hashlib
 import inspect
 import json
 import os
@@ -28,6 +29,46 @@ from rollers_core import InputError
 
 #: Versions of the stage outputs; bump one to invalidate its cached outputs.
 VERSIONS = {"track": "1", "segment": "1", "analyze": "2", "compare": "3"}
+#: Packages whose code each stage runs: a change to their source invalidates the stage.
+STAGE_PACKAGES = {
+    "track": ("tracking",),
+    "segment": ("lattice",),
+    "analyze": ("analysis", "lattice"),
+    "compare": ("analysis", "simulate"),
+}
+
+
+def stage_versions() -> dict[str, str]:
+    """Each stage's version: its format number plus a hash of the code it runs.
+
+    The hash covers the ``.py`` files of the packages the stage calls and the adapter
+    module that calls them, so that upgrading (or editing) the toolkit recomputes exactly
+    the stages whose code changed, while a plain rerun reuses everything.
+    """
+    here = Path(__file__).resolve().parent
+    adapters = {
+        "track": (here / "stages.py",),
+        "segment": (here / "stages.py",),
+        "analyze": (here / "analysis_adapter.py",),
+        "compare": (here.parent / "compare.py",),
+    }
+    versions = {}
+    for stage, number in VERSIONS.items():
+        own = hashlib.sha256(b"".join(p.read_bytes() for p in adapters[stage])).hexdigest()
+        versions[stage] = f"{number}+{_source_hash(STAGE_PACKAGES[stage])}+{own[:12]}"
+    return versions
+
+
+def _source_hash(packages: tuple[str, ...]) -> str:
+    import importlib
+
+    digest = hashlib.sha256()
+    for name in packages:
+        root = Path(importlib.import_module(name).__file__).parent
+        for path in sorted(root.rglob("*.py")):
+            digest.update(path.relative_to(root).as_posix().encode())
+            digest.update(path.read_bytes())
+    return digest.hexdigest()[:12]
 
 
 # --------------------------------------------------------------------------- probing
