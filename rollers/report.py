@@ -80,6 +80,7 @@ class ReportFigure:
     title: str
     caption: str
     png: bytes
+    wide: bool = False
 
 
 @dataclass
@@ -252,7 +253,8 @@ def _figures(figures: Sequence[ReportFigure]) -> str:
         for figure in (f for f in figures if f.section == section):
             data = base64.b64encode(figure.png).decode("ascii")
             parts.append(
-                f'<figure><img class="report-figure" alt="{_e(figure.title)}" '
+                f"<figure{' class=wide' if figure.wide else ''}>"
+                f'<img class="report-figure" alt="{_e(figure.title)}" '
                 f'src="data:image/png;base64,{data}"><figcaption><b>{_e(figure.title)}.</b> '
                 f"{_e(figure.caption)}</figcaption></figure>"
             )
@@ -370,6 +372,7 @@ td.num { text-align: right; font-variant-numeric: tabular-nums; white-space: now
 tbody tr:nth-child(even) { background: #fafafa; }
 tr.global td { background: #eef4fb; }
 figure { display: inline-block; vertical-align: top; margin: 0.6em; max-width: 520px; }
+figure.wide { max-width: 1000px; display: block; }
 figure img { max-width: 100%; border: 1px solid #eee; }
 figcaption { font-size: 0.88em; color: #333; }
 pre { background: #f7f7f7; padding: 0.8em; overflow-x: auto; font-size: 0.82em; }

@@ -231,6 +231,7 @@ def _movie_figures(name: str, stages: Mapping[str, Any]) -> list[ReportFigure]:
                 f"MSD, alpha(t), VACF and speed PDF of the movie (dots) and of the model at its "
                 f"measured parameters (line; B l/v0 = 5 plus hard core; curves from: {source}).",
                 (stages["compare"].path / "compare.png").read_bytes(),
+                wide=True,
             )
         )
     return figures
