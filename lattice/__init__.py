@@ -14,6 +14,7 @@ from lattice.percolation import (
     percolation_sweep,
     threshold_samples,
     voronoi_network,
+    wrapping_radii,
     wrapping_radius,
 )
 from lattice.segment import Segmentation, background_from_frames, plot_overlay, segment_posts
@@ -35,5 +36,6 @@ __all__ = [
     "segment_posts",
     "threshold_samples",
     "voronoi_network",
+    "wrapping_radii",
     "wrapping_radius",
 ]

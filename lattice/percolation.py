@@ -271,17 +271,26 @@ def wrapping_radius(lattice: Lattice, direction: str = "any") -> float:
     float
         ``r_c`` in the lattice's length unit.
     """
+    return wrapping_radii(lattice, (direction,))[direction]
+
+
+def wrapping_radii(lattice: Lattice, directions=("x", "y", "any")) -> dict[str, float]:
+    """:func:`wrapping_radius` for several directions from one Voronoi network."""
     if lattice.box is None:
         raise InputError("wrapping_radius needs a periodic lattice (box); use percolates()")
-    if direction not in ("any", "x", "y"):
-        raise InputError(f"direction must be 'any', 'x' or 'y', got {direction!r}")
+    for direction in directions:
+        if direction not in ("any", "x", "y"):
+            raise InputError(f"direction must be 'any', 'x' or 'y', got {direction!r}")
     network = voronoi_network(lattice)
     order = np.argsort(-network.clearance).astype(np.int64)
-    axis = {"x": 0, "y": 1, "any": -1}[direction]
     edges = np.ascontiguousarray(network.edges, dtype=np.int64)
     shift = np.ascontiguousarray(network.shift, dtype=np.int64)
-    position = _first_wrap(edges, shift, order, axis, len(network.vertices))
-    return 0.0 if position < 0 else float(network.clearance[order[position]])
+    radii = {}
+    for direction in directions:
+        axis = {"x": 0, "y": 1, "any": -1}[direction]
+        position = _first_wrap(edges, shift, order, axis, len(network.vertices))
+        radii[direction] = 0.0 if position < 0 else float(network.clearance[order[position]])
+    return radii
 
 
 def percolates(
@@ -436,30 +445,34 @@ def threshold_samples(
 
     For each seed, ``n_obstacles`` Poisson centres (unit density, a square box of side
     ``sqrt(n_obstacles)``) give the radius ``r_c`` at which the free space stops wrapping,
-    and ``phi_c = rho pi r_c^2``. The mean over seeds converges to the infinite-lattice
-    threshold 1.128 (Mertens & Moore 2012) as ``n_obstacles`` grows.
+    and ``phi_c = rho pi r_c^2``. ``direction="xy"`` gives two rows per seed, the wrapping
+    along x and along y of the same lattice (one Voronoi network). The mean over seeds
+    converges to the infinite-lattice threshold 1.128 (Mertens & Moore 2012) as
+    ``n_obstacles`` grows.
 
     Returns
     -------
-    DataFrame with columns ``seed``, ``n``, ``box``, ``r_c``, ``phi_c``.
+    DataFrame with columns ``seed``, ``direction``, ``n``, ``box``, ``r_c``, ``phi_c``.
     """
     from lattice.generate import poisson_lattice
 
     seed_list = list(range(seeds)) if isinstance(seeds, int) else list(seeds)
+    directions = ("x", "y") if direction == "xy" else (direction,)
     side = math.sqrt(n_obstacles)
     rows = []
     for seed in tqdm(seed_list, desc="void percolation", disable=not progress):
         lattice = poisson_lattice(rho=1.0, box=side, l=1.0, seed=seed)
-        r_c = wrapping_radius(lattice, direction)
-        rows.append(
-            {
-                "seed": seed,
-                "n": lattice.n,
-                "box": side,
-                "r_c": r_c,
-                "phi_c": lattice.rho * math.pi * r_c**2,
-            }
-        )
+        for name, r_c in wrapping_radii(lattice, directions).items():
+            rows.append(
+                {
+                    "seed": seed,
+                    "direction": name,
+                    "n": lattice.n,
+                    "box": side,
+                    "r_c": r_c,
+                    "phi_c": lattice.rho * math.pi * r_c**2,
+                }
+            )
     return pd.DataFrame(rows)
 
 

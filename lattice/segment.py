@@ -191,7 +191,6 @@ def segment_posts(
     fit = _fit_discs(coverage, radius_px, noise, min_exposed_fraction, max_rounds)
     if fit["centres"].shape[0] == 0:
         return _empty(frame, pixel_size_um, post_radius_um, interaction_range_um, coverage)
-    coverage = _recalibrate(coverage, fit)
     return _result(
         fit,
         coverage,
@@ -691,25 +690,6 @@ def _gain_peaks(coverage, centres, radius, s, threshold) -> np.ndarray:
 
 
 # --------------------------------------------------------------------------- results
-
-
-def _recalibrate(coverage: np.ndarray, fit: dict[str, Any]) -> np.ndarray:
-    """Re-level the coverage map on the fitted model: ``c = alpha + beta M`` by least squares.
-
-    The first levels come from free-space and post-interior pixels chosen by a threshold,
-    which the blurred edges of narrow free channels bias; the fitted union ``M`` tells every
-    pixel's expected coverage, so the two levels follow from all pixels at once. Only the
-    covered fraction uses the result (the fit is already done).
-    """
-    centres = np.ascontiguousarray(fit["centres"], dtype=np.float64)
-    active = np.ones(len(centres), dtype=np.bool_)
-    logfree = model.log_free_map(centres, active, fit["radius"], fit["s"], *coverage.shape)
-    predicted = 1.0 - np.exp(logfree)
-    design = np.stack([np.ones(predicted.size), predicted.ravel()], axis=1)
-    (alpha, beta), *_ = np.linalg.lstsq(design, coverage.ravel(), rcond=None)
-    if not 0.5 < beta < 2.0:
-        return coverage  # a poor fit: keep the threshold-based levels
-    return (coverage - alpha) / beta
 
 
 def _result(

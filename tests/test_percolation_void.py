@@ -41,8 +41,9 @@ def test_edge_clearance_is_the_distance_to_the_nearest_centre():
 
 
 def test_threshold_matches_mertens_moore():
-    """phi_c = rho pi r_c^2 from exact per-lattice wrapping radii, 4000 posts x 40 seeds."""
-    samples = threshold_samples(n_obstacles=4000, seeds=40, direction="x")
+    """phi_c = rho pi r_c^2 from exact per-lattice wrapping radii (along x and along y),
+    4000 posts x 40 seeds."""
+    samples = threshold_samples(n_obstacles=4000, seeds=40, direction="xy")
     phi_c = samples["phi_c"].mean()
     error = samples["phi_c"].std() / math.sqrt(len(samples))
     print(f"phi_c = {phi_c:.4f} +- {error:.4f} (Mertens & Moore {MERTENS_MOORE_PHI_C})")
