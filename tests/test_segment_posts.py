@@ -172,3 +172,25 @@ def test_command_unreadable_file(tmp_path, capsys):
     missing = tmp_path / "missing.tif"
     assert main(["lattice", str(missing), "--pixel-size", "1"]) == 2
     assert math.isfinite(1.0)
+
+
+def test_command_reads_a_tiff_movie_through_its_median(tmp_path, capsys):
+    import tifffile
+
+    picture = post_picture(0.3, 160, seed=27)
+    rng = np.random.default_rng(1)
+    frames = np.repeat(picture.image[None], 9, axis=0).astype(np.float32)
+    for frame in frames:
+        for x, y in rng.integers(3, 157, (8, 2)):
+            frame[y - 2 : y + 3, x - 2 : x + 3] = 3000.0  # rollers, in other places each frame
+    movie = tmp_path / "movie.tif"
+    tifffile.imwrite(movie, frames)
+    output = tmp_path / "lattice.json"
+    code = main(["lattice", str(movie), "--pixel-size", "1.15", "-o", str(output), "--json"])
+    assert code == 0
+    import json
+
+    numbers = json.loads(capsys.readouterr().out)
+    still = segment_posts(picture.image, PIXEL_UM)
+    assert numbers["n_posts"] == still.lattice.n
+    assert numbers["b_um"] == pytest.approx(still.b_um, rel=1e-3)
