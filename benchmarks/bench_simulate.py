@@ -3,7 +3,10 @@
 For each set-up (B l/v0 = 100 at rho pi l^2 = 1.17; B l/v0 = 5 with a hard core b = 0.5 l
 at rho pi l^2 = 2.05) both engines run the same lattice and the same starts on one core
 over a short horizon; accuracy is the distance of the final positions (and headings) to a
-converged run (fast engine at tol = 1e-13, itself checked against tol = 1e-12).
+converged run (fast engine at tol = 1e-13, itself checked against tol = 1e-12). The
+fast engine runs at tolerances from 1e-9 (default) to 1e-1; the equal-accuracy ratio is the
+one at the loosest tolerance whose median and 90th-percentile position errors are both no
+larger than the reference engine's.
 Throughput is simulated particle-time per CPU second of one core (particles x l/v0 per s).
 Then the wall time of the paper's B l/v0 = 100 study (1000 rollers to t = 1e4 l/v0 at one
 density) on 2 cores is extrapolated from a shorter run (or run for real with --full).
@@ -27,6 +30,10 @@ SETUPS = {
     "B=100, rho pi l^2=1.17": {"B": 100.0, "rho_pi_l2": 1.17, "b": None},
     "B=5, b=0.5, rho pi l^2=2.05": {"B": 5.0, "rho_pi_l2": 2.05, "b": 0.5},
 }
+DEFAULT_TOL = 1e-9
+# the fast engine's tolerances tried: the equal-accuracy ratio uses the loosest of them whose
+# median and 90th-percentile errors are both no larger than the reference engine's
+TOLERANCES = (1e-9, 1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1)
 
 
 def _timed(run, min_seconds: float = 0.5):
@@ -48,9 +55,10 @@ def _timed(run, min_seconds: float = 0.5):
 
 
 def _errors(traj, converged):
+    """Median, 90th percentile and max of the final position error; median heading error."""
     position = np.hypot(traj.x[:, -1] - converged.x[:, -1], traj.y[:, -1] - converged.y[:, -1])
     heading = np.abs(traj.theta[:, -1] - converged.theta[:, -1])
-    return np.median(position), position.max(), np.median(heading)
+    return np.median(position), np.percentile(position, 90), position.max(), np.median(heading)
 
 
 def compare(name: str, model: dict, n_particles: int, horizon: float) -> None:
@@ -67,35 +75,50 @@ def compare(name: str, model: dict, n_particles: int, horizon: float) -> None:
     run("reference", dt_scale=100.0)
     converged = run("fast", tol=1e-13)
     check = run("fast", tol=1e-12)
-    fast, fast_s = _timed(lambda: run("fast"))
-    loose, loose_s = _timed(lambda: run("fast", tol=1e-6))
-    coarse, coarse_s = _timed(lambda: run("fast", tol=1e-4))
     ref, ref_s = _timed(lambda: run("reference"), min_seconds=1.0)
+    rows = [("reference", None, ref, ref_s)]
+    for tol in TOLERANCES:
+        traj, seconds = _timed(lambda tol=tol: run("fast", tol=tol))
+        label = f"fast {tol:.0e}" + (" (default)" if tol == DEFAULT_TOL else "")
+        rows.append((label, tol, traj, seconds))
     work = n_particles * horizon
     print(f"\n{name}: {n_particles} rollers x {horizon:g} l/v0, box 50 l, one core (CPU time)")
     print(
-        f"  converged run (tol 1e-13) vs tol 1e-12: max |dr| = {_errors(check, converged)[1]:.1e} l"
+        f"  converged run (tol 1e-13) vs tol 1e-12: max |dr| = {_errors(check, converged)[2]:.1e} l"
     )
-    print("  engine      particle-l/v0 per s   median |dr|   max |dr|   median |dtheta|")
-    rows = (
-        ("fast", fast, fast_s),
-        ("fast 1e-6", loose, loose_s),
-        ("fast 1e-4", coarse, coarse_s),
-        ("reference", ref, ref_s),
+    print(
+        "  engine               particle-l/v0 per s   vs ref   median |dr|   90% |dr|"
+        "   max |dr|   median |dtheta|"
     )
-    for label, traj, seconds in rows:
-        med, worst, dth = _errors(traj, converged)
+    ref_med, ref_p90, _, _ = _errors(ref, converged)
+    matched = None  # loosest tolerance at least as accurate as the reference
+    for label, tol, traj, seconds in rows:
+        med, p90, worst, dth = _errors(traj, converged)
         print(
-            f"  {label:<10}  {work / seconds:>20.4g}   {med:>11.1e}   {worst:>8.1e}   {dth:>14.1e}"
+            f"  {label:<19}  {work / seconds:>20.4g}   {ref_s / seconds:>5.0f}x   {med:>11.1e}"
+            f"   {p90:>8.1e}   {worst:>8.1e}   {dth:>14.1e}"
         )
+        if tol is not None and med <= ref_med and p90 <= ref_p90:
+            if matched is None or tol > matched[0]:
+                matched = (tol, seconds, med, p90)
+    default_s = next(seconds for _, tol, _, seconds in rows if tol == DEFAULT_TOL)
     print(
-        f"  speed ratio fast (tol 1e-9, default) / reference = {ref_s / fast_s:.0f}x; "
-        f"fast (tol 1e-6) / reference = {ref_s / loose_s:.0f}x; "
-        f"fast (tol 1e-4) / reference = {ref_s / coarse_s:.0f}x"
+        f"  speed ratio fast (tol {DEFAULT_TOL:.0e}, default) / reference = "
+        f"{ref_s / default_s:.0f}x"
     )
+    if matched is None:
+        print("  EQUAL ACCURACY: no tolerance tried is as accurate as the reference")
+    else:
+        tol, seconds, med, p90 = matched
+        print(
+            f"  EQUAL ACCURACY: fast / reference = {ref_s / seconds:.0f}x at tol {tol:.0e}, the "
+            f"loosest with median {med:.1e} <= {ref_med:.1e} l and 90% {p90:.1e} <= {ref_p90:.1e} l"
+        )
+    fast = rows[[tol for _, tol, _, _ in rows].index(DEFAULT_TOL)][2]
     print(
-        f"  work: "
-        f"fast {fast.stats['steps']} RK steps + {fast.stats['flights']} exact flights, "
+        f"  work at the default tol: "
+        f"fast {fast.stats['steps']} RK steps ({fast.stats['rejected']} rejected), "
+        f"{fast.stats['events']} events, {fast.stats['flights']} exact flights; "
         f"reference {ref.stats['steps']} Euler steps"
     )
 
