@@ -94,13 +94,15 @@ def test_alpha_ordering_matches_the_simulation(three_densities):
     simulated = [a for a, _ in fits]
     simulated_sd = [sd for _, sd in fits]
     assert all(math.isfinite(a) for a in alpha + model + simulated)
-    # Wherever the simulation orders two densities beyond its own errors, the movies
-    # must order them the same way; and there must be such a pair.
+    # Wherever the simulation orders two densities beyond twice the standard error of its
+    # alpha (the mean of 7 windowed fits: sd / sqrt(7)), the movies must order them the
+    # same way; and there must be such a pair.
+    sem = [sd / math.sqrt(7) for sd in simulated_sd]
     significant = [
         (i, j)
         for i in range(3)
         for j in range(i + 1, 3)
-        if abs(simulated[i] - simulated[j]) > 2 * math.hypot(simulated_sd[i], simulated_sd[j])
+        if abs(simulated[i] - simulated[j]) > 2 * math.hypot(sem[i], sem[j])
     ]
     assert significant, f"simulation alphas {simulated} +- {simulated_sd}: no ordering to test"
     for i, j in significant:
