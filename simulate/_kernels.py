@@ -15,10 +15,12 @@ with ``sin(theta - phi_j) = (sin(theta) dx_j - cos(theta) dy_j) / d_j`` and
   several discs, Dormand-Prince 5(4) with error control integrates the smooth ODE of the
   current set of active discs; because the torque is a step function of distance, every
   crossing of a disc (radius 1) or core (radius b) boundary is an event: it is bracketed
-  on the step (cubic Hermite interpolant, with a curvature bound that also catches grazes
-  inside a step), located to ~1e-14 by Illinois iterations on true RK sub-steps, and the
-  integration restarts there with the new active set. With noise, the heading receives
-  exact Gaussian increments of variance ``2 D noise_dt`` at multiples of ``noise_dt``.
+  by samples of the step's 4th-order continuous extension (dense output; a curvature bound
+  on which boundaries to sample also catches grazes inside a step), located to rounding
+  by Illinois iterations on that interpolant (no extra torque evaluations), and the
+  integration restarts there with the new active set and a step rescaled by the jump of
+  the total torque strength. With noise, the heading receives exact Gaussian increments
+  of variance ``2 D noise_dt`` at multiples of ``noise_dt``.
 """
 
 from __future__ import annotations
@@ -33,7 +35,7 @@ from simulate._rng import standard_normal
 
 SKIN = 0.6  # Verlet-list skin (in l): candidates are obstacles within 1 + SKIN
 H_MAX = 0.5 * SKIN  # longest RK step; the list is rebuilt after moving SKIN / 2
-N_SAMPLES = 16  # Hermite samples per step when a boundary may be crossed or grazed
+N_SAMPLES = 16  # interpolant samples per step when a boundary may be crossed or grazed
 # A flag disagreeing with d^2 - R^2 by less than this is rounding at a located boundary,
 # not a missed crossing (positions ~1e4 l have ulps ~1e-12).
 G_SLACK = 1e-10
@@ -48,6 +50,10 @@ A64, A65 = 49.0 / 176.0, -5103.0 / 18656.0
 B1, B3, B4, B5, B6 = 35.0 / 384.0, 500.0 / 1113.0, 125.0 / 192.0, -2187.0 / 6784.0, 11.0 / 84.0
 E1, E3, E4 = 71.0 / 57600.0, -71.0 / 16695.0, 71.0 / 1920.0
 E5, E6, E7 = -17253.0 / 339200.0, 22.0 / 525.0, -1.0 / 40.0
+# its continuous extension of order 4 (Hairer, Norsett & Wanner, section II.6; dopri5 CONTD5)
+D1, D3 = -12715105075.0 / 11282082432.0, 87487479700.0 / 32700410799.0
+D4, D5 = -10690763975.0 / 1880347072.0, 701980252875.0 / 199316789632.0
+D6, D7 = -1453857185.0 / 822651844.0, 69997945.0 / 29380423.0
 
 
 @numba.njit(cache=True, nogil=True)
@@ -83,8 +89,11 @@ def _torque_cs(x, y, c, s, ccx, ccy, act, in_b, n_act, strength_l, strength_b):
 
 
 @numba.njit(cache=True, nogil=True)
-def _dp_step(x, y, th, w1, h, ccx, ccy, act, in_b, n_act, bl, bb):
+def _dp_step(x, y, th, w1, h, ccx, ccy, act, in_b, n_act, bl, bb, dense):
     """One Dormand-Prince 5(4) step; returns the 5th-order state, its torque, the error.
+
+    ``dense[i]`` (i = x, y, theta) receives the coefficients of the step's continuous
+    extension (:func:`_dense_at`), which event location evaluates instead of new sub-steps.
 
     The stages carry the heading also as the vector (c, s) = (cos, sin)(theta), with
     c' = -s w and s' = c w, so that no stage needs a sine or cosine; the system is
@@ -126,20 +135,53 @@ def _dp_step(x, y, th, w1, h, ccx, ccy, act, in_b, n_act, bl, bb):
     ey = h * (E1 * s1 + E3 * s3 + E4 * s4 + E5 * s5 + E6 * s6 + E7 * s7)
     et = h * (E1 * w1 + E3 * w3 + E4 * w4 + E5 * w5 + E6 * w6 + E7 * w7)
     err = max(abs(ex), abs(ey), abs(et))
+    _dense_fill(
+        dense,
+        0,
+        x,
+        x7,
+        h * c1,
+        h * c7,
+        h * (D1 * c1 + D3 * c3 + D4 * c4 + D5 * c5 + D6 * c6 + D7 * c7),
+    )
+    _dense_fill(
+        dense,
+        1,
+        y,
+        y7,
+        h * s1,
+        h * s7,
+        h * (D1 * s1 + D3 * s3 + D4 * s4 + D5 * s5 + D6 * s6 + D7 * s7),
+    )
+    _dense_fill(
+        dense,
+        2,
+        th,
+        t7,
+        h * w1,
+        h * w7,
+        h * (D1 * w1 + D3 * w3 + D4 * w4 + D5 * w5 + D6 * w6 + D7 * w7),
+    )
     return x7, y7, t7, w7, err
 
 
 @numba.njit(cache=True, nogil=True)
-def _hermite(s, p0, m0, p1, m1, h):
-    """Cubic Hermite interpolant at ``s`` in [0, 1] of a step of length ``h``."""
-    s2 = s * s
-    s3 = s2 * s
-    return (
-        (2.0 * s3 - 3.0 * s2 + 1.0) * p0
-        + (s3 - 2.0 * s2 + s) * h * m0
-        + (-2.0 * s3 + 3.0 * s2) * p1
-        + (s3 - s2) * h * m1
-    )
+def _dense_fill(dense, i, y0, y1, hk1, hk7, r5):
+    """Continuous-extension coefficients of one component (dopri5's CONT array)."""
+    diff = y1 - y0
+    bspl = hk1 - diff
+    dense[i, 0] = y0
+    dense[i, 1] = diff
+    dense[i, 2] = bspl
+    dense[i, 3] = diff - hk7 - bspl
+    dense[i, 4] = r5
+
+
+@numba.njit(cache=True, nogil=True)
+def _dense_at(dense, i, s):
+    """Component ``i`` of the step's 4th-order interpolant at ``s`` in [0, 1]."""
+    r = 1.0 - s
+    return dense[i, 0] + s * (dense[i, 1] + r * (dense[i, 2] + s * (dense[i, 3] + r * dense[i, 4])))
 
 
 @numba.njit(cache=True, nogil=True)
@@ -149,39 +191,52 @@ def _is_post(g, inside):
 
 
 @numba.njit(cache=True, nogil=True)
-def _hermite_g(s, x0, y0, c0, s0, x1, y1, c1, s1, h, cx, cy, r2):
-    xs = _hermite(s, x0, c0, x1, c1, h)
-    ys = _hermite(s, y0, s0, y1, s1, h)
-    return (xs - cx) ** 2 + (ys - cy) ** 2 - r2
+def _dense_g(dense, s, cx, cy, r2):
+    return (_dense_at(dense, 0, s) - cx) ** 2 + (_dense_at(dense, 1, s) - cy) ** 2 - r2
 
 
 @numba.njit(cache=True, nogil=True)
-def _scan_crossing(x0, y0, c0, s0, x1, y1, c1, s1, h, cx, cy, r2, inside):
-    """First crossing of one boundary on the Hermite path: ``(s_cross, s_post)`` or (2, 2).
+def _scan_crossing(dense, cx, cy, r2, inside):
+    """First crossing of one boundary on the step's interpolant: ``s`` in (0, 1], or 2.
 
-    ``(c, s)`` are the unit tangents at the step ends. The crossing is bisected to
-    ~1e-5 of the step only: Newton on true sub-steps refines it (:func:`_locate_event`).
+    ``N_SAMPLES`` samples bracket the first sign change; Illinois (regula falsi) iterations
+    then locate it to rounding, and the post-crossing end of the bracket is returned, so
+    that the flipped flag agrees with the position.
     """
     s_prev = 0.0
+    g_prev = _dense_g(dense, 0.0, cx, cy, r2)
     for i in range(1, N_SAMPLES + 1):
         s = i / N_SAMPLES
-        if _is_post(_hermite_g(s, x0, y0, c0, s0, x1, y1, c1, s1, h, cx, cy, r2), inside):
-            lo, hi = s_prev, s
-            for _ in range(13):
-                mid = 0.5 * (lo + hi)
-                g_mid = _hermite_g(mid, x0, y0, c0, s0, x1, y1, c1, s1, h, cx, cy, r2)
+        g = _dense_g(dense, s, cx, cy, r2)
+        if _is_post(g, inside):
+            lo, g_lo, hi, g_hi = s_prev, g_prev, s, g
+            side = 0
+            for _ in range(60):
+                if hi - lo <= 1e-15 or abs(g_hi) <= 1e-14:
+                    break
+                denominator = g_lo - g_hi
+                mid = (lo * -g_hi + hi * g_lo) / denominator if denominator != 0.0 else lo
+                if not lo < mid < hi:
+                    mid = 0.5 * (lo + hi)
+                g_mid = _dense_g(dense, mid, cx, cy, r2)
                 if _is_post(g_mid, inside):
-                    hi = mid
+                    hi, g_hi = mid, g_mid
+                    if side == 1:
+                        g_lo *= 0.5
+                    side = 1
                 else:
-                    lo = mid
-            return hi, s
-        s_prev = s
-    return 2.0, 2.0
+                    lo, g_lo = mid, g_mid
+                    if side == -1:
+                        g_hi *= 0.5
+                    side = -1
+            return hi
+        s_prev, g_prev = s, g
+    return 2.0
 
 
 @numba.njit(cache=True, nogil=True)
-def _earliest_event(x0, y0, th0, x1, y1, th1, h, kappa, ccx, ccy, in_l, in_b, n, b2):
-    """Earliest boundary crossing in a step: ``(s_cross, s_post, k, which)``; k = -1 if none.
+def _earliest_event(x0, y0, x1, y1, h, kappa, dense, ccx, ccy, in_l, in_b, n, b2):
+    """Earliest boundary crossing in a step: ``(s_cross, k, which)``; k = -1 if none.
 
     ``which`` is 0 for the interaction disc (radius 1) and 1 for the hard core (radius b).
     ``s_cross = 0`` flags a boundary already crossed at the start (flag out of date).
@@ -189,9 +244,7 @@ def _earliest_event(x0, y0, th0, x1, y1, th1, h, kappa, ccx, ccy, in_l, in_b, n,
     ``kappa h^2 / 8`` (path length h, curvature <= kappa) is searched for a graze.
     """
     delta = 0.125 * kappa * h * h + 1e-13
-    c0, s0 = math.cos(th0), math.sin(th0)
-    c1, s1 = math.cos(th1), math.sin(th1)
-    best_s, best_post, best_k, best_w = 2.0, 2.0, -1, -1
+    best_s, best_k, best_w = 2.0, -1, -1
     ux, uy = x1 - x0, y1 - y0
     chord2 = ux * ux + uy * uy
     n_radii = 2 if b2 > 0.0 else 1
@@ -204,7 +257,7 @@ def _earliest_event(x0, y0, th0, x1, y1, th1, h, kappa, ccx, ccy, in_l, in_b, n,
             r2 = 1.0 if which == 0 else b2
             inside = in_l[k] if which == 0 else in_b[k]
             if _is_post(d0sq - r2, inside) and abs(d0sq - r2) > G_SLACK:
-                return 0.0, 0.0, k, which
+                return 0.0, k, which
             radius = 1.0 if which == 0 else b_radius
             # the path is h long, so |d(tau) - d0| <= h: far boundaries cannot be reached
             if inside:
@@ -222,63 +275,10 @@ def _earliest_event(x0, y0, th0, x1, y1, th1, h, kappa, ccx, ccy, in_l, in_b, n,
             elif not search:
                 search = max(d0sq, d1sq) > (radius - delta) ** 2
             if search:
-                s_cross, s_post = _scan_crossing(
-                    x0, y0, c0, s0, x1, y1, c1, s1, h, cx, cy, r2, inside
-                )
+                s_cross = _scan_crossing(dense, cx, cy, r2, inside)
                 if s_cross < best_s:
-                    best_s, best_post, best_k, best_w = s_cross, s_post, k, which
-    return best_s, best_post, best_k, best_w
-
-
-@numba.njit(cache=True, nogil=True)
-def _g_after(x, y, th, w1, tau, ccx, ccy, in_l, in_b, n, bl, bb, k, r2):
-    xs, ys, ts, _, _ = _dp_step(x, y, th, w1, tau, ccx, ccy, in_l, in_b, n, bl, bb)
-    return (xs - ccx[k]) ** 2 + (ys - ccy[k]) ** 2 - r2, xs, ys, ts
-
-
-@numba.njit(cache=True, nogil=True)
-def _locate_event(
-    x, y, th, w1, h, s_cross, s_post, end_post, ccx, ccy, in_l, in_b, n, bl, bb, k, r2, inside
-):
-    """Locate a boundary crossing on true RK sub-steps.
-
-    Newton on ``g(tau) = |r(tau) - c|^2 - R^2`` (its slope ``2 (r - c).v`` is exact),
-    started from the Hermite estimate and safeguarded by bisection of the bracket, so a
-    crossing costs two or three sub-steps. Returns ``(tau, x, y, th, found)``: the state on
-    the boundary (to ~1e-13 l), or, when the Hermite estimate was a false graze, the state
-    at the last sample with ``found`` False.
-    """
-    cx, cy = ccx[k], ccy[k]
-    lo = 0.0
-    hi = h
-    if not end_post:
-        tau = s_post * h
-        g, xs, ys, ts = _g_after(x, y, th, w1, tau, ccx, ccy, in_l, in_b, n, bl, bb, k, r2)
-        if not _is_post(g, inside):
-            return tau, xs, ys, ts, False
-        hi = tau
-    tau = min(max(s_cross * h, lo), hi)
-    for _ in range(40):
-        g, xs, ys, ts = _g_after(x, y, th, w1, tau, ccx, ccy, in_l, in_b, n, bl, bb, k, r2)
-        if abs(g) <= 1e-12:
-            break
-        if _is_post(g, inside):
-            hi = tau
-        else:
-            lo = tau
-        slope = 2.0 * ((xs - cx) * math.cos(ts) + (ys - cy) * math.sin(ts))
-        step = g / slope if slope != 0.0 else math.inf
-        following = tau - step
-        if not (lo <= following <= hi):
-            following = 0.5 * (lo + hi)
-        elif abs(step) <= 1e-13:
-            tau = following
-            g, xs, ys, ts = _g_after(x, y, th, w1, tau, ccx, ccy, in_l, in_b, n, bl, bb, k, r2)
-            break
-        if hi - lo <= 1e-15:
-            break
-        tau = following
-    return tau, xs, ys, ts, True
+                    best_s, best_k, best_w = s_cross, k, which
+    return best_s, best_k, best_w
 
 
 @numba.njit(cache=True, nogil=True)
@@ -442,6 +442,7 @@ def fast_particle(
     act = np.zeros(cap, dtype=np.int64)
     oin_l = np.zeros(cap, dtype=np.bool_)
     oin_b = np.zeros(cap, dtype=np.bool_)
+    dense = np.empty((3, 5))
     b2 = b * b if b > 0.0 else 0.0
     n_out = times.shape[0]
     kick_sigma = math.sqrt(2.0 * D * noise_dt)
@@ -578,7 +579,7 @@ def fast_particle(
             h_try = remaining
         while True:
             x1, y1, th1, w7, err = _dp_step(
-                x, y, th, w1, h_try, ccx, ccy, act, in_b, n_active, bl, bb
+                x, y, th, w1, h_try, ccx, ccy, act, in_b, n_active, bl, bb, dense
             )
             ratio = err / tol
             if ratio <= 1.0 or h_try < 1e-13:
@@ -591,46 +592,29 @@ def fast_particle(
         if not last:
             h = h_try * grow
         kappa = _kappa(in_l, in_b, n, bl, bb)
-        s_cross, s_post, k, which = _earliest_event(
-            x, y, th, x1, y1, th1, h_try, kappa, ccx, ccy, in_l, in_b, n, b2
+        s_cross, k, which = _earliest_event(
+            x, y, x1, y1, h_try, kappa, dense, ccx, ccy, in_l, in_b, n, b2
         )
         if k < 0:
             x, y, th, w1 = x1, y1, th1, w7
             t = t_stop if last else t + h_try
             continue
         stats[p, 2] += 1
-        r2 = 1.0 if which == 0 else b2
-        inside = in_l[k] if which == 0 else in_b[k]
-        found = True
         if s_cross > 0.0:
-            end_post = _is_post((x1 - ccx[k]) ** 2 + (y1 - ccy[k]) ** 2 - r2, inside)
-            tau, x, y, th, found = _locate_event(
-                x,
-                y,
-                th,
-                w1,
-                h_try,
-                s_cross,
-                s_post,
-                end_post,
-                ccx,
-                ccy,
-                act,
-                in_b,
-                n_active,
-                bl,
-                bb,
-                k,
-                r2,
-                inside,
-            )
-            t = t_stop if (last and tau >= h_try) else t + tau
-        if found:
-            if which == 0:
-                in_l[k] = not in_l[k]
-            else:
-                in_b[k] = not in_b[k]
-            n_active = _fill_active(in_l, n, act)
+            # the state on the boundary, from the step's interpolant (no new sub-steps)
+            x = _dense_at(dense, 0, s_cross)
+            y = _dense_at(dense, 1, s_cross)
+            th = _dense_at(dense, 2, s_cross)
+            t = t_stop if (last and s_cross >= 1.0) else t + s_cross * h_try
+        if which == 0:
+            in_l[k] = not in_l[k]
+        else:
+            in_b[k] = not in_b[k]
+        n_active = _fill_active(in_l, n, act)
+        # the torque jumps at the boundary: keep kappa h, the step's turning scale, unchanged
+        kappa_new = _kappa(in_l, in_b, n, bl, bb)
+        if kappa_new > 0.0:
+            h *= kappa / kappa_new
         w1_valid = False
 
 
