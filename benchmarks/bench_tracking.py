@@ -143,6 +143,18 @@ def _trackpy_batch(path: Path, minmass: float) -> float:
     return time.perf_counter() - start
 
 
+def _steady_detection(long_movie: Path, short_movie: Path, n_frames: int, minmass: float) -> float:
+    """Frames/s of locate_frames on 2 processes with the pool start-up subtracted."""
+    from tracking import locate_frames
+
+    times = []
+    for movie in (long_movie, short_movie):
+        start = time.perf_counter()
+        locate_frames(movie, diameter=7, minmass=minmass, processes=2, progress=False)
+        times.append(time.perf_counter() - start)
+    return (n_frames - n_frames // 2) / max(times[0] - times[1], 1e-9)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--size", type=int, default=2048)
@@ -219,12 +231,12 @@ def main() -> None:
     )
     print(f"    ratio                       : {fps_ours / fps_theirs:6.1f} x", flush=True)
 
-    t_short, peak_short, pss_short = track(short_movie)
-    marginal = (args.frames - args.frames // 2) / max(t_ours - t_short, 1e-9)
+    steady = _steady_detection(long_movie, short_movie, args.frames, det["minmass"])
     print(
-        f"    rollers track, marginal rate (long minus short run, start-up excluded): "
-        f"{marginal:6.2f} frames/s -> {MOVIE_FRAMES_5MIN / marginal / 3600:6.2f} h"
+        f"    locate_frames(processes=2), start-up excluded (long minus short movie, back to "
+        f"back): {steady:6.2f} frames/s -> {MOVIE_FRAMES_5MIN / steady / 3600:6.2f} h"
     )
+    _, peak_short, pss_short = track(short_movie)
     print("\n[3] peak memory of `rollers track` (main + forkserver + 2 workers)")
     for label, size, rss, pss in (
         (f"{args.frames} frames", long_movie.stat().st_size, peak_long, pss_long),
