@@ -235,49 +235,66 @@ def _scan_crossing(dense, cx, cy, r2, inside):
 
 
 @numba.njit(cache=True, nogil=True)
-def _earliest_event(x0, y0, x1, y1, h, kappa, dense, ccx, ccy, in_l, in_b, n, b2):
+def _boundary_crossing(x0, y0, x1, y1, d0sq, cx, cy, r2, radius, inside, delta, dense):
+    """First crossing in a step of one reachable boundary: ``s`` in [0, 1], or 2 if none.
+
+    ``0`` flags a boundary already crossed at the start (flag out of date).
+    """
+    if _is_post(d0sq - r2, inside) and abs(d0sq - r2) > G_SLACK:
+        return 0.0
+    d1sq = (x1 - cx) ** 2 + (y1 - cy) ** 2
+    search = _is_post(d1sq - r2, inside)
+    if not search and not inside:
+        ux, uy = x1 - x0, y1 - y0
+        chord2 = ux * ux + uy * uy
+        u = 0.0
+        if chord2 > 0.0:
+            u = min(1.0, max(0.0, ((cx - x0) * ux + (cy - y0) * uy) / chord2))
+        dmin2 = (x0 + u * ux - cx) ** 2 + (y0 + u * uy - cy) ** 2
+        search = dmin2 < (radius + delta) ** 2
+    elif not search:
+        search = max(d0sq, d1sq) > (radius - delta) ** 2
+    if search:
+        return _scan_crossing(dense, cx, cy, r2, inside)
+    return 2.0
+
+
+@numba.njit(cache=True, nogil=True)
+def _earliest_event(x0, y0, x1, y1, h, kappa, dense, ccx, ccy, in_l, in_b, n, b):
     """Earliest boundary crossing in a step: ``(s_cross, k, which)``; k = -1 if none.
 
     ``which`` is 0 for the interaction disc (radius 1) and 1 for the hard core (radius b).
     ``s_cross = 0`` flags a boundary already crossed at the start (flag out of date).
     A boundary that the chord of the step misses by less than the curvature bound
     ``kappa h^2 / 8`` (path length h, curvature <= kappa) is searched for a graze.
+    The path is h long, so ``|d(tau) - d0| <= h``: a boundary farther than h from the start
+    is neither reachable nor can its flag be out of date, and costs one comparison.
     """
     delta = 0.125 * kappa * h * h + 1e-13
     best_s, best_k, best_w = 2.0, -1, -1
-    ux, uy = x1 - x0, y1 - y0
-    chord2 = ux * ux + uy * uy
-    n_radii = 2 if b2 > 0.0 else 1
-    b_radius = math.sqrt(b2)
+    reach_out_l = (1.0 + h) ** 2
+    reach_in_l = (1.0 - h) ** 2 if h < 1.0 else -1.0
+    reach_out_b = (b + h) ** 2
+    reach_in_b = (b - h) ** 2 if h < b else -1.0
+    b2 = b * b
     for k in range(n):
         cx, cy = ccx[k], ccy[k]
         d0sq = (x0 - cx) ** 2 + (y0 - cy) ** 2
-        d1sq = (x1 - cx) ** 2 + (y1 - cy) ** 2
-        for which in range(n_radii):
-            r2 = 1.0 if which == 0 else b2
-            inside = in_l[k] if which == 0 else in_b[k]
-            if _is_post(d0sq - r2, inside) and abs(d0sq - r2) > G_SLACK:
-                return 0.0, k, which
-            radius = 1.0 if which == 0 else b_radius
-            # the path is h long, so |d(tau) - d0| <= h: far boundaries cannot be reached
-            if inside:
-                if radius > h and d0sq < (radius - h) ** 2:
-                    continue
-            elif d0sq > (radius + h) ** 2:
-                continue
-            search = _is_post(d1sq - r2, inside)
-            if not search and not inside:
-                u = 0.0
-                if chord2 > 0.0:
-                    u = min(1.0, max(0.0, ((cx - x0) * ux + (cy - y0) * uy) / chord2))
-                dmin2 = (x0 + u * ux - cx) ** 2 + (y0 + u * uy - cy) ** 2
-                search = dmin2 < (radius + delta) ** 2
-            elif not search:
-                search = max(d0sq, d1sq) > (radius - delta) ** 2
-            if search:
-                s_cross = _scan_crossing(dense, cx, cy, r2, inside)
-                if s_cross < best_s:
-                    best_s, best_k, best_w = s_cross, k, which
+        inside = in_l[k]
+        if (d0sq >= reach_in_l) if inside else (d0sq <= reach_out_l):
+            s = _boundary_crossing(x0, y0, x1, y1, d0sq, cx, cy, 1.0, 1.0, inside, delta, dense)
+            if s == 0.0:
+                return 0.0, k, 0
+            if s < best_s:
+                best_s, best_k, best_w = s, k, 0
+        if b > 0.0:
+            inside = in_b[k]
+            if (d0sq >= reach_in_b) if inside else (d0sq <= reach_out_b):
+                s = _boundary_crossing(x0, y0, x1, y1, d0sq, cx, cy, b2, b, inside, delta, dense)
+                if s == 0.0:
+                    return 0.0, k, 1
+                if s < best_s:
+                    best_s, best_k, best_w = s, k, 1
     return best_s, best_k, best_w
 
 
@@ -593,7 +610,7 @@ def fast_particle(
             h = h_try * grow
         kappa = _kappa(in_l, in_b, n, bl, bb)
         s_cross, k, which = _earliest_event(
-            x, y, x1, y1, h_try, kappa, dense, ccx, ccy, in_l, in_b, n, b2
+            x, y, x1, y1, h_try, kappa, dense, ccx, ccy, in_l, in_b, n, b
         )
         if k < 0:
             x, y, th, w1 = x1, y1, th1, w7
