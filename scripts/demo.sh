@@ -6,4 +6,4 @@ if [ ! -x .venv/bin/python ]; then
   python3 -m venv .venv
 fi
 .venv/bin/python -m pip install -q -e . 2>&1 | grep -v -E '^(WARNING: Location|  )' || true
-.venv/bin/rollers analyze data/demo_tracks.parquet --out out/demo
+.venv/bin/rollers run data/demo/experiment.toml --out out/demo
