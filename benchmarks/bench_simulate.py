@@ -114,6 +114,16 @@ def compare(name: str, model: dict, n_particles: int, horizon: float) -> None:
             f"  EQUAL ACCURACY: fast / reference = {ref_s / seconds:.0f}x at tol {tol:.0e}, the "
             f"loosest with median {med:.1e} <= {ref_med:.1e} l and 90% {p90:.1e} <= {ref_p90:.1e} l"
         )
+    # fixed cost of one call (cell lists, seeds, dispatch: paid once per call, not per l/v0)
+    _, setup_s = _timed(
+        lambda: simulate_trajectories(
+            lattice, start_xy, start_theta, np.array([0.0, 1e-9]), B=params.B, threads=1
+        )
+    )
+    print(
+        f"  fixed cost per call (t_max -> 0): {setup_s * 1e3:.2f} ms, included in every fast "
+        f"time above (reference {ref_s * 1e3:.0f} ms)"
+    )
     fast = rows[[tol for _, tol, _, _ in rows].index(DEFAULT_TOL)][2]
     print(
         f"  work at the default tol: "
