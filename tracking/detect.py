@@ -213,29 +213,72 @@ def locate_frames(
     own = not isinstance(movie, Movie)
     movie = open_movie(movie) if own else movie
     try:
+        n_frames = len(_frame_list(frames, movie.n_frames))
+        parts = list(
+            iter_locate_frames(
+                movie,
+                diameter=diameter,
+                frames=frames,
+                engine=engine,
+                processes=processes,
+                chunk_size=chunk_size,
+                progress=progress,
+                **params,
+            )
+        )
+    finally:
+        if own:
+            movie.close()
+    features = pd.concat(parts, ignore_index=True) if parts else _empty()
+    if features.empty:
+        warn_no_features(movie.path, n_frames)
+    return features
+
+
+def iter_locate_frames(
+    movie: Movie | str | os.PathLike[str] | np.ndarray,
+    *,
+    diameter: int,
+    frames: Sequence[int] | range | None = None,
+    engine: str = "fast",
+    processes: int = 1,
+    chunk_size: int = 32,
+    progress: bool = True,
+    **params: Any,
+) -> Iterator[pd.DataFrame]:
+    """The features of :func:`locate_frames` chunk by chunk, in frame order, as they come.
+
+    Same parameters as :func:`locate_frames`. Each chunk of ``chunk_size`` frames yields
+    one DataFrame (trackpy's columns, possibly empty), so a caller that writes them away
+    (:class:`tracking.link.FeatureFile`) holds one chunk at a time: memory independent of
+    the movie length, features included.
+    """
+    own = not isinstance(movie, Movie)
+    movie = open_movie(movie) if own else movie
+    try:
         frame_list = _frame_list(frames, movie.n_frames)
         chunks = [frame_list[i : i + chunk_size] for i in range(0, len(frame_list), chunk_size)]
         processes = max(1, int(processes))
         if processes > 1 and movie.path == "<array>":
             processes = 1
         bar = tqdm(total=len(frame_list), desc="locate", unit="frame", disable=not progress)
-        parts = []
         with bar:
             for part in _run_chunks(movie, chunks, diameter, engine, params, processes):
-                parts.append(part)
                 bar.update(int(part.attrs.get("n_frames", 0)))
+                yield part
     finally:
         if own:
             movie.close()
-    features = pd.concat(parts, ignore_index=True) if parts else _empty()
-    if features.empty:
-        warnings.warn(
-            f"{movie.path}: no features found in {len(frame_list)} frame(s); check minmass, "
-            "diameter and invert (try the preview)",
-            UserWarning,
-            stacklevel=2,
-        )
-    return features
+
+
+def warn_no_features(path: str, n_frames: int) -> None:
+    """The warning for a movie in which no frame has any feature."""
+    warnings.warn(
+        f"{path}: no features found in {n_frames} frame(s); check minmass, "
+        "diameter and invert (try the preview)",
+        UserWarning,
+        stacklevel=3,
+    )
 
 
 def suggest_minmass(features: pd.DataFrame, noise_sigmas: float = 4.0) -> float:

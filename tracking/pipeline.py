@@ -3,16 +3,24 @@
 from __future__ import annotations
 
 import os
+import tempfile
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pandas as pd
 
 from rollers_core import InputError, atomic_output, check_positive
-from tracking.detect import detection_params, locate, locate_frames, suggest_minmass
+from tracking.detect import (
+    detection_params,
+    iter_locate_frames,
+    locate,
+    suggest_minmass,
+    warn_no_features,
+)
 from tracking.io import Movie, open_movie
-from tracking.link import link_features
+from tracking.link import FeatureFile, link_feature_file
 
 
 def track_movie(
@@ -71,41 +79,51 @@ def track_movie(
     """
     pixel_size_um = check_positive("pixel_size_um", pixel_size_um)
     fps = check_positive("fps", fps)
-    with open_movie(path) as movie:
-        params = _resolve_params(
-            movie, pixel_size_um, roller_diameter_um, diameter, minmass, engine, detect_options
-        )
-        features = locate_frames(
-            movie,
-            frames=frames,
-            engine=engine,
-            processes=processes,
-            chunk_size=chunk_size,
-            progress=progress,
+    # Features go to a Parquet file chunk by chunk and are linked back from it frame by
+    # frame: peak memory does not grow with the movie length (only the result does).
+    with tempfile.TemporaryDirectory(prefix="rollers_track_") as workdir:
+        feature_path = Path(workdir) / "features.parquet"
+        with open_movie(path) as movie, FeatureFile(feature_path) as features:
+            params = _resolve_params(
+                movie, pixel_size_um, roller_diameter_um, diameter, minmass, engine, detect_options
+            )
+            chunks = iter_locate_frames(
+                movie,
+                frames=frames,
+                engine=engine,
+                processes=processes,
+                chunk_size=chunk_size,
+                progress=progress,
+                **params,
+            )
+            for chunk in chunks:
+                features.append(chunk)
+            shape = movie.shape
+            source = movie.path
+            n_frames = len(frames) if frames is not None else movie.n_frames
+        recorded = {
             **params,
+            "engine": engine,
+            "roller_diameter_um": roller_diameter_um,
+            "minmass_requested": minmass,
+        }
+        if features.n_rows == 0:
+            warn_no_features(source, n_frames)
+        return link_feature_file(
+            feature_path,
+            pixel_size_um=pixel_size_um,
+            fps=fps,
+            v0_um_s=v0_um_s,
+            search_range_px=search_range_px,
+            memory=memory,
+            predict=predict,
+            min_length=min_length,
+            adaptive_stop=adaptive_stop,
+            shape=shape,
+            source=source,
+            params=recorded,
+            progress=progress,
         )
-        shape = movie.shape
-        source = movie.path
-    recorded = {
-        **params,
-        "engine": engine,
-        "roller_diameter_um": roller_diameter_um,
-        "minmass_requested": minmass,
-    }
-    return link_features(
-        features,
-        pixel_size_um=pixel_size_um,
-        fps=fps,
-        v0_um_s=v0_um_s,
-        search_range_px=search_range_px,
-        memory=memory,
-        predict=predict,
-        min_length=min_length,
-        adaptive_stop=adaptive_stop,
-        shape=shape,
-        source=source,
-        params=recorded,
-    )
 
 
 def _resolve_params(
