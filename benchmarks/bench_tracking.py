@@ -14,6 +14,8 @@ at rho pi b^2 = 0.45, 16-bit, SNR 10) and prints, side by side in one run:
    the length.
 
 Run: ``.venv/bin/python benchmarks/bench_tracking.py [--frames 128] [--detect-frames 20]``.
+``--memory-only --bit-depth 8 --frames 1000`` measures only [3], on 8-bit movies of 4 MiB a
+frame (1000 frames: a 4 GB TIFF, the issue's case) and half as long, with ``--minmass auto``.
 """
 
 from __future__ import annotations
@@ -32,7 +34,9 @@ import numpy as np
 MOVIE_FRAMES_5MIN = 56_400
 
 
-def _render(path: Path, size: int, n_frames: int, n_rollers: int, seed: int) -> None:
+def _render(
+    path: Path, size: int, n_frames: int, n_rollers: int, seed: int, bit_depth: int = 16
+) -> None:
     from simulate.movie import movie_lattice, render_movie, roller_motion
 
     pixel = 1.15
@@ -48,6 +52,7 @@ def _render(path: Path, size: int, n_frames: int, n_rollers: int, seed: int) -> 
         pixel_size_um=pixel,
         fps=188.0,
         shape=(size, size),
+        bit_depth=bit_depth,
         snr=10.0,
         seed=seed + 2,
         progress=False,
@@ -155,6 +160,50 @@ def _steady_detection(long_movie: Path, short_movie: Path, n_frames: int, minmas
     return (n_frames - n_frames // 2) / max(times[0] - times[1], 1e-9)
 
 
+def _track_command(movie: Path, minmass: str) -> list[str]:
+    rollers = str(Path(sys.executable).with_name("rollers"))
+    return [
+        rollers,
+        "track",
+        str(movie),
+        "--pixel-size",
+        "1.15",
+        "--fps",
+        "188",
+        "--processes",
+        "2",
+        "--minmass",
+        minmass,
+        "--no-progress",
+        "-o",
+        str(movie.with_suffix(".parquet")),
+    ]
+
+
+def _memory_only(long_movie: Path, short_movie: Path, n_frames: int) -> None:
+    """[3] alone: peak memory of `rollers track` (minmass auto) on both movies."""
+    import pandas as pd
+
+    print("\n[3] peak memory of `rollers track` (main + forkserver + 2 workers), minmass auto")
+    peaks = []
+    for movie, frames in ((long_movie, n_frames), (short_movie, n_frames // 2)):
+        seconds, rss, pss = _peak_rss(_track_command(movie, "auto"))
+        tracks = pd.read_parquet(movie.with_suffix(".parquet"), columns=["particle"])
+        peaks.append((rss, pss))
+        print(
+            f"    {movie.stat().st_size / 2**30:.2f} GiB TIFF ({frames} frames): "
+            f"PSS {pss:6.0f} MB, RSS {rss:6.0f} MB, {seconds:6.0f} s, "
+            f"{tracks['particle'].nunique()} tracks, {len(tracks)} positions",
+            flush=True,
+        )
+    (rss_long, pss_long), (rss_short, pss_short) = peaks
+    print(
+        f"    growth for twice the length: PSS {pss_long - pss_short:+.0f} MB, "
+        f"RSS {rss_long - rss_short:+.0f} MB"
+    )
+    print(f"\nload average after: {os.getloadavg()}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--size", type=int, default=2048)
@@ -163,6 +212,10 @@ def main() -> None:
     parser.add_argument("--detect-frames", type=int, default=20)
     parser.add_argument("--workdir", default=None)
     parser.add_argument("--reuse", action="store_true", help="keep movies already in workdir")
+    parser.add_argument("--bit-depth", type=int, default=16, choices=(8, 12, 16))
+    parser.add_argument(
+        "--memory-only", action="store_true", help="only [3]: peak memory, long and half movie"
+    )
     args = parser.parse_args()
     workdir = Path(args.workdir or tempfile.mkdtemp(prefix="bench_tracking_"))
     workdir.mkdir(parents=True, exist_ok=True)
@@ -172,7 +225,7 @@ def main() -> None:
     start = time.perf_counter()
     for movie, n_frames in ((long_movie, args.frames), (short_movie, args.frames // 2)):
         if not (args.reuse and movie.exists()):
-            _render(movie, args.size, n_frames, args.rollers, seed=1)
+            _render(movie, args.size, n_frames, args.rollers, seed=1, bit_depth=args.bit_depth)
     print(
         f"rendered {args.frames} + {args.frames // 2} frames of {args.size}^2 px in "
         f"{time.perf_counter() - start:.0f} s: {long_movie.stat().st_size / 2**30:.2f} GiB "
@@ -180,6 +233,9 @@ def main() -> None:
         flush=True,
     )
 
+    if args.memory_only:
+        _memory_only(long_movie, short_movie, args.frames)
+        return
     det = _detection_one_core(long_movie, args.detect_frames)
     ratio = det["fps_fast"] / det["fps_trackpy"]
     print(
