@@ -8,6 +8,10 @@ its distance transform dilates them by ``a``), split into 8-connected components
 maximum Feret diameter as ``skimage.measure.regionprops(...).feret_diameter_max``
 defines it (:func:`feret_diameter`: the same within a pixel, from the convex hull only).
 ``l_c`` is the largest of them and ``L`` the width of the observation window.
+
+Because the Feret diameter of a cluster filling a square window is its diagonal,
+``l_c / L`` reaches ``sqrt(2)`` (not 1) when the explored region percolates in every
+direction; a single straight crossing parallel to a side gives about 1.
 """
 
 from __future__ import annotations
