@@ -66,24 +66,44 @@ def _peak_rss(command: list[str]) -> tuple[float, float, float]:
     proportional set size) splits shared pages between their users, so its sum is the
     memory the tree really occupies.
     """
+    peak = _peak_memory(command)
+    return peak["seconds"], peak["Rss"], peak["Pss"]
+
+
+def _rollup(pid: int) -> dict[str, float]:
+    """Rss, Pss, Pss_Anon, Pss_File of one process in MB (/proc/PID/smaps_rollup)."""
+    fields = {}
+    with open(f"/proc/{pid}/smaps_rollup") as handle:
+        for line in handle:
+            name, _, rest = line.partition(":")
+            if name in ("Rss", "Pss", "Pss_Anon", "Pss_File"):
+                fields[name] = float(rest.split()[0]) / 1024
+    return fields
+
+
+def _peak_memory(command: list[str]) -> dict[str, float]:
+    """Run ``command``; peak Rss, Pss, Pss_Anon, Pss_File (MB) summed over its process
+    tree, sampled every 50 ms, and the wall time. Pss_Anon is the heap (the arrays);
+    Pss_File the mapped libraries and files."""
     import psutil
 
     start = time.perf_counter()
     process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     watched = psutil.Process(process.pid)
-    peak = peak_pss = 0.0
+    peak = dict.fromkeys(("Rss", "Pss", "Pss_Anon", "Pss_File"), 0.0)
     done = threading.Event()
 
     def sample() -> None:
-        nonlocal peak, peak_pss
         while not done.is_set():
+            total = dict.fromkeys(peak, 0.0)
             try:
-                tree = [watched, *watched.children(recursive=True)]
-                infos = [p.memory_full_info() for p in tree if p.is_running()]
-                peak = max(peak, sum(i.rss for i in infos) / 2**20)
-                peak_pss = max(peak_pss, sum(i.pss for i in infos) / 2**20)
-            except psutil.Error:
+                for member in [watched, *watched.children(recursive=True)]:
+                    for name, value in _rollup(member.pid).items():
+                        total[name] += value
+            except (OSError, psutil.Error):
                 pass
+            for name, value in total.items():
+                peak[name] = max(peak[name], value)
             time.sleep(0.05)
 
     thread = threading.Thread(target=sample, daemon=True)
@@ -93,7 +113,7 @@ def _peak_rss(command: list[str]) -> tuple[float, float, float]:
     thread.join()
     if process.returncode != 0:
         raise RuntimeError(f"{command} failed: {stderr.decode()[-2000:]}")
-    return time.perf_counter() - start, peak, peak_pss
+    return {**peak, "seconds": time.perf_counter() - start}
 
 
 def _detection_one_core(path: Path, n_frames: int) -> dict:
@@ -187,12 +207,14 @@ def _memory_only(long_movie: Path, short_movie: Path, n_frames: int) -> None:
     print("\n[3] peak memory of `rollers track` (main + forkserver + 2 workers), minmass auto")
     peaks = []
     for movie, frames in ((long_movie, n_frames), (short_movie, n_frames // 2)):
-        seconds, rss, pss = _peak_rss(_track_command(movie, "auto"))
+        peak = _peak_memory(_track_command(movie, "auto"))
+        seconds, rss, pss = peak["seconds"], peak["Rss"], peak["Pss"]
         tracks = pd.read_parquet(movie.with_suffix(".parquet"), columns=["particle"])
         peaks.append((rss, pss))
         print(
             f"    {movie.stat().st_size / 2**30:.2f} GiB TIFF ({frames} frames): "
-            f"PSS {pss:6.0f} MB, RSS {rss:6.0f} MB, {seconds:6.0f} s, "
+            f"PSS {pss:6.0f} MB (anon {peak['Pss_Anon']:.0f}, file {peak['Pss_File']:.0f}), "
+            f"RSS {rss:6.0f} MB, {seconds:6.0f} s, "
             f"{tracks['particle'].nunique()} tracks, {len(tracks)} positions",
             flush=True,
         )

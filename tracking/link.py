@@ -430,29 +430,36 @@ def _link_streamed(features, labels, link_params, progress: bool) -> np.ndarray:
 
 
 def _surviving_tracks(features, labels, counts, min_length, pixel_size_um, fps) -> pd.DataFrame:
-    """Rows of tracks >= ``min_length`` frames, in physical units, sorted by particle, frame."""
+    """Rows of tracks >= ``min_length`` frames, in physical units, sorted by particle, frame.
+
+    The track lengths are known from the first pass, so every kept row has a known place
+    in the sorted table (its particle's first row plus the rows of that particle already
+    seen, frames coming in order): the columns are allocated once at their final size and
+    filled row group by row group, without lists, concatenation or sorting.
+    """
+    surviving = counts >= min_length
+    sizes = np.where(surviving, counts, 0)
+    next_row = np.cumsum(sizes) - sizes  # where each particle's next row goes
+    n_rows = int(sizes.sum())
     names = list(FEATURE_DTYPES)
-    kept: dict[str, list[np.ndarray]] = {name: [] for name in ["particle", *names]}
+    columns = {"particle": np.empty(n_rows, np.int64)}
+    columns.update({name: np.empty(n_rows, FEATURE_DTYPES[name]) for name in names})
     for group in range(features.num_row_groups):
         part = features.read_row_group(group)
         ids = np.frombuffer(labels.read(8 * part.num_rows), dtype=np.int64)
-        keep = counts[ids] >= min_length
-        kept["particle"].append(ids[keep])
+        keep = surviving[ids]
+        kept_ids = ids[keep]
+        destination = _destinations(kept_ids, next_row)
+        columns["particle"][destination] = kept_ids
         for name in names:
-            kept[name].append(part.column(name).to_numpy()[keep])
-    columns = {
-        name: np.concatenate(parts) if parts else np.empty(0, FEATURE_DTYPES.get(name, np.int64))
-        for name, parts in kept.items()
-    }
-    del kept
-    order = np.lexsort((columns["frame"], columns["particle"]))
-    for name in columns:
-        columns[name] = columns[name][order]
+            columns[name][destination] = part.column(name).to_numpy()[keep]
     x_px, y_px = columns.pop("x"), columns.pop("y")
+    t = columns["frame"].astype(np.float64)
+    t /= fps
     table = {
         "particle": columns.pop("particle"),
-        "frame": columns["frame"],
-        "t": columns.pop("frame").astype(np.float64) / fps,
+        "frame": columns.pop("frame"),
+        "t": t,
         "x": x_px * pixel_size_um,
         "y": y_px * pixel_size_um,
         "x_px": x_px,
@@ -460,3 +467,17 @@ def _surviving_tracks(features, labels, counts, min_length, pixel_size_um, fps) 
         **columns,
     }
     return pd.DataFrame(table, copy=False)
+
+
+def _destinations(ids: np.ndarray, next_row: np.ndarray) -> np.ndarray:
+    """Rows in the sorted table of features labelled ``ids`` (in frame order); advances
+    ``next_row`` past them."""
+    order = np.argsort(ids, kind="stable")  # stable: each particle's rows stay in frame order
+    sorted_ids = ids[order]
+    position = np.arange(len(ids))
+    first = np.r_[True, sorted_ids[1:] != sorted_ids[:-1]] if len(ids) else np.empty(0, bool)
+    rank = position - np.maximum.accumulate(np.where(first, position, 0))
+    destination = np.empty(len(ids), np.int64)
+    destination[order] = next_row[sorted_ids] + rank
+    next_row += np.bincount(ids, minlength=len(next_row))
+    return destination
