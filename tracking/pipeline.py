@@ -46,6 +46,12 @@ def track_movie(
 ) -> pd.DataFrame:
     """Track the rollers of a movie: detection on every frame, linking, units.
 
+    Detection chunks are written as they come to a temporary Parquet file
+    (:class:`tracking.link.FeatureFile`) and linked back from it frame by frame
+    (:func:`tracking.link.link_feature_file`): the features are never all in memory, so
+    peak memory does not grow with the movie length, apart from the returned table itself.
+    The temporary folder is made by :mod:`tempfile` (``TMPDIR``) and removed afterwards.
+
     Parameters
     ----------
     path : path-like or ndarray
