@@ -64,11 +64,13 @@ def make_table(
     window: tuple[float, float, float, float] | None = None,
     source: str | None = None,
     params: Mapping[str, Any] | None = None,
+    copy: bool = True,
 ) -> pd.DataFrame:
     """Build a validated trajectory table from any DataFrame (trackpy's output included).
 
-    The input is copied, its key columns cast to the contract's dtypes, sorted by
-    ``(particle, frame)`` and checked by :func:`validate_table`.
+    The input is copied (unless ``copy=False``), its key columns cast to the contract's
+    dtypes, sorted by ``(particle, frame)`` (skipped when already sorted) and checked by
+    :func:`validate_table`.
 
     Parameters
     ----------
@@ -92,6 +94,9 @@ def make_table(
         Where the table came from (movie path, "simulate", ...).
     params : mapping, optional
         Everything needed to make the table again; must be JSON-serialisable.
+    copy : bool
+        False lets a caller that owns ``data`` (e.g. a tracker building a long table)
+        avoid a second copy: ``data`` is then modified in place and returned.
 
     Returns
     -------
@@ -103,7 +108,7 @@ def make_table(
             f"a trajectory table must be a pandas DataFrame, got {type(data).__name__}"
         )
     _check_columns(data)
-    table = data.copy()
+    table = data.copy() if copy else data
     table["particle"] = _as_int64(table["particle"], "particle")
     table["frame"] = _as_int64(table["frame"], "frame")
     for column in ("x", "y", "t", "theta"):
@@ -111,7 +116,10 @@ def make_table(
             table[column] = table[column].astype(np.float64)
     if "realization" in table:
         table["realization"] = _as_int64(table["realization"], "realization")
-    table = table.sort_values(["particle", "frame"], kind="stable").reset_index(drop=True)
+    if not _is_sorted(table["particle"].to_numpy(), table["frame"].to_numpy()):
+        table = table.sort_values(["particle", "frame"], kind="stable")
+    if not isinstance(table.index, pd.RangeIndex) or table.index.start != 0:
+        table = table.reset_index(drop=True)
     table.attrs = {
         "length_unit": length_unit,
         "time_unit": time_unit,
@@ -318,6 +326,14 @@ def _check_meta(attrs: Mapping[str, Any]) -> None:
         value = attrs.get(name)
         if value is not None and (not np.isfinite(value) or value <= 0):
             raise InputError(f"{name} must be a positive number, got {value!r}")
+
+
+def _is_sorted(particle: np.ndarray, frame: np.ndarray) -> bool:
+    """Whether rows are ordered by particle, then strictly by frame (no duplicate pairs)."""
+    if len(particle) < 2:
+        return True
+    dp = np.diff(particle)
+    return bool((dp >= 0).all() and (np.diff(frame)[dp == 0] > 0).all())
 
 
 def _check_order(table: pd.DataFrame) -> None:

@@ -96,3 +96,18 @@ def test_read_foreign_parquet_is_clear_error(tmp_path):
     _raw().to_parquet(path)
     with pytest.raises(InputError, match="no trajectory-table metadata"):
         read_table(path)
+
+
+def test_make_table_without_copy_reuses_sorted_input():
+    raw = _raw().sort_values(["particle", "frame"]).reset_index(drop=True)
+    table = make_table(raw, length_unit="um", time_unit="s", dt=0.01, copy=False)
+    assert table is raw
+    assert table.attrs["length_unit"] == "um"
+
+
+def test_make_table_copy_leaves_input_untouched():
+    raw = _raw()
+    before = raw.copy()
+    make_table(raw, length_unit="um", time_unit="s", dt=0.01)
+    pd.testing.assert_frame_equal(raw, before)
+    assert raw.attrs == {}

@@ -190,6 +190,7 @@ def _finish(table, pixel_size_um, fps, shape, source, params, link_params) -> pd
         window=window,
         source=source,
         params=all_params,
+        copy=False,  # the table was built here: no second copy of a long movie's tracks
     )
 
 
