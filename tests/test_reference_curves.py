@@ -19,7 +19,7 @@ from simulate.reference_curves import (
 from simulate.sweep import expand_tasks, load_config, result_path, write_result
 from simulate.sweep.tasks import simulate_and_analyse
 
-BUNDLED = ("fig3_reduced", "fig4_reduced", "fig5_reduced", "fig3", "fig5")
+BUNDLED = ("fig3_reduced", "fig4_reduced", "fig5_reduced", "fig3", "fig4", "fig5")
 CHECK_TIMES = (1.0, 3.0, 10.0, 30.0, 100.0)
 Z_MAX = 4.0  # |difference| / combined standard error at every checked time
 
