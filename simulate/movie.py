@@ -668,6 +668,21 @@ def _initial_positions(n, box, centers, core, exclusion, rng) -> np.ndarray:
 
 
 @numba.njit(cache=True)
+def _reflect(vx, vy, dx, dy, reach2):  # pragma: no cover - numba
+    """Heading after a specular bounce off a disc whose centre is at -(dx, dy), if within."""
+    if dx * dx + dy * dy >= reach2:
+        return vx, vy
+    norm = math.sqrt(dx * dx + dy * dy) + 1e-12
+    ux = dx / norm
+    uy = dy / norm
+    dot = vx * ux + vy * uy
+    if dot < 0:
+        vx -= 2 * dot * ux
+        vy -= 2 * dot * uy
+    return vx, vy
+
+
+@numba.njit(cache=True)
 def _integrate_rollers(
     start, heading, kicks, step, box, centers, core, exclusion
 ):  # pragma: no cover
@@ -695,29 +710,10 @@ def _integrate_rollers(
                 if ny < box[2] or ny > box[3]:
                     vy = -vy
                 for c in range(centers.shape[0]):
-                    dx = nx - centers[c, 0]
-                    dy = ny - centers[c, 1]
-                    if dx * dx + dy * dy < core2:
-                        norm = math.sqrt(dx * dx + dy * dy) + 1e-12
-                        ux = dx / norm
-                        uy = dy / norm
-                        dot = vx * ux + vy * uy
-                        if dot < 0:
-                            vx -= 2 * dot * ux
-                            vy -= 2 * dot * uy
+                    vx, vy = _reflect(vx, vy, nx - centers[c, 0], ny - centers[c, 1], core2)
                 for j in range(n):
-                    if j == i:
-                        continue
-                    dx = nx - pos[j, 0]
-                    dy = ny - pos[j, 1]
-                    if dx * dx + dy * dy < excl2:
-                        norm = math.sqrt(dx * dx + dy * dy) + 1e-12
-                        ux = dx / norm
-                        uy = dy / norm
-                        dot = vx * ux + vy * uy
-                        if dot < 0:
-                            vx -= 2 * dot * ux
-                            vy -= 2 * dot * uy
+                    if j != i:
+                        vx, vy = _reflect(vx, vy, nx - pos[j, 0], ny - pos[j, 1], excl2)
                 theta[i] = math.atan2(vy, vx)
                 nx = pos[i, 0] + step * vx
                 ny = pos[i, 1] + step * vy
