@@ -29,9 +29,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from analysis.table import make_table
-from lattice import Lattice, poisson_lattice
+from lattice import Lattice
 from rollers_core import atomic_output
+from simulate.movie import SimulatedMotion
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -73,90 +73,37 @@ def simulate_movie_tracks(
 
     The table (um, s) has the positions folded back into the box, with a new particle
     label at each wrap (the camera sees a roller leave on one side and another enter on
-    the other), exactly what a tracker can recover from the movie.
+    the other), exactly what a tracker can recover from the movie
+    (:func:`simulate.movie.simulated_motion`).
     """
-    from simulate import initial_states, simulate_trajectories
+    motion = _simulated(settings, rho_pi_b2, seed, pixel_size_um=None)
+    return motion.table, motion.lattice
 
-    rng = np.random.default_rng(seed)
-    side = settings.field_um
-    lattice = poisson_lattice(
-        box=side,
-        l=settings.interaction_range_um,
-        b=settings.post_radius_um,
-        seed=rng,
-        length_unit="um",
+
+def _simulated(
+    settings: SyntheticSettings, rho_pi_b2: float, seed: int, pixel_size_um: float | None
+) -> SimulatedMotion:
+    """:func:`simulate.movie.simulated_motion` at ``settings``, labelled as this script's."""
+    from simulate.movie import simulated_motion
+
+    motion = simulated_motion(
+        settings.n_rollers,
+        settings.n_frames,
+        fps=settings.fps,
+        field_um=settings.field_um,
         rho_pi_b2=rho_pi_b2,
-    )
-    start_xy, start_theta = initial_states(lattice, settings.n_rollers, "outside", rng)
-    time_unit_s = settings.interaction_range_um / settings.v0_um_s  # l / v0
-    times_s = np.arange(settings.n_frames) / settings.fps
-    traj = simulate_trajectories(
-        lattice,
-        start_xy,
-        start_theta,
-        times_s / time_unit_s,
+        post_radius_um=settings.post_radius_um,
+        interaction_range_um=settings.interaction_range_um,
+        v0_um_s=settings.v0_um_s,
+        D_rot=settings.D_rot,
         B=settings.B,
         B_hc=settings.B_hc,
-        D=settings.D_rot * time_unit_s,
-        seed=int(rng.integers(2**31)),
+        pixel_size_um=pixel_size_um,
+        seed=seed,
     )
-    return _folded_table(traj.x, traj.y, times_s, side, settings), lattice
-
-
-def _folded_table(
-    x: np.ndarray, y: np.ndarray, times_s: np.ndarray, side: float, settings: SyntheticSettings
-) -> pd.DataFrame:
-    n_p, n_t = x.shape
-    wraps_x = np.floor(x / side)
-    wraps_y = np.floor(y / side)
-    # A new label whenever the roller wraps: the camera sees it leave and another enter.
-    changed = np.zeros_like(x, dtype=bool)
-    changed[:, 1:] = (np.diff(wraps_x, axis=1) != 0) | (np.diff(wraps_y, axis=1) != 0)
-    segment = np.cumsum(changed, axis=1) + (np.arange(n_p) * n_t)[:, None]
-    data = pd.DataFrame(
-        {
-            "particle": segment.ravel(),
-            "frame": np.tile(np.arange(n_t), n_p),
-            "x": (x - wraps_x * side).ravel(),
-            "y": (y - wraps_y * side).ravel(),
-            "t": np.tile(times_s, n_p),
-        }
-    )
-    data["particle"] = pd.factorize(data["particle"])[0]
-    return make_table(
-        data,
-        length_unit="um",
-        time_unit="s",
-        dt=1.0 / settings.fps,
-        fps=settings.fps,
-        window=(0.0, side, 0.0, side),
-        source="make_demo_experiment",
-        params=asdict(settings),
-    )
-
-
-def periodic_copies(lattice: Lattice, margin: float) -> Lattice:
-    """The posts plus their periodic images within ``margin`` of the box (for drawing)."""
-    side_x, side_y = lattice.box  # type: ignore[misc]
-    shifted = [
-        lattice.centers + np.array([dx * side_x, dy * side_y])
-        for dx in (-1, 0, 1)
-        for dy in (-1, 0, 1)
-    ]
-    centers = np.concatenate(shifted)
-    keep = (
-        (centers[:, 0] > -margin)
-        & (centers[:, 0] < side_x + margin)
-        & (centers[:, 1] > -margin)
-        & (centers[:, 1] < side_y + margin)
-    )
-    return Lattice(
-        centers=centers[keep],
-        l=lattice.l,
-        b=lattice.b,
-        window=(-margin, side_x + margin, -margin, side_y + margin),
-        length_unit="um",
-    )
+    motion.table.attrs["source"] = "make_demo_experiment"
+    motion.table.attrs["params"] = asdict(settings)
+    return motion
 
 
 def render_acquisition(
@@ -168,17 +115,10 @@ def render_acquisition(
     from simulate.movie import render_movie
     from simulate.post_image import render_post_image
 
-    table, lattice = simulate_movie_tracks(settings, rho_pi_b2, seed)
-    # Pixel (i, j) is centred on (j p, i p): shift the box by half a pixel so that it
+    # Pixel (i, j) is centred on (j p, i p): the box is shifted by half a pixel so that it
     # coincides with the picture's window (-p/2, (W - 1/2) p).
-    half = 0.5 * settings.pixel_size_um
-    drawn = periodic_copies(lattice, margin=2 * settings.post_radius_um)
-    drawn = Lattice(
-        centers=drawn.centers - half, l=drawn.l, b=drawn.b, window=drawn.window, length_unit="um"
-    )
-    shifted = table.copy()
-    shifted[["x", "y"]] -= half
-    shifted.attrs = dict(table.attrs)
+    motion = _simulated(settings, rho_pi_b2, seed, pixel_size_um=settings.pixel_size_um)
+    lattice, drawn, shifted = motion.lattice, motion.posts, motion.table
     shape = (settings.size_px, settings.size_px)
     movie = folder / f"{name}{settings.movie_suffix}"
     render_movie(
