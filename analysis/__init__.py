@@ -11,6 +11,7 @@ function                                  figure of the paper
 :func:`vacf`, :func:`angular_diffusivity` 2b: heading autocorrelation, D = 1 / t_half
 :func:`diffusivity_vs_density`            2b: D versus rho pi b^2, linear fit
 :func:`msd`, :func:`msd_from_origin`      2c, 3a: mean squared displacement
+:func:`localization_error`                static tracking error, subtracted from the MSD
 :func:`local_exponent`                    3b: alpha(t) = dlog MSD / dlog t
 :func:`windowed_exponent`                 2d: alpha from 7 windowed power-law fits
 :func:`cluster_extent`                    1b-e: explored clusters, l_c / L
@@ -37,6 +38,7 @@ from analysis.correlations import (
 from analysis.density import disc_rectangle_area, isolated_obstacles, plateau_range, radial_density
 from analysis.exponent import WindowedExponent, local_exponent, windowed_exponent
 from analysis.kinematics import speed_pdf, typical_speed, velocities
+from analysis.noise import localization_error
 from analysis.summary import Analysis, analyze_table, summarize
 from analysis.table import (
     LENGTH_UNITS,
@@ -77,6 +79,7 @@ __all__ = [
     "isolated_obstacles",
     "linear_fit",
     "local_exponent",
+    "localization_error",
     "make_table",
     "msd",
     "msd_from_origin",

@@ -16,6 +16,7 @@ import numpy as np
 import pandas as pd
 
 from analysis._lagsums import LagSums, lag_sums
+from analysis.noise import noise_offset
 from analysis.table import frame_times, validate_table
 from rollers_core import InputError
 
@@ -28,6 +29,7 @@ def msd(
     max_lag_frames: int | None = None,
     *,
     points_per_decade: int = 20,
+    localization_error: float | None = None,
     progress: bool | None = False,
 ) -> pd.DataFrame:
     """Mean squared displacement over all time origins and trajectories (Fig. 2c).
@@ -47,6 +49,10 @@ def msd(
         Largest lag (default: the longest trajectory's span - 1).
     points_per_decade : int
         Density of the ``"log"`` lags.
+    localization_error : float, optional
+        Static localisation error ``sigma`` per coordinate (length unit), e.g. from
+        :func:`analysis.localization_error`: ``2 d sigma**2`` is subtracted at every lag
+        >= 1 (:mod:`analysis.noise`), and ``sigma`` recorded in ``attrs``.
     progress : bool or None
         tqdm bar over FFT batches (None: only on a terminal).
 
@@ -57,8 +63,10 @@ def msd(
         lags without a pair are dropped. ``attrs`` carry the units.
     """
     _check_uniform(table, "msd")
+    offset = None if localization_error is None else noise_offset(localization_error)
     sums = lag_sums(table, ("msd",), max_lag=_max_lag(max_lag_frames), progress=progress)
-    return _frame(sums["msd"], table, "msd", _select_lags(lags, sums["msd"], points_per_decade))
+    out = _frame(sums["msd"], table, "msd", _select_lags(lags, sums["msd"], points_per_decade))
+    return out if offset is None else _subtract_noise(out, offset, localization_error)
 
 
 def vacf(
@@ -114,10 +122,12 @@ def msd_vacf(
     lags: str | np.ndarray = "all",
     points_per_decade: int = 20,
     precision: str = "double",
+    localization_error: float | None = None,
     progress: bool | None = False,
 ) -> tuple[pd.DataFrame, pd.DataFrame]:
     """:func:`msd` and :func:`vacf` in one pass over the table (shared dense grids)."""
     _check_uniform(table, "msd")
+    offset = None if localization_error is None else noise_offset(localization_error)
     sums = lag_sums(
         table,
         ("msd", "vacf"),
@@ -127,7 +137,10 @@ def msd_vacf(
         progress=progress,
     )
     chosen = _select_lags(lags, sums["msd"], points_per_decade)
-    return _frame(sums["msd"], table, "msd", chosen), _frame(sums["vacf"], table, "vacf", None)
+    msd_frame = _frame(sums["msd"], table, "msd", chosen)
+    if offset is not None:
+        msd_frame = _subtract_noise(msd_frame, offset, localization_error)
+    return msd_frame, _frame(sums["vacf"], table, "vacf", None)
 
 
 @dataclass(frozen=True)
@@ -162,9 +175,7 @@ def msd_per_particle(table: pd.DataFrame, max_lag_frames: int) -> PerParticle:
     return _per_particle(sums["msd"], table)
 
 
-def vacf_per_particle(
-    table: pd.DataFrame, max_lag_frames: int, lag_frames: int = 1
-) -> PerParticle:
+def vacf_per_particle(table: pd.DataFrame, max_lag_frames: int, lag_frames: int = 1) -> PerParticle:
     """Time-averaged heading autocorrelation of each trajectory (see :func:`vacf`)."""
     _check_uniform(table, "vacf")
     sums = lag_sums(
@@ -492,6 +503,13 @@ def _per_particle(sums: LagSums, table: pd.DataFrame) -> PerParticle:
         value=value,
         n_pairs=sums.per_pairs.astype(np.int64),
     )
+
+
+def _subtract_noise(frame: pd.DataFrame, offset: float, sigma: float) -> pd.DataFrame:
+    moved = frame["lag_frames"].to_numpy() >= 1
+    frame.loc[moved, "msd"] = frame.loc[moved, "msd"] - offset
+    frame.attrs["localization_error"] = float(sigma)
+    return frame
 
 
 def _units(table: pd.DataFrame, quantity: str) -> dict:

@@ -25,6 +25,7 @@ from analysis.correlations import AngularDiffusivity, angular_diffusivity, msd_v
 from analysis.density import isolated_obstacles, plateau_range, radial_density
 from analysis.exponent import WindowedExponent, local_exponent, windowed_exponent
 from analysis.kinematics import speed_pdf, typical_speed
+from analysis.noise import localization_error
 from analysis.table import validate_table
 from rollers_core import InputError, __version__
 
@@ -59,6 +60,7 @@ def analyze_table(
     n_bootstrap: int = 200,
     seed: int = 0,
     lag_frames: int = 1,
+    subtract_localization_error: bool = False,
     progress: bool | None = False,
 ) -> Analysis:
     """Run every statistic on one table (Figs. 1-3 of the paper) and keep the curves.
@@ -80,6 +82,9 @@ def analyze_table(
         Bootstrap of D over trajectories.
     lag_frames : int
         Frames over which velocities are taken.
+    subtract_localization_error : bool
+        Remove the static tracking error from the MSD (:mod:`analysis.noise`); it is
+        estimated and reported as ``localization_error`` either way.
     progress : bool or None
         Progress bars (None: only on a terminal).
 
@@ -117,7 +122,13 @@ def analyze_table(
     pdf = speed_pdf(table, lag_frames=lag_frames)
     v0 = typical_speed(pdf)
     step("speed", "MSD+VACF")
-    msd_frame, vacf_frame = msd_vacf(table, lag_frames=lag_frames, progress=progress)
+    sigma = _localization_error(table)
+    msd_frame, vacf_frame = msd_vacf(
+        table,
+        lag_frames=lag_frames,
+        localization_error=sigma if subtract_localization_error and sigma > 0 else None,
+        progress=progress,
+    )
     step("MSD+VACF", "D (bootstrap)")
     diff = angular_diffusivity(table, n_bootstrap=n_bootstrap, seed=seed, lag_frames=lag_frames)
     step("D", "alpha")
@@ -157,6 +168,8 @@ def analyze_table(
         "dt": float(table.attrs["dt"]),
         "counts": _counts(table, msd_frame),
         "v0": v0,
+        "localization_error": sigma,
+        "msd_localization_corrected": bool(subtract_localization_error and sigma > 0),
         "D_half": diff.D_half,
         "D_half_sd": diff.D_half_sd,
         "D_fit": diff.D_fit,
@@ -202,7 +215,8 @@ def analyze_table(
 def summarize(table: pd.DataFrame, obstacles=None, **kwargs) -> dict[str, Any]:
     """The numbers of ``summary.json`` for one table (see :func:`analyze_table`).
 
-    Keys: ``v0``; ``D_half``, ``D_fit`` and their bootstrap ``*_sd``; ``t_half``;
+    Keys: ``v0``; ``localization_error`` (static error per coordinate, length unit);
+    ``D_half``, ``D_fit`` and their bootstrap ``*_sd``; ``t_half``;
     ``alpha``, ``alpha_sd`` and the windows used; ``l_c``, ``L``, ``l_c_over_L``;
     ``counts`` (rows, particles, frames, missing frames, pairs); ``units``; with obstacles,
     their description and the radial-density range ``radial_range_l``; ``assumed`` lists
@@ -224,6 +238,13 @@ def jsonable(value: Any) -> Any:
     if isinstance(value, float) and not math.isfinite(value):
         return None
     return value
+
+
+def _localization_error(table: pd.DataFrame) -> float:
+    try:
+        return localization_error(table)
+    except InputError:  # no trajectory with 5 consecutive frames
+        return math.nan
 
 
 def _length_default(table, given, name, reference_um, assumed, from_lattice):

@@ -142,6 +142,14 @@ def movie_numbers(name: str, summary: Mapping[str, Any], result: Any = None) -> 
         ),
         ("t_half", "VACF half-decorrelation time", _num(summary.get("t_half")), None, time, ""),
         (
+            "localization_error",
+            "tracking error per coordinate",
+            _num(summary.get("localization_error")),
+            None,
+            length,
+            "static localisation error from 4th differences of the tracks (analysis.noise)",
+        ),
+        (
             "alpha",
             "MSD exponent alpha",
             _num(summary.get("alpha")),
