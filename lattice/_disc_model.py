@@ -24,6 +24,33 @@ _SQRT2 = math.sqrt(2.0)
 _INV_SQRT_2PI = 1.0 / math.sqrt(2.0 * math.pi)
 _LOG_FLOOR = -50.0  # log(1 - c) inside a disc: deep enough that exp() of it is zero
 _BAND = 4.0  # edge half-width in units of s beyond which a disc is a hard step
+_TABLE_STEPS = 8192  # samples of the edge profile over u in [-_BAND, _BAND]
+
+
+def _edge_tables() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``log Phi(u)``, ``Phi(u)`` and ``phi(u)`` sampled on ``u = (d - R) / s`` in the band.
+
+    The kernels interpolate these linearly (error < 1e-7) instead of calling ``erfc``,
+    ``log`` and ``exp`` at every pixel of every disc: that was most of the fitting time.
+    """
+    from scipy.special import log_ndtr, ndtr
+
+    u = np.linspace(-_BAND, _BAND, _TABLE_STEPS + 1)
+    log_phi = np.maximum(log_ndtr(u), _LOG_FLOOR)
+    return log_phi, ndtr(u), _INV_SQRT_2PI * np.exp(-0.5 * u * u)
+
+
+_LOG_CDF, _CDF, _PDF = _edge_tables()
+_TABLE_SCALE = _TABLE_STEPS / (2.0 * _BAND)
+
+
+@numba.njit(cache=True, inline="always")
+def _table(values, u):  # pragma: no cover - numba
+    """Linear interpolation of a band table at ``u`` in ``[-_BAND, _BAND]``."""
+    position = (u + _BAND) * _TABLE_SCALE
+    index = min(int(position), _TABLE_STEPS - 1)
+    fraction = position - index
+    return values[index] + fraction * (values[index + 1] - values[index])
 
 
 @numba.njit(cache=True, inline="always")
@@ -37,10 +64,7 @@ def _log_free(d, radius, s):  # pragma: no cover - numba
         return 0.0
     if radius - d > _BAND * s:
         return _LOG_FLOOR
-    value = 0.5 * math.erfc((radius - d) / (s * _SQRT2))
-    if value <= 1e-22:
-        return _LOG_FLOOR
-    return max(math.log(value), _LOG_FLOOR)
+    return _table(_LOG_CDF, (d - radius) / s)
 
 
 @numba.njit(cache=True)
@@ -97,12 +121,11 @@ def sweep_centres(centres, active, radius, s, cobs, logfree, order, damping, max
                 d = math.hypot(dx, dy)
                 if abs(d - radius) > band or d < 1e-9:
                     continue
-                lg = _log_free(d, radius, s)
-                other = math.exp(logfree[i, j] - lg)
-                model = 1.0 - math.exp(logfree[i, j])
-                resid = cobs[i, j] - model
-                u = (radius - d) / s
-                g = other * _INV_SQRT_2PI * math.exp(-0.5 * u * u) / s
+                u = (d - radius) / s
+                free = math.exp(logfree[i, j])
+                resid = cobs[i, j] - (1.0 - free)
+                # the other discs' free factor, and the disc's own edge slope
+                g = free / _table(_CDF, u) * _table(_PDF, u) / s
                 jx = g * dx / d
                 jy = g * dy / d
                 a00 += jx * jx

@@ -363,8 +363,21 @@ def _fit_discs(coverage, radius_px, noise, min_exposed_fraction, max_rounds) -> 
     centres = hough_seeds(coverage, radius)
     info: dict[str, Any] = {"n_seeds": len(centres), "added": 0, "removed": 0, "split": 0}
     changed = None  # None: refit every disc
+    seen: set[bytes] = set()
     for round_index in range(max_rounds):
-        centres, radius, s = _refine(coverage, centres, radius, s, estimate_radius, changed)
+        # the seeds miss posts, which inflates a fitted edge width: R and s wait for round 2;
+        # rounds before the last refit loosely (their discs move again after the changes)
+        centres, radius, s = _refine(
+            coverage,
+            centres,
+            radius,
+            s,
+            estimate_radius,
+            changed,
+            sweeps=6,
+            tol=5e-2,
+            fit_globals=round_index > 0,
+        )
         threshold = min_exposed_fraction * math.pi * radius**2
         before = centres
         centres, removed = _remove_weak(coverage, centres, radius, s, threshold)
@@ -381,8 +394,13 @@ def _fit_discs(coverage, radius_px, noise, min_exposed_fraction, max_rounds) -> 
         if len(added) == 0 and removed == 0 and len(pairs) == 0:
             break
         centres = np.vstack([kept, pairs, added])
+        state = _state_key(centres)
+        if state in seen:
+            break  # the same discs proposed and removed again: a cycle
+        seen.add(state)
         changed = np.vstack([gone, pairs, added])
-    centres, radius, s = _refine(coverage, centres, radius, s, estimate_radius, changed)
+    # the rounds refitted loosely: a full, tight refit of every disc
+    centres, radius, s = _refine(coverage, centres, radius, s, estimate_radius, None)
     centres, removed = _remove_weak(
         coverage, centres, radius, s, min_exposed_fraction * math.pi * radius**2
     )
@@ -400,6 +418,12 @@ def _fit_discs(coverage, radius_px, noise, min_exposed_fraction, max_rounds) -> 
         "radius_weights": weights,
         "info": info,
     }
+
+
+def _state_key(centres: np.ndarray) -> bytes:
+    """The set of disc positions to 0.1 px, to recognise a round that repeats an earlier one."""
+    rounded = np.round(np.asarray(centres) * 10.0).astype(np.int64)
+    return rounded[np.lexsort(rounded.T[::-1])].tobytes()
 
 
 def _missing_rows(before: np.ndarray, after: np.ndarray) -> np.ndarray:
@@ -529,11 +553,21 @@ def _erfc(values: np.ndarray) -> np.ndarray:
     return erfc(values)
 
 
-def _refine(coverage, centres, radius, s, estimate_radius, changed=None, sweeps=15, tol=2e-2):
+def _refine(
+    coverage,
+    centres,
+    radius,
+    s,
+    estimate_radius,
+    changed=None,
+    sweeps=15,
+    tol=2e-2,
+    fit_globals=True,
+):
     """Least-squares refinement: centres by Gauss-Seidel sweeps, then ``R`` and ``s``.
 
     ``changed`` (positions of added or removed discs) limits the first sweep to the discs
-    near them; None sweeps all.
+    near them; None sweeps all. ``fit_globals=False`` keeps ``R`` and ``s`` (one pass).
     """
     centres = np.ascontiguousarray(centres, dtype=np.float64).reshape(-1, 2).copy()
     active = np.ones(len(centres), dtype=np.bool_)
@@ -563,6 +597,8 @@ def _refine(coverage, centres, radius, s, estimate_radius, changed=None, sweeps=
             if not moved.any():
                 break
             moving = (neighbours @ moved) > 0
+        if not fit_globals:
+            break
         new_radius, new_s = _global_step(
             coverage, centres, active, radius, s, logfree, estimate_radius
         )
