@@ -342,7 +342,9 @@ def squared_residual(cobs, logfree):  # pragma: no cover - numba
 
 
 @numba.njit(cache=True)
-def split_gains(centres, active, radius, s, cobs, logfree, deltas, threshold):  # pragma: no cover
+def split_gains(
+    centres, active, radius, s, cobs, logfree, deltas, threshold, n_axes
+):  # pragma: no cover - numba
     """Best replacement of each disc by two at ``x -+ delta e``: (gain, delta, ex, ey).
 
     Two posts closer than a fraction of their radius look like one slightly elongated
@@ -378,34 +380,42 @@ def split_gains(centres, active, radius, s, cobs, logfree, deltas, threshold):  
                 myy += resid * dy * dy
         if mass < threshold:
             continue  # too little unexplained area around this disc to gain from a split
-        angle = 0.5 * math.atan2(2.0 * mxy, mxx - myy)
-        ex = math.cos(angle)
-        ey = math.sin(angle)
+        axis_angle = 0.5 * math.atan2(2.0 * mxy, mxx - myy)
         best = 0.0
         best_delta = 0.0
-        for delta in deltas:
-            ax = x - delta * ex
-            ay = y - delta * ey
-            bx = x + delta * ex
-            by = y + delta * ey
-            change = 0.0
-            for i in range(i0, i1 + 1):
-                for j in range(j0, j1 + 1):
-                    lg = _log_free(math.hypot(j - x, i - y), radius, s)
-                    lga = _log_free(math.hypot(j - ax, i - ay), radius, s)
-                    lgb = _log_free(math.hypot(j - bx, i - by), radius, s)
-                    if lg == 0.0 and lga == 0.0 and lgb == 0.0:
-                        continue
-                    m0 = 1.0 - math.exp(logfree[i, j])
-                    m1 = 1.0 - math.exp(logfree[i, j] - lg + lga + lgb)
-                    r0 = cobs[i, j] - m0
-                    r1 = cobs[i, j] - m1
-                    change += r1 * r1 - r0 * r0
-            if -change > best:
-                best = -change
-                best_delta = delta
+        best_ex = math.cos(axis_angle)
+        best_ey = math.sin(axis_angle)
+        for turn in range(n_axes):
+            # the residual's major axis first, then others: in a cluster the neighbours'
+            # residual can tilt that axis away from the pair's
+            angle = axis_angle + math.pi * turn / n_axes
+            ex = math.cos(angle)
+            ey = math.sin(angle)
+            for delta in deltas:
+                ax = x - delta * ex
+                ay = y - delta * ey
+                bx = x + delta * ex
+                by = y + delta * ey
+                change = 0.0
+                for i in range(i0, i1 + 1):
+                    for j in range(j0, j1 + 1):
+                        lg = _log_free(math.hypot(j - x, i - y), radius, s)
+                        lga = _log_free(math.hypot(j - ax, i - ay), radius, s)
+                        lgb = _log_free(math.hypot(j - bx, i - by), radius, s)
+                        if lg == lga and lg == lgb and (lg == 0.0 or lg == _LOG_FLOOR):
+                            continue  # outside all three, or inside all three
+                        m0 = 1.0 - math.exp(logfree[i, j])
+                        m1 = 1.0 - math.exp(logfree[i, j] - lg + lga + lgb)
+                        r0 = cobs[i, j] - m0
+                        r1 = cobs[i, j] - m1
+                        change += r1 * r1 - r0 * r0
+                if -change > best:
+                    best = -change
+                    best_delta = delta
+                    best_ex = ex
+                    best_ey = ey
         out[k, 0] = best
         out[k, 1] = best_delta
-        out[k, 2] = ex
-        out[k, 3] = ey
+        out[k, 2] = best_ex
+        out[k, 3] = best_ey
     return out

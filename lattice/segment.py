@@ -39,13 +39,16 @@ from scipy import fft, ndimage
 from skimage.feature import peak_local_max
 from skimage.filters import threshold_otsu
 from skimage.morphology import disk
+from tqdm.auto import tqdm
 
 from lattice import _disc_model as model
+from lattice import _segment_hidden as hidden_posts
 from lattice.core import Lattice
 from rollers_core import InputError, atomic_output, check_positive
 
 DEFAULT_INTERACTION_FACTOR = 2.0  # l ~ 2b (DESIGN.md section 2)
 ADD_FRACTION = 0.5  # proposal threshold of a new disc, relative to the keep threshold
+SPLIT_AXES = 1  # directions tried when splitting a disc (4 gained no recall on the grid)
 RESIDUAL_VOTES = 0.08  # residual Hough: a proposal needs 8% of a full circle's votes
 
 
@@ -84,6 +87,14 @@ class Segmentation:
     pixel_size_um : float
     info : dict
         Fit diagnostics: residual rms, rounds, number of seeds, added and removed discs.
+    rho_pi_b2_corrected : float
+        ``rho pi b^2`` from the count corrected for the posts no picture shows: the
+        solution of ``phi = rho_pi_b2 / (1 - h(phi))``, ``h`` the expected fraction of
+        Poisson posts with less than 5% of their circumference outside every other post
+        (seeded Monte Carlo table, :mod:`lattice._segment_hidden`, which states the
+        assumptions). ``rho_pi_b2`` stays the raw count.
+    hidden_fraction : float
+        ``h`` at the corrected density: the fraction of posts assumed unseen.
     """
 
     lattice: Lattice
@@ -101,6 +112,8 @@ class Segmentation:
     polarity: str
     pixel_size_um: float
     info: dict[str, Any] = field(default_factory=dict)
+    rho_pi_b2_corrected: float = math.nan
+    hidden_fraction: float = math.nan
 
     def summary(self) -> dict[str, Any]:
         """The numbers to print: count, radius, and both density estimates side by side."""
@@ -112,6 +125,8 @@ class Segmentation:
             "b_estimated": self.b_estimated,
             "rho_per_um2": self.rho,
             "rho_pi_b2_count": self.rho_pi_b2,
+            "rho_pi_b2_count_corrected": self.rho_pi_b2_corrected,
+            "hidden_fraction": self.hidden_fraction,
             "covered_fraction": self.covered_fraction,
             "rho_pi_b2_covered": self.rho_pi_b2_covered,
             "polarity": self.polarity,
@@ -129,6 +144,7 @@ def segment_posts(
     min_exposed_fraction: float = 0.005,
     max_rounds: int = 8,
     keep_outside: bool = False,
+    progress: bool | None = None,
 ) -> Segmentation:
     """Find every post of a picture of the lattice, with sub-pixel centres.
 
@@ -157,6 +173,9 @@ def segment_posts(
     keep_outside : bool
         Also put posts centred just outside the picture into the Lattice (then ``rho``
         still counts only those inside).
+    progress : bool, optional
+        A progress bar over the fitting rounds (tqdm); None shows it only on a terminal,
+        and only when the work lasts more than two seconds.
 
     Returns
     -------
@@ -188,7 +207,7 @@ def segment_posts(
     if flat is None:
         return _empty(frame, pixel_size_um, post_radius_um, interaction_range_um)
     coverage, used_polarity, noise = flat
-    fit = _fit_discs(coverage, radius_px, noise, min_exposed_fraction, max_rounds)
+    fit = _fit_discs(coverage, radius_px, noise, min_exposed_fraction, max_rounds, progress)
     if fit["centres"].shape[0] == 0:
         return _empty(frame, pixel_size_um, post_radius_um, interaction_range_um, coverage)
     return _result(
@@ -348,7 +367,9 @@ def _robust_std(values: np.ndarray) -> float:
 # --------------------------------------------------------------------------- fitting
 
 
-def _fit_discs(coverage, radius_px, noise, min_exposed_fraction, max_rounds) -> dict[str, Any]:
+def _fit_discs(
+    coverage, radius_px, noise, min_exposed_fraction, max_rounds, progress=None
+) -> dict[str, Any]:
     """Seeds, then rounds of refit / remove / add / split; ``R`` fitted when not given.
 
     After the first full refit, each round refits only the discs near a change (an added,
@@ -364,7 +385,15 @@ def _fit_discs(coverage, radius_px, noise, min_exposed_fraction, max_rounds) -> 
     info: dict[str, Any] = {"n_seeds": len(centres), "added": 0, "removed": 0, "split": 0}
     changed = None  # None: refit every disc
     seen: set[bytes] = set()
+    bar = tqdm(
+        total=max_rounds + 1,
+        desc="segment posts",
+        unit="round",
+        disable=None if progress is None else not progress,
+        delay=0 if progress else 2.0,
+    )
     for round_index in range(max_rounds):
+        bar.set_postfix(discs=len(centres))
         # the seeds miss posts, which inflates a fitted edge width: R and s wait for round 2;
         # rounds before the last refit loosely (their discs move again after the changes)
         centres, radius, s = _refine(
@@ -391,6 +420,7 @@ def _fit_discs(coverage, radius_px, noise, min_exposed_fraction, max_rounds) -> 
         info["removed"] += removed
         info["split"] += len(pairs) // 2
         info["rounds"] = round_index + 1
+        bar.update()
         if len(added) == 0 and removed == 0 and len(pairs) == 0:
             break
         centres = np.vstack([kept, pairs, added])
@@ -400,10 +430,13 @@ def _fit_discs(coverage, radius_px, noise, min_exposed_fraction, max_rounds) -> 
         seen.add(state)
         changed = np.vstack([gone, pairs, added])
     # the rounds refitted loosely: a full, tight refit of every disc
+    bar.set_postfix(discs=len(centres), stage="final refit")
     centres, radius, s = _refine(coverage, centres, radius, s, estimate_radius, None)
     centres, removed = _remove_weak(
         coverage, centres, radius, s, min_exposed_fraction * math.pi * radius**2
     )
+    bar.update(bar.total - bar.n)
+    bar.close()
     info["removed"] += removed
     active = np.ones(len(centres), dtype=np.bool_)
     logfree = model.log_free_map(centres, active, radius, s, *coverage.shape)
@@ -677,7 +710,9 @@ def _split_pairs(coverage, centres, radius, s, threshold) -> tuple[np.ndarray, n
     active = np.ones(len(centres), dtype=np.bool_)
     logfree = model.log_free_map(centres, active, radius, s, *coverage.shape)
     deltas = np.array([0.35, 0.6, 1.0, 1.5, 2.2]) * (radius / 8.7)
-    gains = model.split_gains(centres, active, radius, s, coverage, logfree, deltas, threshold)
+    gains = model.split_gains(
+        centres, active, radius, s, coverage, logfree, deltas, threshold, SPLIT_AXES
+    )
     chosen = gains[:, 0] > threshold
     if not chosen.any():
         return centres, np.zeros((0, 2))
@@ -753,6 +788,8 @@ def _result(
     rho = float(inside.sum()) / area
     covered = float(np.clip(coverage.mean(), 0.0, 1.0))
     keep = np.ones(len(centres), bool) if keep_outside else inside
+    rho_pi_b2 = rho * math.pi * b_um**2
+    corrected, hidden = hidden_posts.corrected_rho_pi_b2(rho_pi_b2)
     meta = {
         "source": "segment_posts",
         "pixel_size_um": pixel_size_um,
@@ -762,6 +799,8 @@ def _result(
         "polarity": polarity,
         "covered_fraction": covered,
         "rho_pi_b2_covered": _minus_log_free(covered),
+        "rho_pi_b2_count_corrected": corrected,
+        "hidden_fraction": hidden,
         "inside": inside[keep].tolist() if keep_outside else None,
         **{k: v for k, v in fit["info"].items()},
     }
@@ -777,7 +816,7 @@ def _result(
     return Segmentation(
         lattice=lattice,
         rho=rho,
-        rho_pi_b2=rho * math.pi * b_um**2,
+        rho_pi_b2=rho_pi_b2,
         covered_fraction=covered,
         rho_pi_b2_covered=_minus_log_free(covered),
         b_um=b_um,
@@ -790,6 +829,8 @@ def _result(
         polarity=polarity,
         pixel_size_um=pixel_size_um,
         info=fit["info"],
+        rho_pi_b2_corrected=corrected,
+        hidden_fraction=hidden,
     )
 
 
@@ -851,6 +892,8 @@ def _empty(image, pixel_size_um, post_radius_um, interaction_range_um, coverage=
         polarity="none",
         pixel_size_um=pixel_size_um,
         info={"empty": True},
+        rho_pi_b2_corrected=0.0,
+        hidden_fraction=0.0,
     )
 
 

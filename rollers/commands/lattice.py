@@ -199,6 +199,10 @@ def _print_numbers(numbers: dict) -> None:
     print(f"rho:              {numbers['rho_per_um2']:.6g} per um^2")
     print(f"rho pi b^2:       {numbers['rho_pi_b2_count']:.4f} from the count")
     print(
+        f"                  {numbers['rho_pi_b2_count_corrected']:.4f} from the count corrected "
+        f"for hidden posts ({100 * numbers['hidden_fraction']:.1f}% assumed unseen)"
+    )
+    print(
         f"                  {numbers['rho_pi_b2_covered']:.4f} from -ln(1 - covered), "
         f"covered fraction {numbers['covered_fraction']:.4f}"
     )

@@ -1,0 +1,134 @@
+"""Posts that no picture can show: the count correction of :func:`lattice.segment_posts`.
+
+Posts are placed uniformly at random and overlap freely (paper, "Experimental setup";
+DESIGN.md section 2), so some are covered almost entirely by their neighbours. A post
+whose circumference lies almost wholly inside other posts leaves no edge in the picture
+and is missed by every segmentation, which biases the count low: by ~3% at
+rho pi b^2 = 0.89 and ~4-8% at 1.1. For Poisson discs the expected fraction ``h(phi)`` of
+posts with less than ``MIN_VISIBLE_EDGE`` of their circumference outside every other post
+depends on ``phi = rho pi b^2`` alone; it is tabulated here from a seeded Monte Carlo
+(:func:`hidden_fraction_monte_carlo`, reproduced by ``tests/test_segment_hidden.py``).
+
+The corrected density solves ``phi = phi_count / (1 - h(phi))`` (the posts seen are the
+fraction ``1 - h`` of all of them, at the true density ``phi``).
+
+Assumptions, to state beside every corrected number:
+
+* the posts are Poisson (uniform, independent) discs of one radius ``b``;
+* the segmentation finds every post with at least ``MIN_VISIBLE_EDGE`` = 5% of its
+  circumference exposed and nothing else (no false posts, no merged close pairs); what it
+  misses beyond that, or finds falsely, stays in the corrected count as an error;
+* bulk geometry: posts near the picture's border are treated like the others.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+MIN_VISIBLE_EDGE = 0.05  # fraction of a post's circumference below which no picture shows it
+TABLE_RHO_PI_B2 = np.round(np.arange(0.0, 1.601, 0.05), 2)
+# h(phi) = hidden_fraction_monte_carlo(phi, MIN_VISIBLE_EDGE, n_posts=200_000, seed=2026)
+# fmt: off
+TABLE_HIDDEN = np.array(
+    [
+        0.00000, 0.00000, 0.00004, 0.00022, 0.00061, 0.00125, 0.00228, 0.00357,
+        0.00550, 0.00780, 0.01076, 0.01440, 0.01873, 0.02405, 0.02978, 0.03653,
+        0.04398, 0.05215, 0.06111, 0.07100, 0.08177, 0.09322, 0.10460, 0.11722,
+        0.13041, 0.14436, 0.15925, 0.17441, 0.19030, 0.20636, 0.22289, 0.23968,
+        0.25614,
+    ]
+)
+# fmt: on
+
+
+def visible_edge_fractions(
+    centres: np.ndarray, radius: float, box: float | None = None, n_angles: int = 1024
+) -> np.ndarray:
+    """Fraction of each disc's circumference that lies outside every other disc.
+
+    Disc ``j`` at distance ``d < 2R`` from disc ``i`` hides the arc of ``i``'s circle within
+    ``acos(d / 2R)`` of the direction to ``j``; the arcs are marked on ``n_angles`` bins
+    (difference array, so the cost is per pair, not per bin).
+
+    Parameters
+    ----------
+    centres : ndarray (n, 2)
+    radius : float
+    box : float, optional
+        Side of a periodic square box ``[0, box)^2``; None for open space.
+    n_angles : int
+
+    Returns
+    -------
+    ndarray (n,) in [0, 1]
+    """
+    centres = np.asarray(centres, dtype=np.float64).reshape(-1, 2)
+    n = len(centres)
+    if n < 2:
+        return np.ones(n)
+    tree = cKDTree(centres % box if box else centres, boxsize=box)
+    pairs = tree.query_pairs(2.0 * radius, output_type="ndarray")
+    first = np.concatenate([pairs[:, 0], pairs[:, 1]])
+    second = np.concatenate([pairs[:, 1], pairs[:, 0]])
+    delta = centres[second] - centres[first]
+    if box:
+        delta -= box * np.round(delta / box)
+    distance = np.hypot(delta[:, 0], delta[:, 1])
+    direction = np.arctan2(delta[:, 1], delta[:, 0]) % (2 * math.pi)
+    half = np.arccos(np.clip(distance / (2.0 * radius), 0.0, 1.0))
+    scale = n_angles / (2 * math.pi)
+    start = np.floor((direction - half) * scale).astype(np.int64) + n_angles  # >= 0
+    stop = np.ceil((direction + half) * scale).astype(np.int64) + n_angles
+    visible = np.ones(n)
+    chunk = max(1, 2_000_000 // n_angles)  # rows per block: bounded memory
+    for low in range(0, n, chunk):
+        rows = (first >= low) & (first < low + chunk)
+        size = min(chunk, n - low)
+        marks = np.zeros((size, 3 * n_angles + 1), dtype=np.int32)  # three turns: no wrap
+        np.add.at(marks, (first[rows] - low, start[rows]), 1)
+        np.add.at(marks, (first[rows] - low, stop[rows]), -1)
+        turns = (np.cumsum(marks, axis=1)[:, : 3 * n_angles] > 0).reshape(size, 3, n_angles)
+        hidden = turns.any(axis=1)
+        visible[low : low + size] = 1.0 - hidden.mean(axis=1)
+    return visible
+
+
+def hidden_fraction_monte_carlo(
+    rho_pi_b2: float, min_visible: float = MIN_VISIBLE_EDGE, n_posts: int = 200_000, seed: int = 0
+) -> float:
+    """Fraction of Poisson posts with less than ``min_visible`` of their edge exposed.
+
+    ``n_posts`` Poisson discs of radius 1 in a periodic box at density ``rho_pi_b2 / pi``.
+    """
+    if rho_pi_b2 <= 0:
+        return 0.0
+    rng = np.random.default_rng(seed)
+    box = math.sqrt(n_posts * math.pi / rho_pi_b2)
+    centres = rng.uniform(0.0, box, (rng.poisson(n_posts), 2))
+    visible = visible_edge_fractions(centres, 1.0, box)
+    return float(np.mean(visible < min_visible))
+
+
+def hidden_fraction(rho_pi_b2: float) -> float:
+    """``h(phi)``: expected fraction of posts no picture shows, interpolated in the table."""
+    return float(np.interp(rho_pi_b2, TABLE_RHO_PI_B2, TABLE_HIDDEN))
+
+
+def corrected_rho_pi_b2(rho_pi_b2_count: float) -> tuple[float, float]:
+    """Solve ``phi = phi_count / (1 - h(phi))`` by fixed point; returns ``(phi, h(phi))``.
+
+    The map is a contraction (``h`` is small and smooth): a few iterations converge.
+    """
+    phi = float(rho_pi_b2_count)
+    if not math.isfinite(phi) or phi <= 0:
+        return phi, 0.0
+    for _ in range(100):
+        hidden = hidden_fraction(phi)
+        new = rho_pi_b2_count / (1.0 - hidden)
+        if abs(new - phi) < 1e-10:
+            break
+        phi = new
+    return phi, hidden_fraction(phi)
