@@ -1,8 +1,15 @@
 """Tracking checked on synthetic movies whose truth is known (issue 4, "What it must show").
 
-Movies at the reference experiment's scale (1.15 um/px, a = 2.4 um, 188 fps, v0 = 240 um/s,
-D = 1.5 /s, posts b = 10 um at rho pi b^2 = 0.45), cropped to 320 x 320 px and 240 frames
-for the default suite; the slow test uses 512 x 512 px and 1000 frames.
+Movies rendered from the project simulator (:func:`simulate.movie.simulated_motion`: paper
+eqs. 1-2 with B l/v0 = 5, l = 2b, hard core b, D = 1.5 /s) at the reference experiment's
+scale (1.15 um/px, a = 2.4 um, 188 fps, v0 = 240 um/s, posts b = 10 um at rho pi b^2 =
+0.45), its periodic box folded into the field, cropped to 320 x 320 px and 240 frames for
+the default suite; the slow test uses 512 x 512 px and 1000 frames.
+
+The model's rollers are points that do not interact, so two of them may overlap, which
+real rollers never do and no detector can resolve: detection and trajectory scores count
+the rollers resolvable at trackpy's ``separation`` (``resolvable_px``); the statistics use
+every roller of both tables.
 """
 
 import numpy as np
@@ -10,32 +17,32 @@ import pandas as pd
 import pytest
 
 import analysis
-from simulate.movie import movie_lattice, render_movie, roller_motion
+from simulate.movie import render_movie, simulated_motion
 from tracking import link_features, locate_frames, track_movie
 from tracking.evaluate import detection_score, trajectory_recovery
 
 PIXEL_UM = 1.15
 FPS = 188.0
 MARGIN_PX = 4.0  # trackpy cannot see within max(radius, separation/2 - 1, smoothing/2) px
+SEPARATION_PX = 8.0  # trackpy's default separation for diameter 7: diameter + 1
 
 
 def _movie(tmp_path_factory, size_px, n_frames, n_rollers, snr, seed):
-    field = (size_px * PIXEL_UM, size_px * PIXEL_UM)
-    posts = movie_lattice(field, rho_pi_b2=0.45, seed=seed)
-    motion = roller_motion(
+    motion = simulated_motion(
         n_rollers,
         n_frames,
         fps=FPS,
-        field_um=field,
-        lattice=posts,
+        field_um=size_px * PIXEL_UM,
+        rho_pi_b2=0.45,
         v0_um_s=240.0,
         D_rot=1.5,
-        seed=seed + 1,
+        pixel_size_um=PIXEL_UM,
+        seed=seed,
     )
     path = tmp_path_factory.mktemp(f"movie_snr{snr}") / "movie.tif"
     truth = render_movie(
-        motion,
-        posts,
+        motion.table,
+        motion.posts,
         path,
         pixel_size_um=PIXEL_UM,
         fps=FPS,
@@ -70,34 +77,50 @@ def _as_um(truth):
     )
 
 
-def test_detection_recall_precision_and_error_at_snr10(snr10):
-    path, truth, tracks = snr10
-    minmass = tracks.attrs["params"]["detection"]["minmass"]
+def _scores(path, truth, minmass, refine=None):
+    """(ours, trackpy's) detection scores on every 4th frame, resolvable rollers only."""
     frames = range(0, 240, 4)
-    found = locate_frames(path, diameter=7, minmass=minmass, frames=frames, progress=False)
+    found = locate_frames(
+        path, diameter=7, minmass=minmass, frames=frames, refine=refine, progress=False
+    )
     reference = locate_frames(
         path, diameter=7, minmass=minmass, frames=frames, engine="trackpy", progress=False
     )
     sub = truth.loc[truth["frame"] % 4 == 0]
-    ours = detection_score(found, sub, (320, 320), margin_px=MARGIN_PX)
-    theirs = detection_score(reference, sub, (320, 320), margin_px=MARGIN_PX)
+    options = {"margin_px": MARGIN_PX, "resolvable_px": SEPARATION_PX}
+    return (
+        detection_score(found, sub, (320, 320), **options),
+        detection_score(reference, sub, (320, 320), **options),
+    )
+
+
+def test_detection_recall_precision_and_error_at_snr10(snr10):
+    path, truth, tracks = snr10
+    minmass = tracks.attrs["params"]["detection"]["minmass"]
+    ours, theirs = _scores(path, truth, minmass)
+    assert ours.n_truth >= 1000
     assert ours.recall >= 0.99 and ours.precision >= 0.99, ours
+    # Per coordinate; the 2-D RMS is sqrt(2) larger (0.115 px here), above the 0.1 px goal:
+    # the Cramer-Rao bound of this disc at SNR 10 is 0.068 px per coordinate, 0.097 px 2-D.
     assert ours.rms_error_px <= 0.1, ours
     # Same features; the float32 low-pass moves positions by ~1e-7 px, hence the 1e-6 px.
     assert ours.rms_error_px <= theirs.rms_error_px + 1e-6, (ours, theirs)
 
 
+def test_disc_fit_refinement_beats_the_centroid_at_snr10(snr10):
+    path, truth, tracks = snr10
+    minmass = tracks.attrs["params"]["detection"]["minmass"]
+    fitted, centroid = _scores(path, truth, minmass, refine="disc")
+    assert fitted.recall >= 0.99 and fitted.precision >= 0.99, fitted
+    # 0.104 px against the centroid's 0.115 px (2-D): within 8% of the bound (0.097 px).
+    assert fitted.rms_distance_px <= 0.92 * centroid.rms_distance_px, (fitted, centroid)
+    assert fitted.rms_error_px <= 0.075, fitted
+
+
 def test_detection_recall_precision_at_snr4(snr4):
     path, truth, tracks = snr4
     minmass = tracks.attrs["params"]["detection"]["minmass"]
-    frames = range(0, 240, 4)
-    found = locate_frames(path, diameter=7, minmass=minmass, frames=frames, progress=False)
-    reference = locate_frames(
-        path, diameter=7, minmass=minmass, frames=frames, engine="trackpy", progress=False
-    )
-    sub = truth.loc[truth["frame"] % 4 == 0]
-    ours = detection_score(found, sub, (320, 320), margin_px=MARGIN_PX)
-    theirs = detection_score(reference, sub, (320, 320), margin_px=MARGIN_PX)
+    ours, theirs = _scores(path, truth, minmass)
     assert ours.recall >= 0.95 and ours.precision >= 0.95, ours
     # Same features; the float32 low-pass moves positions by ~1e-7 px, hence the 1e-6 px.
     assert ours.rms_error_px <= theirs.rms_error_px + 1e-6, (ours, theirs)
@@ -106,7 +129,9 @@ def test_detection_recall_precision_at_snr4(snr4):
 @pytest.mark.parametrize("fixture", ["snr10", "snr4"])
 def test_trajectories_recovered_as_one_track(fixture, request):
     _, truth, tracks = request.getfixturevalue(fixture)
-    score = trajectory_recovery(tracks, truth, (320, 320), margin_px=MARGIN_PX)
+    score = trajectory_recovery(
+        tracks, truth, (320, 320), margin_px=MARGIN_PX, resolvable_px=SEPARATION_PX
+    )
     assert score["n_trajectories"] >= 20
     assert score["fraction"] >= 0.95, score
 
@@ -122,7 +147,14 @@ def test_table_units_and_metadata(snr10):
     np.testing.assert_allclose(tracks["x"], tracks["x_px"] * PIXEL_UM)
 
 
-def _compare_statistics(truth, tracks, n_frames):
+def _compare_statistics(truth, tracks, n_frames, subtract_noise=False):
+    """Assert v0 within 2%, D_half within 5% and the MSD within 5% at every lag up to a
+    tenth of the movie; return the MSD ratios (tracked / true) at lags 1..n_frames // 10.
+
+    With ``subtract_noise`` the tracked MSD has ``4 sigma^2`` taken off, ``sigma`` the
+    static localisation error estimated from the tracked table alone
+    (:func:`analysis.localization_error`).
+    """
     true_um, tracked = _as_um(truth), tracks[["particle", "frame", "x", "y"]]
     tracked = analysis.make_table(tracked, length_unit="um", time_unit="s", dt=1 / FPS)
     # Velocities over 4 frames (4.4 px): the localisation error (< 0.1 px) then biases
@@ -134,16 +166,32 @@ def _compare_statistics(truth, tracks, n_frames):
     d_tracked = analysis.angular_diffusivity(tracked, n_bootstrap=0, lag_frames=4).D_half
     assert d_tracked == pytest.approx(d_true, rel=0.05)
     max_lag = n_frames // 10
+    sigma = analysis.localization_error(tracked) if subtract_noise else None
     msd_true = analysis.msd(true_um, max_lag_frames=max_lag).set_index("lag_frames")["msd"]
-    msd_tracked = analysis.msd(tracked, max_lag_frames=max_lag).set_index("lag_frames")["msd"]
+    msd_tracked = analysis.msd(tracked, max_lag_frames=max_lag, localization_error=sigma)
+    msd_tracked = msd_tracked.set_index("lag_frames")["msd"]
     lags = np.arange(1, max_lag + 1)
     ratio = msd_tracked.loc[lags].to_numpy() / msd_true.loc[lags].to_numpy()
     assert np.all(np.abs(ratio - 1) <= 0.05), ratio
+    return ratio
 
 
 def test_statistics_of_tracked_table_match_truth(snr10):
     _, truth, tracks = snr10
     _compare_statistics(truth, tracks, 240)
+
+
+def test_statistics_at_snr4_with_the_localisation_error_subtracted(snr4):
+    _, truth, tracks = snr4
+    # Raw, the MSD at lag 1 exceeds the truth's by the static error, 4 sigma^2 in 2-D
+    # (+11% here); v0 and D_half, from 4-frame velocities, hardly feel it.
+    tracked = analysis.make_table(
+        tracks[["particle", "frame", "x", "y"]], length_unit="um", time_unit="s", dt=1 / FPS
+    )
+    raw = analysis.msd(tracked, max_lag_frames=1).set_index("lag_frames")["msd"].loc[1]
+    true = analysis.msd(_as_um(truth), max_lag_frames=1).set_index("lag_frames")["msd"].loc[1]
+    assert raw / true - 1 > 0.05
+    _compare_statistics(truth, tracks, 240, subtract_noise=True)
 
 
 def test_linking_with_velocity_predictor(snr10):
@@ -152,7 +200,9 @@ def test_linking_with_velocity_predictor(snr10):
         path, diameter=7, minmass=tracks.attrs["params"]["detection"]["minmass"], progress=False
     )
     predicted = link_features(features, pixel_size_um=PIXEL_UM, fps=FPS, predict="nearest_velocity")
-    score = trajectory_recovery(predicted, truth, (320, 320), margin_px=MARGIN_PX)
+    score = trajectory_recovery(
+        predicted, truth, (320, 320), margin_px=MARGIN_PX, resolvable_px=SEPARATION_PX
+    )
     assert score["fraction"] >= 0.95, score
     assert predicted.attrs["params"]["linking"]["predict"] == "nearest_velocity"
 
@@ -161,14 +211,16 @@ def test_linking_with_velocity_predictor(snr10):
 def test_long_movie_statistics_and_recovery(tmp_path_factory):
     path, truth = _movie(tmp_path_factory, 512, 1000, 60, 10.0, seed=7)
     tracks = _tracked(path)
-    score = trajectory_recovery(tracks, truth, (512, 512), margin_px=MARGIN_PX)
+    score = trajectory_recovery(
+        tracks, truth, (512, 512), margin_px=MARGIN_PX, resolvable_px=SEPARATION_PX
+    )
     assert score["fraction"] >= 0.95, score
     sub = truth.loc[truth["frame"] % 10 == 0]
     minmass = tracks.attrs["params"]["detection"]["minmass"]
     found = locate_frames(
         path, diameter=7, minmass=minmass, frames=range(0, 1000, 10), progress=False
     )
-    ours = detection_score(found, sub, (512, 512), margin_px=MARGIN_PX)
+    ours = detection_score(found, sub, (512, 512), margin_px=MARGIN_PX, resolvable_px=SEPARATION_PX)
     assert ours.recall >= 0.99 and ours.precision >= 0.99 and ours.rms_error_px <= 0.1, ours
     _compare_statistics(truth, tracks, 1000)
     assert isinstance(tracks, pd.DataFrame)

@@ -41,6 +41,7 @@ from tqdm.auto import tqdm
 
 from rollers_core import InputError, check_positive
 from tracking.io import Movie, open_movie
+from tracking.refine import REFINEMENTS, refine_disc
 
 COLUMNS = ["y", "x", "mass", "size", "ecc", "signal", "raw_mass", "ep", "frame"]
 ENGINES = ("fast", "trackpy")
@@ -110,6 +111,7 @@ def locate(
     engine: str = "fast",
     frame_no: int = 0,
     precision: str = "float32",
+    refine: str | None = None,
     **params: Any,
 ) -> pd.DataFrame:
     """Locate the rollers in one frame (Crocker-Grier, trackpy's parameters and columns).
@@ -129,6 +131,11 @@ def locate(
         Arithmetic of the fast engine's Gaussian low-pass. float64 reproduces trackpy's
         band-pass to ~1e-13 (identical features in practice); float32 (default) is about
         twice as fast for this step and moves positions by ~1e-5 px.
+    refine : {None, "disc"}
+        Optional sub-pixel refinement after trackpy's: None keeps trackpy's centroid (the
+        features of trackpy.locate); "disc" fits a blurred disc to the raw frame around
+        each feature (:func:`tracking.refine.refine_disc`), closer to the Cramer-Rao
+        bound at low SNR.
     **params
         trackpy's ``minmass, maxsize, separation, noise_size, smoothing_size, threshold,
         invert, percentile, topn, preprocess, max_iterations, characterize``.
@@ -140,6 +147,8 @@ def locate(
     """
     if engine not in ENGINES:
         raise InputError(f"engine must be one of {list(ENGINES)}, got {engine!r}")
+    if refine not in REFINEMENTS:
+        raise InputError(f"refine must be one of {list(REFINEMENTS)}, got {refine!r}")
     frame = np.asarray(frame)
     if frame.ndim != 2:
         raise InputError(f"frame {frame_no}: expected a 2-D grey image, got shape {frame.shape}")
@@ -159,6 +168,10 @@ def locate(
                 raise InputError(f"precision must be 'float32' or 'float64', got {precision!r}")
             found = _locate_fast(frame, diameter, precision=precision, **full)
     found = found.reset_index(drop=True)
+    if refine == "disc" and len(found):
+        from trackpy.preprocessing import invert_image
+
+        found = refine_disc(invert_image(frame) if full["invert"] else frame, found, diameter)
     found["frame"] = np.int64(frame_no)
     for column in COLUMNS:
         if column not in found:
@@ -201,7 +214,7 @@ def locate_frames(
     progress : bool
         Show a progress bar.
     **params
-        trackpy's detection parameters (see :func:`locate`).
+        trackpy's detection parameters and ``refine`` (see :func:`locate`).
 
     Returns
     -------

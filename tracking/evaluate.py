@@ -77,6 +77,7 @@ def detection_score(
     max_distance: float = 1.0,
     margin_px: float = 4.0,
     found_xy: tuple[str, str] = ("x", "y"),
+    resolvable_px: float | None = None,
 ) -> DetectionScore:
     """Score features (px, trackpy columns) against the truth table of a synthetic movie.
 
@@ -86,8 +87,21 @@ def detection_score(
     within ``max_distance`` px in each frame. ``rms_error_px`` is the RMS error per
     coordinate, ``sqrt(<dx^2 + dy^2> / 2)`` (the usual localisation precision);
     ``rms_distance_px`` is the RMS 2-D distance, ``sqrt(2)`` times larger.
+
+    With ``resolvable_px`` (e.g. trackpy's ``separation``, the closest two features can
+    be), only resolvable rollers count: a true roller with another closer than
+    ``resolvable_px`` in the same frame is left out of the recall and the RMS, and so is
+    every feature within ``resolvable_px`` of such a roller from the precision. The
+    simulated rollers are points that may overlap (paper eq. 1 has no roller-roller
+    interaction), which real rollers never do; no detector can resolve two overlapping
+    discs.
     """
     fx, fy = found_xy
+    if resolvable_px is not None:
+        # Crowding is judged on the whole field: a neighbour may be outside the interior.
+        crowded = crowded_rows(truth, resolvable_px)
+        found = found.loc[~near_rows(found, truth.loc[crowded], resolvable_px, fx, fy)]
+        truth = truth.loc[~crowded]
     found = found.loc[interior(found, shape, margin_px, fx, fy)]
     truth = truth.loc[interior(truth, shape, margin_px)]
     squared = []
@@ -114,6 +128,34 @@ def detection_score(
     )
 
 
+def crowded_rows(truth: pd.DataFrame, distance_px: float) -> np.ndarray:
+    """Rows of ``truth`` with another row of the same frame closer than ``distance_px``."""
+    crowded = np.zeros(len(truth), bool)
+    for rows in truth.groupby("frame").indices.values():
+        if len(rows) < 2:
+            continue
+        xy = truth[["x", "y"]].to_numpy()[rows]
+        nearest, _ = cKDTree(xy).query(xy, k=2)
+        crowded[rows] = nearest[:, 1] < distance_px
+    return crowded
+
+
+def near_rows(
+    found: pd.DataFrame, truth: pd.DataFrame, distance_px: float, x: str = "x", y: str = "y"
+) -> np.ndarray:
+    """Rows of ``found`` within ``distance_px`` of a ``truth`` row of the same frame."""
+    near = np.zeros(len(found), bool)
+    truth_groups = truth.groupby("frame").indices
+    for frame_no, rows in found.groupby("frame").indices.items():
+        others = truth_groups.get(frame_no)
+        if others is None:
+            continue
+        tree = cKDTree(truth[["x", "y"]].to_numpy()[others])
+        distance, _ = tree.query(found[[x, y]].to_numpy()[rows], k=1)
+        near[rows] = distance < distance_px
+    return near
+
+
 def trajectory_recovery(
     tracks: pd.DataFrame,
     truth: pd.DataFrame,
@@ -123,6 +165,7 @@ def trajectory_recovery(
     margin_px: float = 4.0,
     min_length: int = 10,
     coverage: float = 0.95,
+    resolvable_px: float | None = None,
 ) -> dict:
     """Fraction of true trajectories recovered as one track over their time in the field.
 
@@ -130,9 +173,16 @@ def trajectory_recovery(
     edges); stays of at least ``min_length`` frames count. A stay is recovered when a
     single track label is matched (within ``max_distance`` px, one-to-one per frame) to it
     in at least ``coverage`` of its frames. ``tracks`` needs ``particle``, ``frame``,
-    ``x_px``, ``y_px``.
+    ``x_px``, ``y_px``. With ``resolvable_px``, stays during which the roller comes
+    closer than ``resolvable_px`` to another are not counted (two overlapping discs
+    part with ambiguous identities; see :func:`detection_score`).
     """
-    truth = truth.loc[interior(truth, shape, margin_px)].sort_values(["particle", "frame"])
+    crowded = (
+        crowded_rows(truth, resolvable_px) if resolvable_px is not None else np.zeros(len(truth))
+    )
+    inside = interior(truth, shape, margin_px)
+    truth = truth.assign(crowded=crowded.astype(bool)).loc[inside]
+    truth = truth.sort_values(["particle", "frame"])
     stay = ((truth["particle"].diff() != 0) | (truth["frame"].diff() != 1)).cumsum()
     truth = truth.assign(stay=stay.to_numpy())
     label = np.full(len(truth), -1, np.int64)
@@ -149,6 +199,8 @@ def trajectory_recovery(
         )
         label[rows[ti]] = track_frame["particle"].to_numpy()[fi]
     truth = truth.assign(label=label)
+    crowded_stays = truth.loc[truth["crowded"], "stay"].unique()
+    truth = truth.loc[~truth["stay"].isin(crowded_stays)]
     recovered = 0
     counted = 0
     for _, rows in truth.groupby("stay"):

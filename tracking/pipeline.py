@@ -32,6 +32,7 @@ def track_movie(
     diameter: int | None = None,
     minmass: float | str | None = "auto",
     engine: str = "fast",
+    refine: str | None = None,
     processes: int = 2,
     chunk_size: int = 32,
     frames: Sequence[int] | range | None = None,
@@ -67,6 +68,9 @@ def track_movie(
         :func:`tracking.detect.suggest_minmass` (4 noise widths above the median mass).
     engine : {"fast", "trackpy"}
         Detection engine (same features, the fast one several times faster).
+    refine : {None, "disc"}
+        Optional sub-pixel refinement after trackpy's centroid (see
+        :func:`tracking.detect.locate`); None keeps trackpy's positions.
     processes, chunk_size : int
         Worker processes for detection and frames per task.
     frames : sequence of int, optional
@@ -100,6 +104,7 @@ def track_movie(
                 processes=processes,
                 chunk_size=chunk_size,
                 progress=progress,
+                refine=refine,
                 **params,
             )
             for chunk in chunks:
@@ -110,6 +115,7 @@ def track_movie(
         recorded = {
             **params,
             "engine": engine,
+            "refine": refine,
             "roller_diameter_um": roller_diameter_um,
             "minmass_requested": minmass,
         }

@@ -1,0 +1,60 @@
+"""Optional sub-pixel refinement (tracking.refine): blurred-disc fit after trackpy's centroid."""
+
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+from scipy.special import erfc
+
+from rollers_core import InputError
+from tracking import locate
+from tracking.refine import refine_disc
+
+
+def _disc_image(centres, *, radius=2.09, edge=0.6, peak=200.0, background=100.0, size=48):
+    """Blurred discs (the image of uniformly fluorescent spheres) on a flat background."""
+    rows, cols = np.mgrid[0:size, 0:size]
+    image = np.full((size, size), background)
+    for x, y in centres:
+        r = np.hypot(cols - x, rows - y)
+        image += peak * 0.5 * erfc((r - radius) / (math.sqrt(2) * edge))
+    return image
+
+
+def test_noise_free_disc_fit_is_exact_where_the_centroid_is_biased():
+    rng = np.random.default_rng(3)
+    centres = [
+        (10 + 12 * i + rng.random(), 10 + 12 * j + rng.random()) for i in range(3) for j in range(3)
+    ]
+    image = _disc_image(centres)
+    found = locate(image, 7, minmass=100)
+    fitted = refine_disc(image, found, 7)
+    truth = np.array(centres)
+
+    def error(features):
+        xy = features[["x", "y"]].to_numpy()
+        nearest = np.argmin(np.hypot(*(xy[:, None, :] - truth[None]).transpose(2, 0, 1)), axis=1)
+        return np.abs(xy - truth[nearest]).max()
+
+    assert len(found) == 9
+    assert error(fitted) < 1e-4 < error(found)
+
+
+def test_locate_refine_option_keeps_columns_and_the_default_is_trackpys():
+    image = _disc_image([(20.3, 24.7)]) + np.random.default_rng(1).normal(0, 5, (48, 48))
+    plain = locate(image, 7, minmass=100)
+    refined = locate(image, 7, minmass=100, refine="disc")
+    assert list(refined.columns) == list(plain.columns)
+    pd.testing.assert_frame_equal(plain.drop(columns=["x", "y"]), refined.drop(columns=["x", "y"]))
+    assert np.hypot(refined.x[0] - 20.3, refined.y[0] - 24.7) < 0.2
+    with pytest.raises(InputError, match="refine"):
+        locate(image, 7, refine="gauss")
+
+
+def test_features_at_the_border_keep_the_centroid():
+    image = _disc_image([(2.0, 20.0)])
+    features = pd.DataFrame({"x": [2.2], "y": [20.1], "frame": [0]})
+    out = refine_disc(image, features, 7)
+    assert out.x[0] == 2.2 and out.y[0] == 20.1
+    assert refine_disc(image, features.iloc[:0], 7).empty
