@@ -4,6 +4,8 @@
 - :func:`locate` / :func:`locate_frames` detect rollers with trackpy's algorithm, either
   through :func:`trackpy.locate` (``engine="trackpy"``) or a fast OpenCV path giving the
   same features (``engine="fast"``), over chunks of frames on several processes;
+- :func:`refine_disc` (``locate(..., refine="disc")``) optionally refines trackpy's
+  centroids by a blurred-disc fit, nearer the Cramer-Rao bound at low SNR;
 - :func:`link_features` links them (trackpy.link) into the trajectory table in um and s;
 - :func:`track_movie` does all of it; :func:`annotate_frame` draws one frame's features.
 """
@@ -30,10 +32,12 @@ from tracking.io import (
 )
 from tracking.link import default_search_range, expected_step_px, link_features
 from tracking.pipeline import annotate_frame, auto_minmass, track_movie
+from tracking.refine import REFINEMENTS, refine_disc
 
 __all__ = [
     "COLUMNS",
     "ENGINES",
+    "REFINEMENTS",
     "TRACKPY_DEFAULTS",
     "ArrayMovie",
     "FolderMovie",
@@ -51,6 +55,7 @@ __all__ = [
     "locate_frames",
     "natural_key",
     "open_movie",
+    "refine_disc",
     "suggest_minmass",
     "to_grey",
     "track_movie",
