@@ -67,6 +67,16 @@ def _log_free(d, radius, s):  # pragma: no cover - numba
     return _table(_LOG_CDF, (d - radius) / s)
 
 
+@numba.njit(cache=True, inline="always")
+def _free(d, radius, s):  # pragma: no cover - numba
+    """1 - c_i = Phi((d - R) / s) from the table (1 beyond the band, 0 inside)."""
+    if d - radius > _BAND * s:
+        return 1.0
+    if radius - d > _BAND * s:
+        return 0.0
+    return _table(_CDF, (d - radius) / s)
+
+
 @numba.njit(cache=True)
 def _bounds(x, y, reach, height, width):  # pragma: no cover - numba
     j0 = max(0, math.floor(x - reach))
@@ -178,8 +188,10 @@ def _cost_change(x0, y0, x1, y1, radius, s, cobs, logfree):  # pragma: no cover 
             lg1 = _log_free(d1, radius, s)
             if lg0 == lg1:
                 continue
-            m0 = 1.0 - math.exp(logfree[i, j])
-            m1 = 1.0 - math.exp(logfree[i, j] - lg0 + lg1)
+            # one exp per pixel: the other discs' free factor, times this disc's before/after
+            others = math.exp(logfree[i, j] - lg0)
+            m0 = 1.0 - others * _free(d0, radius, s)
+            m1 = 1.0 - others * _free(d1, radius, s)
             r0 = cobs[i, j] - m0
             r1 = cobs[i, j] - m1
             change += r1 * r1 - r0 * r0
@@ -385,33 +397,37 @@ def split_gains(
         best_delta = 0.0
         best_ex = math.cos(axis_angle)
         best_ey = math.sin(axis_angle)
+        n_deltas = deltas.shape[0]
+        reach_band = _BAND * s + deltas.max() + 1e-9
         for turn in range(n_axes):
             # the residual's major axis first, then others: in a cluster the neighbours'
             # residual can tilt that axis away from the pair's
             angle = axis_angle + math.pi * turn / n_axes
             ex = math.cos(angle)
             ey = math.sin(angle)
-            for delta in deltas:
-                ax = x - delta * ex
-                ay = y - delta * ey
-                bx = x + delta * ex
-                by = y + delta * ey
-                change = 0.0
-                for i in range(i0, i1 + 1):
-                    for j in range(j0, j1 + 1):
-                        lg = _log_free(math.hypot(j - x, i - y), radius, s)
-                        lga = _log_free(math.hypot(j - ax, i - ay), radius, s)
-                        lgb = _log_free(math.hypot(j - bx, i - by), radius, s)
+            changes = np.zeros(n_deltas)
+            for i in range(i0, i1 + 1):
+                for j in range(j0, j1 + 1):
+                    d = math.hypot(j - x, i - y)
+                    if abs(d - radius) > reach_band:
+                        continue  # no edge of the three discs comes here
+                    lg = _log_free(d, radius, s)
+                    others = math.exp(logfree[i, j] - lg)  # once per pixel, for every delta
+                    r0 = cobs[i, j] - (1.0 - others * _free(d, radius, s))
+                    for t in range(n_deltas):
+                        dx = deltas[t] * ex
+                        dy = deltas[t] * ey
+                        lga = _log_free(math.hypot(j - x + dx, i - y + dy), radius, s)
+                        lgb = _log_free(math.hypot(j - x - dx, i - y - dy), radius, s)
                         if lg == lga and lg == lgb and (lg == 0.0 or lg == _LOG_FLOOR):
                             continue  # outside all three, or inside all three
-                        m0 = 1.0 - math.exp(logfree[i, j])
-                        m1 = 1.0 - math.exp(logfree[i, j] - lg + lga + lgb)
-                        r0 = cobs[i, j] - m0
+                        m1 = 1.0 - others * math.exp(lga + lgb)
                         r1 = cobs[i, j] - m1
-                        change += r1 * r1 - r0 * r0
-                if -change > best:
-                    best = -change
-                    best_delta = delta
+                        changes[t] += r1 * r1 - r0 * r0
+            for t in range(n_deltas):
+                if -changes[t] > best:
+                    best = -changes[t]
+                    best_delta = deltas[t]
                     best_ex = ex
                     best_ey = ey
         out[k, 0] = best

@@ -285,8 +285,14 @@ def _poly_surface(image: np.ndarray, where: np.ndarray, degree: int) -> np.ndarr
     rows, cols = rows[::stride], cols[::stride]
     terms = _poly_terms(height, width, degree, rows.astype(float), cols.astype(float))
     coef, *_ = np.linalg.lstsq(terms, image[rows, cols], rcond=None)
-    grid_r, grid_c = np.mgrid[0:height, 0:width].astype(np.float64)
-    return _poly_terms(height, width, degree, grid_r, grid_c) @ coef
+    # evaluated as a sum of outer products (the terms are separable): no (H, W, n) stack
+    u = 2.0 * np.arange(width) / max(width - 1, 1) - 1.0
+    v = 2.0 * np.arange(height) / max(height - 1, 1) - 1.0
+    powers = [(a, b) for a in range(degree + 1) for b in range(degree + 1 - a)]
+    surface = np.zeros((height, width))
+    for c, (a, b) in zip(coef, powers, strict=True):
+        surface += c * np.outer(v**b, u**a)
+    return surface
 
 
 def _poly_level(image, post_core, free_core, free_level, degree) -> np.ndarray:
@@ -635,7 +641,9 @@ def _refine(
         new_radius, new_s = _global_step(
             coverage, centres, active, radius, s, logfree, estimate_radius
         )
-        converged = abs(new_radius - radius) < 2e-3 and abs(new_s - s) < 2e-3
+        # a change of R or s far below the centre tolerance moves no centre by more than it
+        global_tol = min(2e-3 * tol / 2e-2, 1e-2)
+        converged = abs(new_radius - radius) < global_tol and abs(new_s - s) < global_tol
         if abs(new_radius - radius) > 0.02 or abs(new_s - s) > 0.02:
             start = np.ones(len(centres), dtype=bool)  # a new R or s moves every disc
         radius, s = new_radius, new_s
@@ -752,12 +760,18 @@ def _gain_peaks(coverage, centres, radius, s, threshold) -> np.ndarray:
     if len(peaks) == 0:
         return np.zeros((0, 2))
     order = np.argsort(-gain[tuple(peaks.T)])
-    chosen: list[np.ndarray] = []
-    for position in peaks[order][:, ::-1].astype(np.float64) - pad:
-        # peaks closer than R share their gain: take the best, the next round sees the rest
-        if all(np.hypot(*(position - other)) >= radius for other in chosen):
-            chosen.append(position)
-    return np.array(chosen).reshape(-1, 2)
+    positions = peaks[order][:, ::-1].astype(np.float64) - pad
+    # peaks closer than R share their gain: take the best, the next round sees the rest
+    from scipy.spatial import cKDTree
+
+    close = cKDTree(positions).query_pairs(radius - 1e-9, output_type="ndarray")
+    partners: list[list[int]] = [[] for _ in range(len(positions))]
+    for a, b in close:
+        partners[max(a, b)].append(min(a, b))  # the better-ranked one has the lower index
+    keep = np.zeros(len(positions), dtype=bool)
+    for index in range(len(positions)):
+        keep[index] = not any(keep[other] for other in partners[index])
+    return positions[keep].reshape(-1, 2)
 
 
 # --------------------------------------------------------------------------- results
