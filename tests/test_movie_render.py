@@ -243,3 +243,21 @@ def test_cli_synth(tmp_path):
     )
     assert code == 0 and out.exists() and (tmp_path / "s.truth.parquet").exists()
     assert tifffile.imread(out).shape == (10, 64, 64)
+
+
+def test_simulated_motion_folds_the_periodic_box_into_the_field():
+    from simulate.movie import simulated_motion
+
+    motion = simulated_motion(6, 200, field_um=120.0, pixel_size_um=1.0, seed=5)
+    table = motion.table
+    assert table.attrs["length_unit"] == "um" and table.attrs["dt"] == pytest.approx(1 / 188)
+    # Folded into the box moved by half a pixel: [-0.5, 119.5).
+    assert table["x"].between(-0.5, 119.5).all() and table["y"].between(-0.5, 119.5).all()
+    # Rollers leave and enter: more labels than rollers, 200 frames each in total.
+    assert table["particle"].nunique() > 6 and len(table) == 6 * 200
+    step = np.hypot(*(table.groupby("particle")[["x", "y"]].diff().dropna().to_numpy().T))
+    # Constant speed v0: a chord is never longer than the arc, and barely shorter.
+    assert step.max() <= 240.0 / 188 * (1 + 1e-6)
+    assert np.median(step) == pytest.approx(240.0 / 188, rel=0.01)
+    assert motion.lattice.box == (120.0, 120.0) and motion.posts.n >= motion.lattice.n
+    assert motion.lattice.n * math.pi * 10.0**2 / 120.0**2 == pytest.approx(0.45, rel=0.5)
