@@ -20,6 +20,13 @@ mostly hidden under others. The pipeline:
    exact least-squares gain of a new disc at every pixel, two FFT convolutions) and removed
    where they explain less than a minimum exposed area (duplicates, fully hidden posts
    that no picture can show), then refitted, a few rounds.
+5. *Exact model*: that fast model blurs each disc before the union, which misfits close
+   pairs (posts 0.3 b apart: ~370 noise variances at their true centres). The last rounds
+   judge splits into close pairs and removals on the exact picture model (sharp discs
+   averaged over each pixel, then blurred by a fitted Gaussian PSF), refitting the discs
+   around each change (:mod:`lattice._segment_exact`).
+6. *Density*: from the count (raw, and corrected for the posts no picture shows,
+   :mod:`lattice._segment_hidden`) and from the covered area fraction, side by side.
 
 Pixel convention: pixel ``(row i, column j)`` is centred on ``(x, y) = (j, i)`` pixels, i.e.
 ``(j p, i p)`` um for a pixel size ``p`` (as in trackpy); the image window is
@@ -42,6 +49,7 @@ from skimage.morphology import disk
 from tqdm.auto import tqdm
 
 from lattice import _disc_model as model
+from lattice import _segment_exact as exact_model
 from lattice import _segment_hidden as hidden_posts
 from lattice.core import Lattice
 from rollers_core import InputError, atomic_output, check_positive
@@ -49,7 +57,13 @@ from rollers_core import InputError, atomic_output, check_positive
 DEFAULT_INTERACTION_FACTOR = 2.0  # l ~ 2b (DESIGN.md section 2)
 ADD_FRACTION = 0.5  # proposal threshold of a new disc, relative to the keep threshold
 SPLIT_AXES = 1  # directions tried when splitting a disc (4 gained no recall on the grid)
-RESIDUAL_VOTES = 0.08  # residual Hough: a proposal needs 8% of a full circle's votes
+RESIDUAL_VOTES = 0.08
+# exact-model stage, in noise variances of the squared misfit: discs whose neighbourhood
+# misfits by more than EXACT_TRY_CHI2 are tried as pairs, a pair is kept when it lowers the
+# misfit by EXACT_SPLIT_CHI2, a disc is removed when it explains less than EXACT_KEEP_CHI2
+EXACT_TRY_CHI2 = 80.0
+EXACT_SPLIT_CHI2 = 30.0
+EXACT_KEEP_CHI2 = 30.0  # residual Hough: a proposal needs 8% of a full circle's votes
 
 
 @dataclass(frozen=True)
@@ -145,6 +159,7 @@ def segment_posts(
     max_rounds: int = 8,
     keep_outside: bool = False,
     progress: bool | None = None,
+    exact_rounds: int = 2,
 ) -> Segmentation:
     """Find every post of a picture of the lattice, with sub-pixel centres.
 
@@ -176,6 +191,10 @@ def segment_posts(
     progress : bool, optional
         A progress bar over the fitting rounds (tqdm); None shows it only on a terminal,
         and only when the work lasts more than two seconds.
+    exact_rounds : int
+        Rounds of splits and removals decided on the exact picture model (sharp discs
+        averaged over each pixel, then blurred; :mod:`lattice._segment_exact`) after the
+        fast model's rounds; 0 keeps the fast model's answer (quicker, misses close pairs).
 
     Returns
     -------
@@ -207,7 +226,9 @@ def segment_posts(
     if flat is None:
         return _empty(frame, pixel_size_um, post_radius_um, interaction_range_um)
     coverage, used_polarity, noise = flat
-    fit = _fit_discs(coverage, radius_px, noise, min_exposed_fraction, max_rounds, progress)
+    fit = _fit_discs(
+        coverage, radius_px, noise, min_exposed_fraction, max_rounds, progress, int(exact_rounds)
+    )
     if fit["centres"].shape[0] == 0:
         return _empty(frame, pixel_size_um, post_radius_um, interaction_range_um, coverage)
     return _result(
@@ -374,7 +395,7 @@ def _robust_std(values: np.ndarray) -> float:
 
 
 def _fit_discs(
-    coverage, radius_px, noise, min_exposed_fraction, max_rounds, progress=None
+    coverage, radius_px, noise, min_exposed_fraction, max_rounds, progress=None, exact_rounds=2
 ) -> dict[str, Any]:
     """Seeds, then rounds of refit / remove / add / split; ``R`` fitted when not given.
 
@@ -392,7 +413,7 @@ def _fit_discs(
     changed = None  # None: refit every disc
     seen: set[bytes] = set()
     bar = tqdm(
-        total=max_rounds + 1,
+        total=max_rounds + 1 + exact_rounds,
         desc="segment posts",
         unit="round",
         disable=None if progress is None else not progress,
@@ -441,9 +462,23 @@ def _fit_discs(
     centres, removed = _remove_weak(
         coverage, centres, radius, s, min_exposed_fraction * math.pi * radius**2
     )
+    info["removed"] += removed
+    bar.update(max_rounds + 1 - bar.n)
+    for _ in range(exact_rounds):
+        # close pairs and buried posts decided on the exact picture model (its docstring)
+        bar.set_postfix(discs=len(centres), stage="exact model")
+        before = len(centres)
+        centres, exact = exact_model.exact_polish(
+            coverage, centres, radius, noise, EXACT_SPLIT_CHI2, EXACT_KEEP_CHI2, EXACT_TRY_CHI2
+        )
+        for key in ("exact_split", "exact_removed"):
+            info[key] = info.get(key, 0) + exact[key]
+        info["psf_sigma"] = exact["psf_sigma"]
+        bar.update()
+        if exact["exact_split"] == 0 and exact["exact_removed"] == 0 and len(centres) == before:
+            break
     bar.update(bar.total - bar.n)
     bar.close()
-    info["removed"] += removed
     active = np.ones(len(centres), dtype=np.bool_)
     logfree = model.log_free_map(centres, active, radius, s, *coverage.shape)
     steps, weights = model.radius_steps(centres, active, radius, s, coverage, logfree)

@@ -1,0 +1,425 @@
+"""The exact picture model of a post lattice, for the last decisions of segmentation.
+
+The fast model of :mod:`lattice._disc_model` blurs each disc before taking the union,
+``M = 1 - prod_i (1 - Phi((R - |p - x_i|) / s))``. That is exact where two edges cross at
+right angles and wrong where they run parallel: for two posts 0.3 b apart it misfits the
+picture by ~370 noise variances at their true centres (~2500 for coincident discs), more
+than the pair gains over one disc, so close pairs inside clusters cannot be resolved with
+it. The picture itself is the union of sharp discs, averaged over each pixel and then
+blurred by the point-spread function:
+
+    M = G_sigma * A,    A(p) = area fraction of pixel p inside any disc,
+
+which this module evaluates (``A`` by ``SUB x SUB`` sub-samples with a linear ramp across
+each sub-sample, so that ``M`` is smooth in the centres; ``G_sigma`` a Gaussian) and uses
+to refit small groups of discs (Gauss-Newton with the analytic Jacobian) and to decide,
+on the drop of its squared misfit, splits of one disc into a close pair and removals.
+Pixel ``(row i, column j)`` is centred on ``(x, y) = (j, i)``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+from scipy import ndimage
+from scipy.spatial import cKDTree
+
+SUB = 4  # sub-samples per pixel side in the area coverage
+_MAX_NEAR = 32
+
+
+@numba.njit(cache=True)
+def _cell_lists(centres, cell, x0, y0, ncx, ncy):  # pragma: no cover - numba
+    count = np.zeros(ncx * ncy + 1, dtype=np.int64)
+    cells = np.empty(centres.shape[0], dtype=np.int64)
+    for k in range(centres.shape[0]):
+        cx = min(max(int((centres[k, 0] - x0) / cell), 0), ncx - 1)
+        cy = min(max(int((centres[k, 1] - y0) / cell), 0), ncy - 1)
+        cells[k] = cy * ncx + cx
+        count[cells[k] + 1] += 1
+    start = np.cumsum(count)
+    fill = start[:-1].copy()
+    members = np.empty(centres.shape[0], dtype=np.int64)
+    for k in range(centres.shape[0]):
+        members[fill[cells[k]]] = k
+        fill[cells[k]] += 1
+    return start, members
+
+
+@numba.njit(cache=True)
+def area_map(centres, radius, height, width, x_offset, y_offset):  # pragma: no cover - numba
+    """``A``: fraction of each pixel inside the union of discs of ``radius``.
+
+    ``centres`` are in the picture's pixels; the map covers pixels ``(i, j)`` centred on
+    ``(x_offset + j, y_offset + i)`` (a crop when the offsets are non-zero).
+    """
+    out = np.zeros((height, width))
+    if centres.shape[0] == 0:
+        return out
+    cell = radius + 1.0
+    x0 = x_offset - cell
+    y0 = y_offset - cell
+    ncx = int((width + 2 * cell) / cell) + 1
+    ncy = int((height + 2 * cell) / cell) + 1
+    start, members = _cell_lists(centres, cell, x0, y0, ncx, ncy)
+    near = np.empty(_MAX_NEAR, dtype=np.int64)
+    h = 1.0 / SUB
+    for i in range(height):
+        y = y_offset + i
+        cy = int((y - y0) / cell)
+        for j in range(width):
+            x = x_offset + j
+            cx = int((x - x0) / cell)
+            n_near = 0
+            inside = False
+            for gy in range(max(cy - 1, 0), min(cy + 2, ncy)):
+                for gx in range(max(cx - 1, 0), min(cx + 2, ncx)):
+                    c = gy * ncx + gx
+                    for m in range(start[c], start[c + 1]):
+                        k = members[m]
+                        d = math.hypot(x - centres[k, 0], y - centres[k, 1])
+                        if d < radius - 0.75:
+                            inside = True
+                        elif d < radius + 0.75 and n_near < _MAX_NEAR:
+                            near[n_near] = k
+                            n_near += 1
+            if inside:
+                out[i, j] = 1.0
+                continue
+            if n_near == 0:
+                continue
+            total = 0.0
+            for a in range(SUB):
+                yy = y - 0.5 + (a + 0.5) * h
+                for b in range(SUB):
+                    xx = x - 0.5 + (b + 0.5) * h
+                    best = 0.0
+                    for q in range(n_near):
+                        k = near[q]
+                        v = (radius - math.hypot(xx - centres[k, 0], yy - centres[k, 1])) / h
+                        if v + 0.5 > best:
+                            best = v + 0.5
+                    total += min(best, 1.0)
+            out[i, j] = total / (SUB * SUB)
+    return out
+
+
+@numba.njit(cache=True)
+def area_jacobian(centres, movable, radius, height, width, x_offset, y_offset):  # pragma: no cover
+    """``dA / d(x_k, y_k)`` for the discs ``movable`` (array (m, 2, H, W))."""
+    m = movable.shape[0]
+    out = np.zeros((m, 2, height, width))
+    h = 1.0 / SUB
+    n = centres.shape[0]
+    for i in range(height):
+        y = y_offset + i
+        for j in range(width):
+            x = x_offset + j
+            touched = False
+            for q in range(m):
+                k = movable[q]
+                d = math.hypot(x - centres[k, 0], y - centres[k, 1])
+                if abs(d - radius) < 0.75:
+                    touched = True
+            if not touched:
+                continue
+            for a in range(SUB):
+                yy = y - 0.5 + (a + 0.5) * h
+                for b in range(SUB):
+                    xx = x - 0.5 + (b + 0.5) * h
+                    best = 0.0
+                    arg = -1
+                    for k in range(n):
+                        dx = xx - centres[k, 0]
+                        dy = yy - centres[k, 1]
+                        if abs(dx) > radius + 1 or abs(dy) > radius + 1:
+                            continue
+                        v = (radius - math.hypot(dx, dy)) / h + 0.5
+                        if v > best:
+                            best = v
+                            arg = k
+                    if arg < 0 or best >= 1.0:
+                        continue  # free, or saturated: no dependence on any centre
+                    for q in range(m):
+                        if movable[q] == arg:
+                            dx = xx - centres[arg, 0]
+                            dy = yy - centres[arg, 1]
+                            d = math.hypot(dx, dy) + 1e-12
+                            out[q, 0, i, j] += dx / (d * h) / (SUB * SUB)
+                            out[q, 1, i, j] += dy / (d * h) / (SUB * SUB)
+    return out
+
+
+@numba.njit(cache=True)
+def _blur(image, kernel):  # pragma: no cover - numba
+    """Separable convolution with a symmetric 1-D kernel, edges repeated (``nearest``)."""
+    height, width = image.shape
+    half = kernel.shape[0] // 2
+    rows = np.empty((height, width))
+    for i in range(height):
+        for j in range(width):
+            total = 0.0
+            for t in range(-half, half + 1):
+                jj = min(max(j + t, 0), width - 1)
+                total += kernel[t + half] * image[i, jj]
+            rows[i, j] = total
+    out = np.empty((height, width))
+    for i in range(height):
+        for j in range(width):
+            total = 0.0
+            for t in range(-half, half + 1):
+                ii = min(max(i + t, 0), height - 1)
+                total += kernel[t + half] * rows[ii, j]
+            out[i, j] = total
+    return out
+
+
+def gaussian_kernel(sigma: float) -> np.ndarray:
+    """Normalised 1-D Gaussian sampled to 4 sigma (as scipy.ndimage.gaussian_filter)."""
+    half = int(4.0 * sigma + 0.5)
+    offsets = np.arange(-half, half + 1)
+    kernel = np.exp(-0.5 * (offsets / sigma) ** 2)
+    return kernel / kernel.sum()
+
+
+def blur(image: np.ndarray, sigma: float) -> np.ndarray:
+    """Gaussian blur of a small array (a crop), without scipy's per-call overhead."""
+    return _blur(np.ascontiguousarray(image, dtype=np.float64), gaussian_kernel(sigma))
+
+
+def picture_model(centres: np.ndarray, radius: float, sigma: float, shape, offset=(0, 0)):
+    """``M = G_sigma * A`` on a picture (or a crop at ``offset = (x0, y0)``)."""
+    area = area_map(_c(centres), float(radius), int(shape[0]), int(shape[1]), *map(float, offset))
+    if area.size > 250_000:
+        return ndimage.gaussian_filter(area, sigma, mode="nearest", truncate=4.0)
+    return blur(area, sigma)
+
+
+def fit_psf_sigma(coverage: np.ndarray, centres: np.ndarray, radius: float) -> float:
+    """PSF width minimising the squared misfit of the exact model (golden section)."""
+    area = area_map(_c(centres), float(radius), *coverage.shape, 0.0, 0.0)
+
+    def cost(sigma: float) -> float:
+        return float(np.sum((coverage - ndimage.gaussian_filter(area, sigma, mode="nearest")) ** 2))
+
+    low, high = 0.2, 3.0
+    ratio = (math.sqrt(5) - 1) / 2
+    a, b = high - ratio * (high - low), low + ratio * (high - low)
+    fa, fb = cost(a), cost(b)
+    for _ in range(25):
+        if fa < fb:
+            high, b, fb = b, a, fa
+            a = high - ratio * (high - low)
+            fa = cost(a)
+        else:
+            low, a, fa = a, b, fb
+            b = low + ratio * (high - low)
+            fb = cost(b)
+    return 0.5 * (low + high)
+
+
+def _c(centres) -> np.ndarray:
+    return np.ascontiguousarray(np.asarray(centres, dtype=np.float64).reshape(-1, 2))
+
+
+class Crop:
+    """A window of the picture around some discs, with every disc that touches it."""
+
+    def __init__(self, coverage, centres, tree, focus, radius, sigma):
+        margin = radius + 4.0 * sigma + 6.0
+        height, width = coverage.shape
+        low = np.floor(focus.min(axis=0) - margin).astype(int)
+        high = np.ceil(focus.max(axis=0) + margin).astype(int)
+        self.j0, self.i0 = max(low[0], 0), max(low[1], 0)
+        self.j1, self.i1 = min(high[0], width - 1), min(high[1], height - 1)
+        self.data = coverage[self.i0 : self.i1 + 1, self.j0 : self.j1 + 1]
+        centre = 0.5 * (low + high)
+        reach = 0.5 * math.hypot(*(high - low)) + radius + 1.0
+        self.members = np.array(tree.query_ball_point(centre, reach), dtype=np.int64)
+        self.centres = centres[self.members]  # as they were when the crop was cut
+        # the misfit is summed away from the crop's border (the blur is cut there)
+        inner = np.zeros(self.data.shape, bool)
+        pad = math.ceil(3.0 * sigma) + 1
+        inner[pad:-pad, pad:-pad] = True
+        self.inner = inner
+        self.radius, self.sigma = radius, sigma
+
+    def misfit(self, centres: np.ndarray) -> float:
+        model = picture_model(centres, self.radius, self.sigma, self.data.shape, (self.j0, self.i0))
+        return float(np.sum(((self.data - model) ** 2)[self.inner]))
+
+    def refit(self, centres: np.ndarray, movable: np.ndarray, iterations: int = 5) -> float:
+        """Gauss-Newton on the ``movable`` rows of ``centres`` (in place); the misfit."""
+        shape = self.data.shape
+        offset = (float(self.j0), float(self.i0))
+        cost = self.misfit(centres)
+        damping = 1e-3
+        for _ in range(iterations):
+            model = picture_model(centres, self.radius, self.sigma, shape, offset)
+            resid = (self.data - model)[self.inner]
+            jac = area_jacobian(
+                _c(centres), movable.astype(np.int64), float(self.radius), *shape, *offset
+            )
+            columns = np.stack(
+                [
+                    blur(jac[q, t], self.sigma)[self.inner]
+                    for q in range(len(movable))
+                    for t in range(2)
+                ],
+                axis=1,
+            )
+            normal = columns.T @ columns
+            rhs = columns.T @ resid
+            improved = False
+            for _trial in range(4):
+                step = np.linalg.solve(
+                    normal + damping * np.diag(np.diag(normal)) + 1e-9 * np.eye(len(rhs)), rhs
+                )
+                step = np.clip(step, -0.3 * self.radius, 0.3 * self.radius)
+                trial = centres.copy()
+                trial[movable] += step.reshape(-1, 2)
+                new_cost = self.misfit(trial)
+                if new_cost < cost:
+                    centres[movable] = trial[movable]
+                    improved = abs(cost - new_cost) > 1e-6 * cost
+                    cost = new_cost
+                    damping = max(damping / 3, 1e-4)
+                    break
+                damping *= 10
+            if not improved:
+                break
+        return cost
+
+
+def exact_polish(
+    coverage: np.ndarray,
+    centres: np.ndarray,
+    radius: float,
+    noise: float,
+    split_chi2: float,
+    keep_chi2: float,
+    candidates_chi2: float,
+) -> tuple[np.ndarray, dict]:
+    """Splits and removals decided on the exact model's misfit, with local refits.
+
+    A disc whose neighbourhood misfits by more than ``candidates_chi2`` noise variances is
+    tried as a close pair (three directions, refit with its neighbours within ``2 R``); the
+    best pair is kept when it lowers the misfit by more than ``split_chi2`` variances. Then
+    every disc whose removal (neighbours refitted) costs less than ``keep_chi2`` is removed.
+    """
+    centres = _c(centres).copy()
+    variance = max(noise, 1e-6) ** 2
+    sigma = fit_psf_sigma(coverage, centres, radius)
+    info = {"psf_sigma": sigma, "exact_split": 0, "exact_removed": 0, "exact_tried": 0}
+    model = picture_model(centres, radius, sigma, coverage.shape)
+    excess = _disc_sums((coverage - model) ** 2 - variance, centres, radius + 2.0) / variance
+    tree = cKDTree(centres)
+    order = np.flatnonzero(excess > candidates_chi2)
+    order = order[np.argsort(-excess[order])]
+    info["exact_tried"] = len(order)
+    touched = np.zeros(len(centres), bool)
+    new_rows: list[np.ndarray] = []
+    for k in order:
+        neighbours = [j for j in tree.query_ball_point(centres[k], 2.0 * radius) if j != k]
+        if touched[[k, *neighbours]].any():
+            continue
+        result = _try_split(
+            coverage, centres, tree, k, neighbours, radius, sigma, split_chi2 * variance
+        )
+        if result is None or result[0] < split_chi2 * variance:
+            continue
+        _, pair, refitted = result
+        centres[neighbours] = refitted
+        centres[k] = pair[0]
+        new_rows.append(pair[1])
+        touched[[k, *neighbours]] = True
+        info["exact_split"] += 1
+    if new_rows:
+        centres = np.vstack([centres, np.array(new_rows)])
+    centres, removed = _remove_weak_exact(coverage, centres, radius, sigma, keep_chi2 * variance)
+    info["exact_removed"] = removed
+    return centres, info
+
+
+def _try_split(coverage, centres, tree, k, neighbours, radius, sigma, accept):
+    focus = centres[[k, *neighbours]]
+    crop = Crop(coverage, centres, tree, focus, radius, sigma)
+    local = crop.centres.copy()
+    index_k = int(np.flatnonzero(crop.members == k)[0])
+    movable_ids = [index_k] + [int(np.flatnonzero(crop.members == j)[0]) for j in neighbours]
+    before = crop.misfit(local)
+    best = None
+    for angle in _split_angles(crop, local[index_k], radius):
+        step = 0.25 * radius * np.array([math.cos(angle), math.sin(angle)])
+        trial = np.vstack([local, local[index_k] + step])
+        trial[index_k] -= step
+        movable = np.array([*movable_ids, len(trial) - 1])
+        cost = crop.refit(trial, movable)
+        if np.hypot(*(trial[index_k] - trial[-1])) < 0.1 * radius:
+            continue
+        drop = before - cost
+        if best is None or drop > best[0]:
+            pair = np.array([trial[index_k], trial[-1]])
+            best = (drop, pair, trial[movable_ids[1:]])
+        if drop > accept:
+            break  # the residual's own axis (tried first) nearly always wins: stop there
+    return best
+
+
+def _split_angles(crop, centre, radius) -> np.ndarray:
+    """The major axis of the squared positive residual around ``centre``, then two more."""
+    model = picture_model(crop.centres, radius, crop.sigma, crop.data.shape, (crop.j0, crop.i0))
+    positive = np.clip(crop.data - model, 0.0, None) ** 2
+    rows, cols = np.mgrid[crop.i0 : crop.i1 + 1, crop.j0 : crop.j1 + 1]
+    dx, dy = cols - centre[0], rows - centre[1]
+    near = np.hypot(dx, dy) < radius + 3.0
+    w = positive * near
+    angle = 0.5 * math.atan2(2.0 * (w * dx * dy).sum(), (w * (dx * dx - dy * dy)).sum())
+    return angle + np.arange(3) * math.pi / 3
+
+
+def _remove_weak_exact(coverage, centres, radius, sigma, threshold):
+    """Remove, weakest first, discs whose removal (neighbours refitted) costs < threshold."""
+    removed = 0
+    alive = np.ones(len(centres), bool)
+    model = picture_model(centres, radius, sigma, coverage.shape)
+    squared = (coverage - model) ** 2
+    # cheap screen: the removal cost with neighbours fixed bounds the refitted one above
+    screen = np.zeros(len(centres))
+    tree = cKDTree(centres)
+    for k in range(len(centres)):
+        crop = Crop(coverage, centres, tree, centres[k : k + 1], radius, sigma)
+        local = centres[crop.members]
+        with_k = squared[crop.i0 : crop.i1 + 1, crop.j0 : crop.j1 + 1][crop.inner].sum()
+        screen[k] = crop.misfit(local[crop.members != k]) - with_k
+    for k in np.argsort(screen):
+        if screen[k] >= threshold:
+            break
+        live = np.flatnonzero(alive)
+        tree = cKDTree(centres[live])
+        crop = Crop(coverage, centres[live], tree, centres[k : k + 1], radius, sigma)
+        local = centres[live][crop.members].copy()
+        position = np.flatnonzero(live[crop.members] == k)
+        if len(position) == 0:
+            continue
+        before = crop.misfit(local)
+        rest = np.delete(local, position[0], axis=0)
+        near = np.flatnonzero(np.hypot(*(rest - centres[k]).T) < 2.0 * radius)
+        after = crop.refit(rest, near) if len(near) else crop.misfit(rest)
+        if after - before < threshold:
+            alive[k] = False
+            removed += 1
+    return centres[alive], removed
+
+
+def _disc_sums(values: np.ndarray, centres: np.ndarray, reach: float) -> np.ndarray:
+    """Sum of ``values`` within ``reach`` of each centre."""
+    size = 2 * math.ceil(reach) + 1
+    offsets = np.arange(size) - size // 2
+    kernel = (np.hypot(*np.meshgrid(offsets, offsets)) <= reach).astype(np.float64)
+    summed = ndimage.convolve(values, kernel, mode="constant")
+    rows = np.clip(np.round(centres[:, 1]).astype(int), 0, values.shape[0] - 1)
+    cols = np.clip(np.round(centres[:, 0]).astype(int), 0, values.shape[1] - 1)
+    return summed[rows, cols]
