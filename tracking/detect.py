@@ -294,15 +294,19 @@ def warn_no_features(path: str, n_frames: int) -> None:
     )
 
 
-def suggest_minmass(features: pd.DataFrame, noise_sigmas: float = 4.0) -> float:
+def suggest_minmass(features: pd.DataFrame, noise_sigmas: float = 5.0) -> float:
     """A minmass above the noise maxima: ``median + noise_sigmas * sigma`` of their mass.
 
     With ``minmass=0`` the band-passed noise gives thousands of faint local maxima per
     frame, far more than there are rollers; their masses form a bell whose median and
-    width (``sigma = (q84 - q16) / 2``) barely feel the few bright rollers. The default
-    of 4 sigma puts the cut above the noise (about 3.4 sigma is the largest of 20,000
-    noise maxima in a 2048^2 frame) and below rollers down to SNR ~ 4 (tests). Otsu's
-    threshold, tried first, fails here: the classes are too unequal in size.
+    width (``sigma = (q84 - q16) / 2``) barely feel the few bright rollers. Pure noise
+    would need about 3.4 sigma (the largest of 20,000 noise maxima in a 2048^2 frame), but
+    the band-passed edges of the posts add maxima just above it: at 4 sigma they make 3-5%
+    of the features in movies with the reference experiment's roller density (~100
+    rollers in a 2.4 mm field, posts at rho pi b^2 = 0.45), at 5 sigma (default) < 0.2%, while
+    rollers down to SNR 4 stay above the cut (recall >= 99.8% on the synthetic movies of
+    tests/test_tracking_accuracy.py). Otsu's threshold, tried first, fails here: the
+    classes are too unequal in size.
 
     Parameters
     ----------

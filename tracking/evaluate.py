@@ -12,6 +12,7 @@ import numpy as np
 import pandas as pd
 from scipy.optimize import linear_sum_assignment
 from scipy.spatial import cKDTree
+from scipy.special import erfc
 
 
 @dataclass(frozen=True)
@@ -216,3 +217,67 @@ def trajectory_recovery(
         "n_trajectories": counted,
         "fraction": recovered / max(counted, 1),
     }
+
+
+def disc_localization_bound(
+    snr: float,
+    *,
+    radius_px: float = 2.4 / 1.15,
+    edge_sigma_px: float = 0.6,
+    background_e: float = 100.0,
+    read_noise_e: float = 5.0,
+    brightness_spread: float = 0.15,
+    half_width: int = 6,
+) -> float:
+    """Cramer-Rao bound on the position error of one blurred disc, px per coordinate.
+
+    The disc is the image of a uniformly fluorescent sphere,
+    ``S erfc((r - R) / (sqrt(2) s)) / 2`` on a background of ``B`` photo-electrons a
+    pixel, recorded with Poisson shot noise plus Gaussian read noise ``sigma_r``; the SNR
+    is the one of :func:`simulate.movie.render_movie`, ``S / sqrt(B + sigma_r^2)``. The
+    Fisher information of the centre is ``sum_pixels (d mu / d x)^2 / (mu + sigma_r^2)``
+    (Gaussian approximation of the pixel noise) with the amplitude, background, radius and
+    edge width as nuisance parameters; the bound is the centre's entry of the inverse,
+    averaged over the sub-pixel phase and over the rollers' brightness factors (log-normal
+    of width ``brightness_spread``, median 1, as rendered). No unbiased estimator does
+    better on average; the 2-D RMS distance bound is ``sqrt(2)`` times the value returned.
+    """
+    peak_e = float(snr) * np.sqrt(background_e + read_noise_e**2)
+    offsets = np.arange(-half_width, half_width + 1, dtype=np.float64)
+    xs, ys = np.meshgrid(offsets, offsets)
+    nodes, weights = np.polynomial.hermite_e.hermegauss(7)
+    weights = weights / weights.sum()
+    variance = 0.0
+    for node, weight in zip(nodes, weights, strict=True):
+        amplitude = peak_e * np.exp(brightness_spread * node)
+        for phase in np.linspace(0.0, 0.5, 6):
+            variance += (
+                weight
+                * _center_variance(
+                    xs, ys, phase, amplitude, background_e, radius_px, edge_sigma_px, read_noise_e
+                )
+                / 6
+            )
+    return float(np.sqrt(variance))
+
+
+def _center_variance(xs, ys, phase, amplitude, background_e, radius_px, edge_px, read_noise_e):
+    """Inverse Fisher information of the x centre of one disc, all six parameters free."""
+    params = np.array([phase, 0.0, amplitude, background_e, radius_px, edge_px])
+    mean = _disc(xs, ys, params)
+    steps = np.array([1e-5, 1e-5, 1e-3, 1e-3, 1e-5, 1e-5])
+    derivatives = []
+    for k, step in enumerate(steps):
+        shift = np.zeros_like(params)
+        shift[k] = step
+        difference = _disc(xs, ys, params + shift) - _disc(xs, ys, params - shift)
+        derivatives.append((difference / (2 * step)).ravel())
+    jac = np.array(derivatives)
+    fisher = (jac / (mean.ravel() + read_noise_e**2)) @ jac.T
+    return np.linalg.inv(fisher)[0, 0]
+
+
+def _disc(xs, ys, params):
+    x0, y0, amplitude, background, radius, edge = params
+    r = np.hypot(xs - x0, ys - y0)
+    return background + amplitude * 0.5 * erfc((r - radius) / (np.sqrt(2.0) * edge))

@@ -65,7 +65,7 @@ def track_movie(
         Feature diameter in px (odd); default from the roller diameter.
     minmass : float, "auto" or None
         trackpy's ``minmass``; "auto" picks it on five frames spread over the movie with
-        :func:`tracking.detect.suggest_minmass` (4 noise widths above the median mass).
+        :func:`tracking.detect.suggest_minmass` (5 noise widths above the median mass).
     engine : {"fast", "trackpy"}
         Detection engine (same features, the fast one several times faster).
     refine : {None, "disc"}
