@@ -4,7 +4,8 @@ Movies rendered from the project simulator (:func:`simulate.movie.simulated_moti
 eqs. 1-2 with B l/v0 = 5, l = 2b, hard core b, D = 1.5 /s) at the reference experiment's
 scale (1.15 um/px, a = 2.4 um, 188 fps, v0 = 240 um/s, posts b = 10 um at rho pi b^2 =
 0.45), its periodic box folded into the field, cropped to 320 x 320 px and 240 frames for
-the default suite; the slow test uses 512 x 512 px and 1000 frames.
+the default suite (24 rollers: ten times the experiment's roller density, for statistics);
+the slow tests use the experiment's roller density, 640 x 640 px and 1500 frames.
 
 The model's rollers are points that do not interact, so two of them may overlap, which
 real rollers never do and no detector can resolve: detection and trajectory scores count
@@ -13,7 +14,6 @@ every roller of both tables.
 """
 
 import numpy as np
-import pandas as pd
 import pytest
 
 import analysis
@@ -208,19 +208,29 @@ def test_linking_with_velocity_predictor(snr10):
 
 
 @pytest.mark.slow
-def test_long_movie_statistics_and_recovery(tmp_path_factory):
-    path, truth = _movie(tmp_path_factory, 512, 1000, 60, 10.0, seed=7)
+@pytest.mark.parametrize("snr", [10.0, 4.0])
+def test_reference_density_movie(tmp_path_factory, snr):
+    # The reference experiment's roller density (~100 rollers in the 2.4 mm field): 10
+    # rollers in 640 x 640 px (736 um), 1500 frames (8 s). Overlaps are ten times rarer
+    # than in the default movies, whose 24 rollers in 320 x 320 px are ten times denser.
+    size, n_frames = 640, 1500
+    path, truth = _movie(tmp_path_factory, size, n_frames, 10, snr, seed=7 if snr == 10 else 8)
     tracks = _tracked(path)
-    score = trajectory_recovery(
-        tracks, truth, (512, 512), margin_px=MARGIN_PX, resolvable_px=SEPARATION_PX
-    )
-    assert score["fraction"] >= 0.95, score
-    sub = truth.loc[truth["frame"] % 10 == 0]
+    options = {"margin_px": MARGIN_PX, "resolvable_px": SEPARATION_PX}
+    score = trajectory_recovery(tracks, truth, (size, size), **options)
+    assert score["n_trajectories"] >= 15 and score["fraction"] >= 0.95, score
+    sub = truth.loc[truth["frame"] % 4 == 0]
     minmass = tracks.attrs["params"]["detection"]["minmass"]
-    found = locate_frames(
-        path, diameter=7, minmass=minmass, frames=range(0, 1000, 10), progress=False
+    frames = range(0, n_frames, 4)
+    found = locate_frames(path, diameter=7, minmass=minmass, frames=frames, progress=False)
+    reference = locate_frames(
+        path, diameter=7, minmass=minmass, frames=frames, engine="trackpy", progress=False
     )
-    ours = detection_score(found, sub, (512, 512), margin_px=MARGIN_PX, resolvable_px=SEPARATION_PX)
-    assert ours.recall >= 0.99 and ours.precision >= 0.99 and ours.rms_error_px <= 0.1, ours
-    _compare_statistics(truth, tracks, 1000)
-    assert isinstance(tracks, pd.DataFrame)
+    ours = detection_score(found, sub, (size, size), **options)
+    theirs = detection_score(reference, sub, (size, size), **options)
+    least = 0.99 if snr == 10 else 0.95
+    assert ours.recall >= least and ours.precision >= least, ours
+    assert ours.rms_error_px <= theirs.rms_error_px + 1e-6, (ours, theirs)
+    if snr == 10:
+        assert ours.rms_error_px <= 0.1, ours
+    _compare_statistics(truth, tracks, n_frames, subtract_noise=snr < 10)

@@ -9,6 +9,7 @@ from scipy.special import erfc
 
 from rollers_core import InputError
 from tracking import locate
+from tracking.evaluate import disc_localization_bound
 from tracking.refine import refine_disc
 
 
@@ -58,3 +59,27 @@ def test_features_at_the_border_keep_the_centroid():
     out = refine_disc(image, features, 7)
     assert out.x[0] == 2.2 and out.y[0] == 20.1
     assert refine_disc(image, features.iloc[:0], 7).empty
+
+
+def test_disc_fit_reaches_the_cramer_rao_bound_on_isolated_discs():
+    # 576 discs at random sub-pixel phases, 12 px apart, SNR 10 as render_movie defines it
+    # (peak / sqrt(background + read noise^2)), Poisson shot noise plus Gaussian read noise.
+    rng = np.random.default_rng(11)
+    background, read_noise, snr = 100.0, 5.0, 10.0
+    peak = snr * math.sqrt(background + read_noise**2)
+    grid = [(12.0 * i + 10, 12.0 * j + 10) for i in range(12) for j in range(12)]
+    errors = []
+    for _ in range(4):
+        centres = np.array(grid) + rng.random((len(grid), 2))
+        expected = _disc_image(centres, peak=peak, background=background, size=156)
+        image = rng.poisson(expected) + rng.normal(0.0, read_noise, expected.shape)
+        found = refine_disc(image, locate(image, 7, minmass=100), 7)
+        xy = found[["x", "y"]].to_numpy()
+        distance = np.hypot(*(xy[:, None, :] - centres[None]).transpose(2, 0, 1))
+        nearest = distance.argmin(axis=1)
+        assert len(found) == len(grid) and len(set(nearest)) == len(grid)
+        errors.append(xy - centres[nearest])
+    rms = float(np.sqrt(np.mean(np.concatenate(errors) ** 2)))
+    bound = disc_localization_bound(snr, brightness_spread=0.0)
+    # Efficient within sampling (576 x 4 coordinates: ~1.5% on the RMS): 0.067 px here.
+    assert 0.95 * bound <= rms <= 1.08 * bound, (rms, bound)
