@@ -8,9 +8,10 @@ the default suite (24 rollers: ten times the experiment's roller density, for st
 the slow tests use the experiment's roller density, 640 x 640 px and 1500 frames.
 
 The model's rollers are points that do not interact, so two of them may overlap, which
-real rollers never do and no detector can resolve: detection and trajectory scores count
-the rollers resolvable at trackpy's ``separation`` (``resolvable_px``); the statistics use
-every roller of both tables.
+real rollers never do and no detector can resolve, and trackpy reports one feature for
+two closer than its ``separation`` (8 px here, touching rollers included): detection and
+trajectory scores count the rollers resolvable at that distance (``resolvable_px``); the
+statistics use every roller of both tables.
 """
 
 import numpy as np

@@ -95,7 +95,7 @@ def detection_score(
     every feature within ``resolvable_px`` of such a roller from the precision. The
     simulated rollers are points that may overlap (paper eq. 1 has no roller-roller
     interaction), which real rollers never do; no detector can resolve two overlapping
-    discs.
+    discs, and trackpy by design reports one feature for two closer than ``separation``.
     """
     fx, fy = found_xy
     if resolvable_px is not None:
