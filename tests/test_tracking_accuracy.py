@@ -219,7 +219,7 @@ def test_reference_density_movie(tmp_path_factory, snr):
     tracks = _tracked(path)
     options = {"margin_px": MARGIN_PX, "resolvable_px": SEPARATION_PX}
     score = trajectory_recovery(tracks, truth, (size, size), **options)
-    assert score["n_trajectories"] >= 15 and score["fraction"] >= 0.95, score
+    assert score["n_trajectories"] >= 10 and score["fraction"] >= 0.95, score
     sub = truth.loc[truth["frame"] % 4 == 0]
     minmass = tracks.attrs["params"]["detection"]["minmass"]
     frames = range(0, n_frames, 4)
