@@ -107,48 +107,78 @@ def area_map(centres, radius, height, width, x_offset, y_offset):  # pragma: no 
 
 
 @numba.njit(cache=True)
-def area_jacobian(centres, movable, radius, height, width, x_offset, y_offset):  # pragma: no cover
-    """``dA / d(x_k, y_k)`` for the discs ``movable`` (array (m, 2, H, W))."""
+def stamp_area(centres, radius, height, width, x_offset, y_offset):  # pragma: no cover - numba
+    """``A`` on a crop by stamping each disc over its own box, and, per sub-sample, the
+    ramp value and the disc that sets it (for :func:`stamped_jacobian`).
+
+    Same values as :func:`area_map`; faster on crops, where each pixel meets few discs.
+    """
+    n_sub = SUB * SUB
+    best = np.zeros((height, width, n_sub))
+    arg = np.full((height, width, n_sub), -1, dtype=np.int32)
+    full = np.zeros((height, width), dtype=np.bool_)
+    h = 1.0 / SUB
+    for k in range(centres.shape[0]):
+        cx = centres[k, 0] - x_offset
+        cy = centres[k, 1] - y_offset
+        j0 = max(0, math.floor(cx - radius - 1))
+        j1 = min(width - 1, math.ceil(cx + radius + 1))
+        i0 = max(0, math.floor(cy - radius - 1))
+        i1 = min(height - 1, math.ceil(cy + radius + 1))
+        for i in range(i0, i1 + 1):
+            for j in range(j0, j1 + 1):
+                d = math.hypot(j - cx, i - cy)
+                if d < radius - 0.75:
+                    full[i, j] = True
+                    continue
+                if d >= radius + 0.75 or full[i, j]:
+                    continue
+                for a in range(SUB):
+                    yy = i - 0.5 + (a + 0.5) * h - cy
+                    for b in range(SUB):
+                        xx = j - 0.5 + (b + 0.5) * h - cx
+                        v = (radius - math.hypot(xx, yy)) / h + 0.5
+                        q = a * SUB + b
+                        if v > best[i, j, q]:
+                            best[i, j, q] = v
+                            arg[i, j, q] = k
+    area = np.zeros((height, width))
+    for i in range(height):
+        for j in range(width):
+            if full[i, j]:
+                area[i, j] = 1.0
+                arg[i, j, :] = -1  # saturated: no centre moves this pixel
+                continue
+            total = 0.0
+            for q in range(n_sub):
+                total += min(best[i, j, q], 1.0)
+            area[i, j] = total / n_sub
+    return area, best, arg
+
+
+@numba.njit(cache=True)
+def stamped_jacobian(centres, movable, best, arg, x_offset, y_offset):  # pragma: no cover
+    """``dA / d(x_k, y_k)`` of the discs ``movable`` from :func:`stamp_area`'s buffers."""
+    height, width, n_sub = best.shape
     m = movable.shape[0]
     out = np.zeros((m, 2, height, width))
+    slot = np.full(centres.shape[0], -1, dtype=np.int64)
+    for q in range(m):
+        slot[movable[q]] = q
     h = 1.0 / SUB
-    n = centres.shape[0]
     for i in range(height):
-        y = y_offset + i
         for j in range(width):
-            x = x_offset + j
-            touched = False
-            for q in range(m):
-                k = movable[q]
-                d = math.hypot(x - centres[k, 0], y - centres[k, 1])
-                if abs(d - radius) < 0.75:
-                    touched = True
-            if not touched:
-                continue
-            for a in range(SUB):
-                yy = y - 0.5 + (a + 0.5) * h
-                for b in range(SUB):
-                    xx = x - 0.5 + (b + 0.5) * h
-                    best = 0.0
-                    arg = -1
-                    for k in range(n):
-                        dx = xx - centres[k, 0]
-                        dy = yy - centres[k, 1]
-                        if abs(dx) > radius + 1 or abs(dy) > radius + 1:
-                            continue
-                        v = (radius - math.hypot(dx, dy)) / h + 0.5
-                        if v > best:
-                            best = v
-                            arg = k
-                    if arg < 0 or best >= 1.0:
-                        continue  # free, or saturated: no dependence on any centre
-                    for q in range(m):
-                        if movable[q] == arg:
-                            dx = xx - centres[arg, 0]
-                            dy = yy - centres[arg, 1]
-                            d = math.hypot(dx, dy) + 1e-12
-                            out[q, 0, i, j] += dx / (d * h) / (SUB * SUB)
-                            out[q, 1, i, j] += dy / (d * h) / (SUB * SUB)
+            for t in range(n_sub):
+                k = arg[i, j, t]
+                if k < 0 or slot[k] < 0 or best[i, j, t] >= 1.0 or best[i, j, t] <= 0.0:
+                    continue
+                a = t // SUB
+                b = t % SUB
+                dx = x_offset + j - 0.5 + (b + 0.5) * h - centres[k, 0]
+                dy = y_offset + i - 0.5 + (a + 0.5) * h - centres[k, 1]
+                d = math.hypot(dx, dy) + 1e-12
+                out[slot[k], 0, i, j] += dx / (d * h) / n_sub
+                out[slot[k], 1, i, j] += dy / (d * h) / n_sub
     return out
 
 
@@ -191,15 +221,23 @@ def blur(image: np.ndarray, sigma: float) -> np.ndarray:
 
 def picture_model(centres: np.ndarray, radius: float, sigma: float, shape, offset=(0, 0)):
     """``M = G_sigma * A`` on a picture (or a crop at ``offset = (x0, y0)``)."""
-    area = area_map(_c(centres), float(radius), int(shape[0]), int(shape[1]), *map(float, offset))
-    if area.size > 250_000:
+    height, width = int(shape[0]), int(shape[1])
+    if height * width > 250_000:
+        area = area_map(_c(centres), float(radius), height, width, *map(float, offset))
         return ndimage.gaussian_filter(area, sigma, mode="nearest", truncate=4.0)
+    area, _, _ = stamp_area(_c(centres), float(radius), height, width, *map(float, offset))
     return blur(area, sigma)
 
 
-def fit_psf_sigma(coverage: np.ndarray, centres: np.ndarray, radius: float) -> float:
-    """PSF width minimising the squared misfit of the exact model (golden section)."""
-    area = area_map(_c(centres), float(radius), *coverage.shape, 0.0, 0.0)
+def fit_psf_sigma(
+    coverage: np.ndarray, centres: np.ndarray, radius: float, max_side: int = 768
+) -> float:
+    """PSF width minimising the squared misfit of the exact model (golden section), on the
+    central ``max_side`` square of the picture at most (plenty of edges, bounded cost)."""
+    height, width = coverage.shape
+    i0, j0 = max(0, (height - max_side) // 2), max(0, (width - max_side) // 2)
+    coverage = coverage[i0 : i0 + max_side, j0 : j0 + max_side]
+    area = area_map(_c(centres), float(radius), *coverage.shape, float(j0), float(i0))
 
     def cost(sigma: float) -> float:
         return float(np.sum((coverage - ndimage.gaussian_filter(area, sigma, mode="nearest")) ** 2))
@@ -250,6 +288,19 @@ class Crop:
         model = picture_model(centres, self.radius, self.sigma, self.data.shape, (self.j0, self.i0))
         return float(np.sum(((self.data - model) ** 2)[self.inner]))
 
+    def _blurred_column(self, derivative: np.ndarray, centre: np.ndarray) -> np.ndarray:
+        """``G * dA/dx_k`` on the inner pixels, blurring only the box of disc ``k``'s edge
+        (the derivative is zero elsewhere)."""
+        reach = self.radius + 1.0 + 4.0 * self.sigma + 1.0
+        height, width = derivative.shape
+        x, y = centre[0] - self.j0, centre[1] - self.i0
+        j0, j1 = max(0, math.floor(x - reach)), min(width, math.ceil(x + reach) + 1)
+        i0, i1 = max(0, math.floor(y - reach)), min(height, math.ceil(y + reach) + 1)
+        out = np.zeros_like(derivative)
+        if i1 > i0 and j1 > j0:
+            out[i0:i1, j0:j1] = blur(derivative[i0:i1, j0:j1], self.sigma)
+        return out[self.inner]
+
     def refit(self, centres: np.ndarray, movable: np.ndarray, iterations: int = 5) -> float:
         """Gauss-Newton on the ``movable`` rows of ``centres`` (in place); the misfit."""
         shape = self.data.shape
@@ -257,14 +308,12 @@ class Crop:
         cost = self.misfit(centres)
         damping = 1e-3
         for _ in range(iterations):
-            model = picture_model(centres, self.radius, self.sigma, shape, offset)
-            resid = (self.data - model)[self.inner]
-            jac = area_jacobian(
-                _c(centres), movable.astype(np.int64), float(self.radius), *shape, *offset
-            )
+            area, best, arg = stamp_area(_c(centres), float(self.radius), *shape, *offset)
+            resid = (self.data - blur(area, self.sigma))[self.inner]
+            jac = stamped_jacobian(_c(centres), movable.astype(np.int64), best, arg, *offset)
             columns = np.stack(
                 [
-                    blur(jac[q, t], self.sigma)[self.inner]
+                    self._blurred_column(jac[q, t], centres[movable[q]])
                     for q in range(len(movable))
                     for t in range(2)
                 ],
@@ -301,6 +350,7 @@ def exact_polish(
     split_chi2: float,
     keep_chi2: float,
     candidates_chi2: float,
+    sigma: float | None = None,
 ) -> tuple[np.ndarray, dict]:
     """Splits and removals decided on the exact model's misfit, with local refits.
 
@@ -308,10 +358,11 @@ def exact_polish(
     tried as a close pair (three directions, refit with its neighbours within ``2 R``); the
     best pair is kept when it lowers the misfit by more than ``split_chi2`` variances. Then
     every disc whose removal (neighbours refitted) costs less than ``keep_chi2`` is removed.
+    ``sigma`` (the PSF) is fitted when None.
     """
     centres = _c(centres).copy()
     variance = max(noise, 1e-6) ** 2
-    sigma = fit_psf_sigma(coverage, centres, radius)
+    sigma = fit_psf_sigma(coverage, centres, radius) if sigma is None else sigma
     info = {"psf_sigma": sigma, "exact_split": 0, "exact_removed": 0, "exact_tried": 0}
     model = picture_model(centres, radius, sigma, coverage.shape)
     excess = _disc_sums((coverage - model) ** 2 - variance, centres, radius + 2.0) / variance
@@ -386,8 +437,9 @@ def _remove_weak_exact(coverage, centres, radius, sigma, threshold):
     alive = np.ones(len(centres), bool)
     model = picture_model(centres, radius, sigma, coverage.shape)
     squared = (coverage - model) ** 2
-    # cheap screen: the removal cost with neighbours fixed bounds the refitted one above
-    screen = np.zeros(len(centres))
+    # screen: the removal cost with the neighbours fixed; the discs below the threshold are
+    # then judged with their neighbours refitted (which can only lower the cost further)
+    screen = np.full(len(centres), np.inf)
     tree = cKDTree(centres)
     for k in range(len(centres)):
         crop = Crop(coverage, centres, tree, centres[k : k + 1], radius, sigma)
@@ -415,11 +467,16 @@ def _remove_weak_exact(coverage, centres, radius, sigma, threshold):
 
 
 def _disc_sums(values: np.ndarray, centres: np.ndarray, reach: float) -> np.ndarray:
-    """Sum of ``values`` within ``reach`` of each centre."""
+    """Sum of ``values`` within ``reach`` of each centre (FFT convolution, then sampled)."""
+    from scipy import fft
+
     size = 2 * math.ceil(reach) + 1
     offsets = np.arange(size) - size // 2
     kernel = (np.hypot(*np.meshgrid(offsets, offsets)) <= reach).astype(np.float64)
-    summed = ndimage.convolve(values, kernel, mode="constant")
+    half = size // 2
+    shape = [fft.next_fast_len(n + 2 * half, real=True) for n in values.shape]
+    full = fft.irfft2(fft.rfft2(values, shape) * fft.rfft2(kernel, shape), shape)
+    summed = full[half : half + values.shape[0], half : half + values.shape[1]]
     rows = np.clip(np.round(centres[:, 1]).astype(int), 0, values.shape[0] - 1)
     cols = np.clip(np.round(centres[:, 0]).astype(int), 0, values.shape[1] - 1)
     return summed[rows, cols]

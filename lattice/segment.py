@@ -469,7 +469,14 @@ def _fit_discs(
         bar.set_postfix(discs=len(centres), stage="exact model")
         before = len(centres)
         centres, exact = exact_model.exact_polish(
-            coverage, centres, radius, noise, EXACT_SPLIT_CHI2, EXACT_KEEP_CHI2, EXACT_TRY_CHI2
+            coverage,
+            centres,
+            radius,
+            noise,
+            EXACT_SPLIT_CHI2,
+            EXACT_KEEP_CHI2,
+            EXACT_TRY_CHI2,
+            info.get("psf_sigma"),
         )
         for key in ("exact_split", "exact_removed"):
             info[key] = info.get(key, 0) + exact[key]
