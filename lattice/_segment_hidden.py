@@ -3,21 +3,27 @@
 Posts are placed uniformly at random and overlap freely (paper, "Experimental setup";
 DESIGN.md section 2), so some are covered almost entirely by their neighbours. A post
 whose circumference lies almost wholly inside other posts leaves no edge in the picture
-and is missed by every segmentation, which biases the count low: by ~3% at
-rho pi b^2 = 0.89 and ~4-8% at 1.1. For Poisson discs the expected fraction ``h(phi)`` of
+and is missed by every segmentation, which biases the count low (~4% at
+rho pi b^2 = 0.89, ~8% at 1.1). For Poisson discs the expected fraction ``h(phi)`` of
 posts with less than ``MIN_VISIBLE_EDGE`` of their circumference outside every other post
 depends on ``phi = rho pi b^2`` alone; it is tabulated here from a seeded Monte Carlo
-(:func:`hidden_fraction_monte_carlo`, reproduced by ``tests/test_segment_hidden.py``).
+(:func:`hidden_fraction_monte_carlo`, 200,000 posts in a periodic box per density, seed
+2026; ``tests/test_segment_hidden.py`` reproduces it with an independent seed).
 
 The corrected density solves ``phi = phi_count / (1 - h(phi))`` (the posts seen are the
-fraction ``1 - h`` of all of them, at the true density ``phi``).
+fraction ``1 - h`` of all of them, at the true density ``phi``) by fixed point.
 
 Assumptions, to state beside every corrected number:
 
 * the posts are Poisson (uniform, independent) discs of one radius ``b``;
-* the segmentation finds every post with at least ``MIN_VISIBLE_EDGE`` = 5% of its
-  circumference exposed and nothing else (no false posts, no merged close pairs); what it
-  misses beyond that, or finds falsely, stays in the corrected count as an error;
+* the segmentation's net count (posts found minus false ones) equals the number of posts
+  with at least ``MIN_VISIBLE_EDGE`` = 3% of their circumference exposed (an arc of
+  ~0.19 b). Calibrated on synthetic pictures (1024^2 px, b = 8.7 px, PSF 1 px, SNR 20,
+  seeds distinct from the tests'): the detection probability rises from ~10% at 1% of the
+  edge exposed to ~50% at 3-5% and ~95% at 10-15%, and the net count matches the number of
+  posts with >= 3% exposed within 0.4% at rho pi b^2 = 0.75, 0.89 and 1.1. A picture that
+  is sharper or less noisy resolves smaller slivers (a lower limit), a worse one a higher;
+  whatever else the segmentation misses or adds stays in the corrected count as an error;
 * bulk geometry: posts near the picture's border are treated like the others.
 """
 
@@ -28,17 +34,17 @@ import math
 import numpy as np
 from scipy.spatial import cKDTree
 
-MIN_VISIBLE_EDGE = 0.05  # fraction of a post's circumference below which no picture shows it
+MIN_VISIBLE_EDGE = 0.03  # fraction of a post's circumference below which it counts as unseen
 TABLE_RHO_PI_B2 = np.round(np.arange(0.0, 1.601, 0.05), 2)
 # h(phi) = hidden_fraction_monte_carlo(phi, MIN_VISIBLE_EDGE, n_posts=200_000, seed=2026)
 # fmt: off
 TABLE_HIDDEN = np.array(
     [
-        0.00000, 0.00000, 0.00004, 0.00022, 0.00061, 0.00125, 0.00228, 0.00357,
-        0.00550, 0.00780, 0.01076, 0.01440, 0.01873, 0.02405, 0.02978, 0.03653,
-        0.04398, 0.05215, 0.06111, 0.07100, 0.08177, 0.09322, 0.10460, 0.11722,
-        0.13041, 0.14436, 0.15925, 0.17441, 0.19030, 0.20636, 0.22289, 0.23968,
-        0.25614,
+        0.00000, 0.00000, 0.00002, 0.00013, 0.00037, 0.00076, 0.00147, 0.00250,
+        0.00375, 0.00541, 0.00748, 0.01005, 0.01341, 0.01714, 0.02142, 0.02613,
+        0.03205, 0.03838, 0.04548, 0.05280, 0.06130, 0.07046, 0.08004, 0.09029,
+        0.10104, 0.11288, 0.12485, 0.13773, 0.15100, 0.16479, 0.17900, 0.19390,
+        0.20862,
     ]
 )
 # fmt: on

@@ -104,7 +104,7 @@ class Segmentation:
     rho_pi_b2_corrected : float
         ``rho pi b^2`` from the count corrected for the posts no picture shows: the
         solution of ``phi = rho_pi_b2 / (1 - h(phi))``, ``h`` the expected fraction of
-        Poisson posts with less than 5% of their circumference outside every other post
+        Poisson posts with less than 3% of their circumference outside every other post
         (seeded Monte Carlo table, :mod:`lattice._segment_hidden`, which states the
         assumptions). ``rho_pi_b2`` stays the raw count.
     hidden_fraction : float
