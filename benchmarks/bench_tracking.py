@@ -14,6 +14,10 @@ at rho pi b^2 = 0.45, 16-bit, SNR 10) and prints, side by side in one run:
    the length.
 
 Run: ``.venv/bin/python benchmarks/bench_tracking.py [--frames 128] [--detect-frames 20]``.
+``--accuracy SNR --size 320 --frames 240 --rollers 24 --seed 10`` prints instead the
+issue's accuracy list (recall, precision, RMS against trackpy's and the Cramer-Rao bound,
+trajectories as one track, v0, D_half, MSD raw and noise-corrected) on a movie of
+simulated rollers (:func:`simulate.movie.simulated_motion`).
 ``--memory-only --bit-depth 8 --frames 1000`` measures only [3], on 8-bit movies of 4 MiB a
 frame (1000 frames: a 4 GB TIFF, the issue's case) and half as long, with ``--minmass auto``.
 """
@@ -226,6 +230,90 @@ def _memory_only(long_movie: Path, short_movie: Path, n_frames: int) -> None:
     print(f"\nload average after: {os.getloadavg()}")
 
 
+def _accuracy(path: Path, size: int, n_frames: int, n_rollers: int, snr: float, seed: int):
+    """Print the issue's accuracy list on a movie of simulated rollers (no timing)."""
+    import analysis
+    from simulate.movie import render_movie, simulated_motion
+    from tracking import locate_frames, track_movie
+    from tracking.evaluate import detection_score, disc_localization_bound, trajectory_recovery
+
+    pixel, fps, shape = 1.15, 188.0, (size, size)
+    motion = simulated_motion(
+        n_rollers, n_frames, fps=fps, field_um=size * pixel, pixel_size_um=pixel, seed=seed
+    )
+    truth = render_movie(
+        motion.table,
+        motion.posts,
+        path,
+        pixel_size_um=pixel,
+        fps=fps,
+        shape=shape,
+        snr=snr,
+        seed=seed + 2,
+        progress=False,
+    )
+    tracks = track_movie(path, pixel, fps, processes=2, progress=False)
+    minmass = tracks.attrs["params"]["detection"]["minmass"]
+    print(
+        f"simulated_motion {n_rollers} rollers, {size}^2 px, {n_frames} frames, SNR {snr:g}, "
+        f"seed {seed}; auto minmass {minmass:.1f}"
+    )
+    frames = range(0, n_frames, 4)
+    sub = truth.loc[truth["frame"] % 4 == 0]
+    runs = {"fast": {}, "trackpy": {"engine": "trackpy"}, "fast+disc": {"refine": "disc"}}
+    for name, options in runs.items():
+        found = locate_frames(
+            path, diameter=7, minmass=minmass, frames=frames, progress=False, **options
+        )
+        for label, resolvable in (("all", None), ("resolvable", 8.0)):
+            score = detection_score(found, sub, shape, margin_px=4.0, resolvable_px=resolvable)
+            print(
+                f"  {name:9s} {label:10s} recall {score.recall:.4f} precision "
+                f"{score.precision:.4f} RMS {score.rms_error_px:.4f} px/coord, "
+                f"{score.rms_distance_px:.4f} px 2-D (n = {score.n_truth})"
+            )
+    bound = disc_localization_bound(snr)
+    print(f"  Cramer-Rao bound {bound:.4f} px/coord, {bound * 2**0.5:.4f} px 2-D")
+    for label, resolvable in (("all", None), ("resolvable", 8.0)):
+        rec = trajectory_recovery(tracks, truth, shape, margin_px=4.0, resolvable_px=resolvable)
+        print(f"  one track: {rec['recovered']}/{rec['n_trajectories']} stays ({label})")
+    true_um = analysis.make_table(
+        truth.assign(x=truth["x"] * pixel, y=truth["y"] * pixel)[["particle", "frame", "x", "y"]],
+        length_unit="um",
+        time_unit="s",
+        dt=1 / fps,
+    )
+    tracked = analysis.make_table(
+        tracks[["particle", "frame", "x", "y"]], length_unit="um", time_unit="s", dt=1 / fps
+    )
+    v = [analysis.typical_speed(t, lag_frames=4) for t in (true_um, tracked)]
+    d = [
+        analysis.angular_diffusivity(t, n_bootstrap=0, lag_frames=4).D_half
+        for t in (true_um, tracked)
+    ]
+    d1 = [
+        analysis.angular_diffusivity(t, n_bootstrap=0, lag_frames=1).D_half
+        for t in (true_um, tracked)
+    ]
+    print(
+        f"  v0 {v[1] / v[0] - 1:+.4f}, D_half {d[1] / d[0] - 1:+.4f} (4-frame velocities; "
+        f"{d1[1] / d1[0] - 1:+.4f} from 1-frame velocities)"
+    )
+    sigma = analysis.localization_error(tracked)
+    max_lag = n_frames // 10
+    lags = np.arange(1, max_lag + 1)
+    true_msd = analysis.msd(true_um, max_lag_frames=max_lag).set_index("lag_frames")["msd"]
+    for label, error in (("raw", None), ("minus 4 sigma^2", sigma)):
+        got = analysis.msd(tracked, max_lag_frames=max_lag, localization_error=error)
+        ratio = got.set_index("lag_frames")["msd"].loc[lags].to_numpy() / true_msd.loc[lags]
+        worst = int(np.argmax(np.abs(ratio.to_numpy() - 1)))
+        print(
+            f"  MSD {label:15s}: lag 1 {ratio.iloc[0] - 1:+.4f}, worst {ratio.iloc[worst] - 1:+.4f}"
+            f" at lag {lags[worst]} (lags 1-{max_lag})"
+        )
+    print(f"  localization_error (from the tracks) {sigma / pixel:.4f} px")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--size", type=int, default=2048)
@@ -238,9 +326,23 @@ def main() -> None:
     parser.add_argument(
         "--memory-only", action="store_true", help="only [3]: peak memory, long and half movie"
     )
+    parser.add_argument(
+        "--accuracy",
+        type=float,
+        default=None,
+        metavar="SNR",
+        help="no timing: the issue's accuracy list on simulated rollers at this SNR "
+        "(use with --size, --frames, --rollers, --seed)",
+    )
+    parser.add_argument("--seed", type=int, default=10)
     args = parser.parse_args()
     workdir = Path(args.workdir or tempfile.mkdtemp(prefix="bench_tracking_"))
     workdir.mkdir(parents=True, exist_ok=True)
+    if args.accuracy is not None:
+        movie = workdir / "accuracy.tif"
+        _accuracy(movie, args.size, args.frames, args.rollers, args.accuracy, args.seed)
+        movie.unlink()
+        return
     long_movie = workdir / "long.tif"
     short_movie = workdir / "short.tif"
     print(f"load average before: {os.getloadavg()}", flush=True)
