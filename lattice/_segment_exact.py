@@ -351,6 +351,7 @@ def exact_polish(
     keep_chi2: float,
     candidates_chi2: float,
     sigma: float | None = None,
+    focus: np.ndarray | None = None,
 ) -> tuple[np.ndarray, dict]:
     """Splits and removals decided on the exact model's misfit, with local refits.
 
@@ -358,18 +359,20 @@ def exact_polish(
     tried as a close pair (three directions, refit with its neighbours within ``2 R``); the
     best pair is kept when it lowers the misfit by more than ``split_chi2`` variances. Then
     every disc whose removal (neighbours refitted) costs less than ``keep_chi2`` is removed.
-    ``sigma`` (the PSF) is fitted when None.
+    ``sigma`` (the PSF) is fitted when None. ``focus`` (positions, e.g. the changes of an
+    earlier round) limits both to the discs within ``3 R`` of them; None tries every disc.
+    ``info["changed"]`` holds the positions of this round's changes.
     """
     centres = _c(centres).copy()
     variance = max(noise, 1e-6) ** 2
     sigma = fit_psf_sigma(coverage, centres, radius) if sigma is None else sigma
-    info = {"psf_sigma": sigma, "exact_split": 0, "exact_removed": 0, "exact_tried": 0}
+    info = {"psf_sigma": sigma, "exact_split": 0, "exact_removed": 0}
     model = picture_model(centres, radius, sigma, coverage.shape)
     excess = _disc_sums((coverage - model) ** 2 - variance, centres, radius + 2.0) / variance
     tree = cKDTree(centres)
-    order = np.flatnonzero(excess > candidates_chi2)
+    near_focus = _near(centres, focus, 3.0 * radius)
+    order = np.flatnonzero((excess > candidates_chi2) & near_focus)
     order = order[np.argsort(-excess[order])]
-    info["exact_tried"] = len(order)
     touched = np.zeros(len(centres), bool)
     new_rows: list[np.ndarray] = []
     for k in order:
@@ -387,11 +390,27 @@ def exact_polish(
         new_rows.append(pair[1])
         touched[[k, *neighbours]] = True
         info["exact_split"] += 1
+    changed = [centres[touched]]
     if new_rows:
         centres = np.vstack([centres, np.array(new_rows)])
-    centres, removed = _remove_weak_exact(coverage, centres, radius, sigma, keep_chi2 * variance)
-    info["exact_removed"] = removed
-    return centres, info
+        changed.append(np.array(new_rows))
+    judged = np.concatenate([near_focus, np.ones(len(new_rows), bool)])
+    kept, removed = _remove_weak_exact(
+        coverage, centres, radius, sigma, keep_chi2 * variance, judged
+    )
+    changed.append(centres[~kept])
+    info["exact_removed"] = int(removed)
+    info["changed"] = np.vstack(changed).reshape(-1, 2)
+    return centres[kept], info
+
+
+def _near(centres: np.ndarray, focus: np.ndarray | None, reach: float) -> np.ndarray:
+    """True for the centres within ``reach`` of any focus point (all when None)."""
+    if focus is None:
+        return np.ones(len(centres), bool)
+    if len(focus) == 0:
+        return np.zeros(len(centres), bool)
+    return cKDTree(focus).query(centres, distance_upper_bound=reach)[0] < np.inf
 
 
 def _try_split(coverage, centres, tree, k, neighbours, radius, sigma, accept):
@@ -431,8 +450,9 @@ def _split_angles(crop, centre, radius) -> np.ndarray:
     return angle + np.arange(3) * math.pi / 3
 
 
-def _remove_weak_exact(coverage, centres, radius, sigma, threshold):
-    """Remove, weakest first, discs whose removal (neighbours refitted) costs < threshold."""
+def _remove_weak_exact(coverage, centres, radius, sigma, threshold, judged):
+    """Which discs to keep: remove, weakest first, the ``judged`` discs whose removal
+    (neighbours refitted) costs less than ``threshold``. Returns (keep mask, removed)."""
     removed = 0
     alive = np.ones(len(centres), bool)
     model = picture_model(centres, radius, sigma, coverage.shape)
@@ -441,7 +461,7 @@ def _remove_weak_exact(coverage, centres, radius, sigma, threshold):
     # then judged with their neighbours refitted (which can only lower the cost further)
     screen = np.full(len(centres), np.inf)
     tree = cKDTree(centres)
-    for k in range(len(centres)):
+    for k in np.flatnonzero(judged):
         crop = Crop(coverage, centres, tree, centres[k : k + 1], radius, sigma)
         local = centres[crop.members]
         with_k = squared[crop.i0 : crop.i1 + 1, crop.j0 : crop.j1 + 1][crop.inner].sum()
@@ -463,7 +483,7 @@ def _remove_weak_exact(coverage, centres, radius, sigma, threshold):
         if after - before < threshold:
             alive[k] = False
             removed += 1
-    return centres[alive], removed
+    return alive, removed
 
 
 def _disc_sums(values: np.ndarray, centres: np.ndarray, reach: float) -> np.ndarray:

@@ -159,7 +159,7 @@ def segment_posts(
     max_rounds: int = 8,
     keep_outside: bool = False,
     progress: bool | None = None,
-    exact_rounds: int = 2,
+    exact_rounds: int = 3,
 ) -> Segmentation:
     """Find every post of a picture of the lattice, with sub-pixel centres.
 
@@ -395,7 +395,7 @@ def _robust_std(values: np.ndarray) -> float:
 
 
 def _fit_discs(
-    coverage, radius_px, noise, min_exposed_fraction, max_rounds, progress=None, exact_rounds=2
+    coverage, radius_px, noise, min_exposed_fraction, max_rounds, progress=None, exact_rounds=3
 ) -> dict[str, Any]:
     """Seeds, then rounds of refit / remove / add / split; ``R`` fitted when not given.
 
@@ -464,10 +464,10 @@ def _fit_discs(
     )
     info["removed"] += removed
     bar.update(max_rounds + 1 - bar.n)
+    focus = None  # the first exact round looks at every disc
     for _ in range(exact_rounds):
         # close pairs and buried posts decided on the exact picture model (its docstring)
         bar.set_postfix(discs=len(centres), stage="exact model")
-        before = len(centres)
         centres, exact = exact_model.exact_polish(
             coverage,
             centres,
@@ -477,12 +477,14 @@ def _fit_discs(
             EXACT_KEEP_CHI2,
             EXACT_TRY_CHI2,
             info.get("psf_sigma"),
+            focus,
         )
+        focus = exact.pop("changed")  # the next round looks only around these changes
         for key in ("exact_split", "exact_removed"):
             info[key] = info.get(key, 0) + exact[key]
         info["psf_sigma"] = exact["psf_sigma"]
         bar.update()
-        if exact["exact_split"] == 0 and exact["exact_removed"] == 0 and len(centres) == before:
+        if len(focus) == 0:
             break
     bar.update(bar.total - bar.n)
     bar.close()

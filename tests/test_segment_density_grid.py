@@ -5,9 +5,11 @@ rho pi b^2 = 0.1 ... 1.1 on 1024 x 1024 synthetic bright-field pictures (b = 10 
 ``pytest -m slow tests/test_segment_density_grid.py -s`` (prints the measured table).
 
 Where the issue's target is not met the test keeps the target and is marked strict xfail
-with the measured number: the count misses posts that other posts hide almost entirely
-(no picture shows them), so recall and the count-based density fall with density, while
--ln(1 - covered) stays within ~1% at every density.
+with the measured number. The raw count misses the posts that others hide almost entirely
+(no picture shows them: ~4% of all posts at rho pi b^2 = 0.89, ~8% at 1.1, Poisson
+geometry), so it cannot come within 3% at high density; the count corrected for them
+(``rho_pi_b2_corrected``, lattice._segment_hidden) and -ln(1 - covered) are tested at every
+density.
 """
 
 import pytest
@@ -31,7 +33,9 @@ def _scored(rho_pi_b2: float) -> dict:
             f"recall {numbers['recall']:.4f}, precision {numbers['precision']:.4f}, rms "
             f"isolated {numbers['rms_isolated']:.3f} px, overlapping "
             f"{numbers['rms_overlapping']:.3f} px; rho pi b^2 true {numbers['rho_pi_b2_true']:.4f}"
-            f" count {numbers['rho_pi_b2_count']:.4f} | -ln(1-covered) true "
+            f" count {numbers['rho_pi_b2_count']:.4f} "
+            f"corrected {numbers['rho_pi_b2_corrected']:.4f}"
+            f" | -ln(1-covered) true "
             f"{numbers['rho_pi_b2_covered_true']:.4f} measured {numbers['rho_pi_b2_covered']:.4f}"
         )
     return _CACHE[rho_pi_b2]
@@ -43,22 +47,8 @@ def _short_of_target(value, measured: str):
     return pytest.param(value, marks=pytest.mark.xfail(strict=True, reason=measured))
 
 
-RECALL_CASES = (
-    0.1,
-    0.3,
-    _short_of_target(0.45, "recall 0.974 (target 0.99): posts with < ~15% of their edge visible"),
-    0.75,
-    0.89,
-    _short_of_target(1.1, "recall 0.873 (target 0.90), precision 0.975"),
-)
-COUNT_CASES = (
-    0.1,
-    0.3,
-    0.45,
-    _short_of_target(0.75, "count -4.2% (hidden posts missed)"),
-    _short_of_target(0.89, "count -6.3% (hidden posts missed)"),
-    _short_of_target(1.1, "count -10.5% (hidden posts missed)"),
-)
+RECALL_CASES = DENSITIES
+COUNT_CASES = DENSITIES
 
 
 @pytest.mark.slow
@@ -100,3 +90,12 @@ def test_density_from_covered_area_within_3_percent(rho_pi_b2):
     )
     # and against the true density itself (count of true centres), as the issue asks
     assert numbers["rho_pi_b2_covered"] == pytest.approx(numbers["rho_pi_b2_true"], rel=0.03)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("rho_pi_b2", DENSITIES)
+def test_density_from_corrected_count_within_3_percent(rho_pi_b2):
+    """The count corrected for the posts no picture shows (Poisson geometry, posts with
+    < 3% of their edge exposed) against the true density."""
+    numbers = _scored(rho_pi_b2)
+    assert numbers["rho_pi_b2_corrected"] == pytest.approx(numbers["rho_pi_b2_true"], rel=0.03)

@@ -79,6 +79,7 @@ def score(picture: PostImage, segmentation) -> dict:
         else math.nan,
         "rho_pi_b2_true": len(truth_in) / area * math.pi * radius**2,
         "rho_pi_b2_count": segmentation.rho_pi_b2,
+        "rho_pi_b2_corrected": getattr(segmentation, "rho_pi_b2_corrected", math.nan),
         "covered_true": picture.covered_fraction,
         "rho_pi_b2_covered_true": -math.log1p(-picture.covered_fraction),
         "rho_pi_b2_covered": segmentation.rho_pi_b2_covered,
