@@ -1,0 +1,89 @@
+"""The exact picture model of the last segmentation rounds (lattice._segment_exact)."""
+
+import numpy as np
+import pytest
+from scipy import ndimage
+from scipy.spatial import cKDTree
+from test_segment_truth import B_UM, PIXEL_UM, R_PX, match
+
+from lattice import _segment_exact as exact
+from lattice.segment import segment_posts
+from simulate.post_image import disc_union_coverage, render_post_image
+
+
+def test_stamped_and_cell_list_renderings_agree():
+    centres = np.random.default_rng(0).uniform(-5, 65, (30, 2))
+    by_cells = exact.area_map(centres, R_PX, 60, 70, 3.0, 2.0)
+    stamped = exact.stamp_area(centres, R_PX, 60, 70, 3.0, 2.0)[0]
+    np.testing.assert_allclose(stamped, by_cells, atol=1e-12)
+
+
+@pytest.mark.parametrize("separation", [0.0, 0.3, 1.0, 1.8])
+def test_model_is_the_blurred_area_coverage_of_the_union(separation):
+    # the renderer's picture (exact area coverage, Gaussian PSF): the fast product model
+    # misfits close pairs by hundreds of noise variances, this one by a fraction of one
+    centres = np.array([[40.3, 40.2], [40.3 + separation * R_PX, 40.2]])
+    truth = ndimage.gaussian_filter(disc_union_coverage(centres, R_PX, (80, 100)), 1.0)
+    model = exact.picture_model(centres, R_PX, 1.0, (80, 100))
+    noise_variance = (1 / 20) ** 2  # SNR 20
+    assert np.sum((truth - model) ** 2) < 0.5 * noise_variance
+
+
+def test_fast_product_model_misfits_close_pairs():
+    """Why the exact stage exists: blurring each disc before the union is exact for
+    crossing edges and wrong for parallel ones (posts 0.3 b apart: > 300 noise variances)."""
+    from lattice import _disc_model as model
+
+    centres = np.array([[40.3, 40.2], [40.3 + 0.3 * R_PX, 40.2]])
+    truth = ndimage.gaussian_filter(disc_union_coverage(centres, R_PX, (80, 100)), 1.0)
+    product = 1.0 - np.exp(model.log_free_map(centres, np.ones(2, bool), R_PX, 1.04, 80, 100))
+    assert np.sum((truth - product) ** 2) > 300 * (1 / 20) ** 2
+
+
+def test_psf_width_is_recovered():
+    centres = np.random.default_rng(1).uniform(0, 120, (25, 2))
+    truth = ndimage.gaussian_filter(disc_union_coverage(centres, R_PX, (120, 120)), 1.3)
+    assert exact.fit_psf_sigma(truth, centres, R_PX) == pytest.approx(1.3, abs=0.02)
+
+
+def test_refit_brings_displaced_discs_back():
+    centres = np.array([[30.0, 30.0], [36.0, 31.0], [28.0, 39.5]])
+    truth = ndimage.gaussian_filter(disc_union_coverage(centres, R_PX, (70, 70)), 1.0)
+    start = centres + np.array([[0.8, -0.5], [-0.6, 0.7], [0.4, 0.4]])
+    crop = exact.Crop(truth, start, cKDTree(start), start, R_PX, 1.0)
+    moved = crop.centres.copy()
+    before = crop.misfit(moved)
+    after = crop.refit(moved, np.arange(len(moved)), iterations=20)
+    assert after < 1e-3 * before
+    order = crop.members
+    np.testing.assert_allclose(moved, centres[order], atol=0.02)
+
+
+def test_close_pairs_beside_a_third_post_are_resolved():
+    # pairs 0.2-0.35 b apart, each touching a third post (a regression test: the fast
+    # model's rounds resolve these isolated groups too; the exact stage must keep them)
+    rng = np.random.default_rng(4)
+    centres = []
+    for k in range(12):
+        middle = np.array([30.0 + 45.0 * (k % 4), 30.0 + 45.0 * (k // 4)])
+        angle = rng.uniform(0, np.pi)
+        axis = np.array([np.cos(angle), np.sin(angle)])
+        half = (0.2 + 0.05 * (k % 4)) * R_PX / 2
+        third = middle + 1.3 * R_PX * np.array([-axis[1], axis[0]])
+        centres += [middle - half * axis, middle + half * axis, third]
+    centres_um = np.array(centres) * PIXEL_UM
+    picture = render_post_image(centres_um, (160, 190), PIXEL_UM, radius_um=B_UM, seed=9)
+    result = segment_posts(picture.image, PIXEL_UM, B_UM, progress=False)
+    pairs = match(picture.centers_px, result.centers_px, 0.5 * R_PX)
+    assert len(pairs) >= 0.97 * len(picture.centers_px)
+    assert len(result.centers_px) <= len(picture.centers_px) + 1
+
+
+def test_progress_bar_is_shown_only_when_asked(capsys):
+    from test_segment_truth import post_picture
+
+    picture = post_picture(0.3, 96, seed=3)
+    segment_posts(picture.image, PIXEL_UM, B_UM, progress=True)
+    assert "segment posts" in capsys.readouterr().err
+    segment_posts(picture.image, PIXEL_UM, B_UM, progress=False)
+    assert "segment posts" not in capsys.readouterr().err
