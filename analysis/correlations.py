@@ -16,7 +16,7 @@ import numpy as np
 import pandas as pd
 
 from analysis._lagsums import LagSums, lag_sums
-from analysis.noise import noise_offset
+from analysis.noise import heading_noise_factors, noise_offset
 from analysis.table import frame_times, validate_table
 from rollers_core import InputError
 
@@ -75,6 +75,7 @@ def vacf(
     lag_frames: int = 1,
     *,
     precision: str = "double",
+    localization_error: float | None = None,
     progress: bool | None = False,
 ) -> pd.DataFrame:
     """Heading autocorrelation ``VACF(t) = <v^(t0) . v^(t0 + t)>`` (Fig. 2b inset).
@@ -94,6 +95,9 @@ def vacf(
     precision : {"double", "single"}
         Precision of the transforms; "single" halves their cost, with absolute errors
         below ~1e-6 (the headings are unit vectors).
+    localization_error : float, optional
+        Static localisation error ``sigma`` per coordinate: the drop it causes at every
+        lag >= 1 (:func:`analysis.noise.heading_noise_factors`) is divided out.
     progress : bool or None
         tqdm bar over FFT batches.
 
@@ -103,6 +107,8 @@ def vacf(
         ``lag_frames``, ``t`` (``time_unit``), ``vacf`` (1 at lag 0) and ``n_pairs``.
     """
     _check_uniform(table, "vacf")
+    if localization_error is not None:
+        noise_offset(localization_error)  # validates before the transforms
     sums = lag_sums(
         table,
         ("vacf",),
@@ -111,7 +117,10 @@ def vacf(
         vacf_dtype=_dtype(precision),
         progress=progress,
     )
-    return _frame(sums["vacf"], table, "vacf", None)
+    out = _frame(sums["vacf"], table, "vacf", None)
+    if localization_error is None:
+        return out
+    return _divide_heading_noise(out, table, localization_error, lag_frames)
 
 
 def msd_vacf(
@@ -125,7 +134,10 @@ def msd_vacf(
     localization_error: float | None = None,
     progress: bool | None = False,
 ) -> tuple[pd.DataFrame, pd.DataFrame]:
-    """:func:`msd` and :func:`vacf` in one pass over the table (shared dense grids)."""
+    """:func:`msd` and :func:`vacf` in one pass over the table (shared dense grids).
+
+    ``localization_error`` corrects both, as in :func:`msd` and :func:`vacf`.
+    """
     _check_uniform(table, "msd")
     offset = None if localization_error is None else noise_offset(localization_error)
     sums = lag_sums(
@@ -138,9 +150,11 @@ def msd_vacf(
     )
     chosen = _select_lags(lags, sums["msd"], points_per_decade)
     msd_frame = _frame(sums["msd"], table, "msd", chosen)
+    vacf_frame = _frame(sums["vacf"], table, "vacf", None)
     if offset is not None:
         msd_frame = _subtract_noise(msd_frame, offset, localization_error)
-    return msd_frame, _frame(sums["vacf"], table, "vacf", None)
+        vacf_frame = _divide_heading_noise(vacf_frame, table, localization_error, lag_frames)
+    return msd_frame, vacf_frame
 
 
 @dataclass(frozen=True)
@@ -275,6 +289,7 @@ def angular_diffusivity(
     lag_frames: int = 1,
     fit_until: float = math.exp(-1.0),
     precision: str = "double",
+    localization_error: float | None = None,
 ) -> AngularDiffusivity:
     """Angular diffusivity ``D`` from where the heading autocorrelation decays (Fig. 2b).
 
@@ -296,6 +311,9 @@ def angular_diffusivity(
         intercept is free, so a drop at the first lag (localisation noise) does not bias it.
     precision : {"double", "single"}
         Precision of the VACF transforms (table input).
+    localization_error : float, optional
+        Static localisation error per coordinate (table input): the VACF is corrected
+        for the heading noise it causes before ``t_half`` is read (see :func:`vacf`).
 
     Returns
     -------
@@ -304,8 +322,10 @@ def angular_diffusivity(
     if not 0 < fit_until < 1:
         raise InputError(f"fit_until must be in (0, 1), got {fit_until}")
     if isinstance(data, pd.DataFrame) and "x" in data:
+        if localization_error is not None:
+            noise_offset(localization_error)
         return _diffusivity_of_table(
-            data, n_bootstrap, seed, lag_frames, fit_until, _dtype(precision)
+            data, n_bootstrap, seed, lag_frames, fit_until, _dtype(precision), localization_error
         )
     if isinstance(data, pd.DataFrame):
         if not {"t", "vacf"} <= set(data.columns):
@@ -375,14 +395,15 @@ def _fit_rate(t: np.ndarray, c: np.ndarray, fit_until: float) -> tuple[float, fl
     return float(-slope), float(tt[good][-1])
 
 
-def _diffusivity_of_table(table, n_bootstrap, seed, lag_frames, fit_until, dtype):
+def _diffusivity_of_table(table, n_bootstrap, seed, lag_frames, fit_until, dtype, sigma=None):
     _check_uniform(table, "vacf")
     dt = float(table.attrs["dt"])
     keep = 512
     while True:
         sums = lag_sums(table, ("vacf",), lag_frames=lag_frames, keep=keep, vacf_dtype=dtype)
         v = sums["vacf"]
-        curve = v.ratio()
+        factors = _heading_factors(table, sigma, lag_frames, len(v.ratio()))
+        curve = v.ratio() / factors
         t = np.arange(len(curve)) * dt
         t_half = half_time(t, curve)
         d_fit, t_fit = _fit_rate(t, curve, fit_until)
@@ -403,7 +424,7 @@ def _diffusivity_of_table(table, n_bootstrap, seed, lag_frames, fit_until, dtype
         num = weights @ v.per_particle
         cnt = weights @ v.per_pairs
         with np.errstate(invalid="ignore", divide="ignore"):
-            curves = np.where(cnt > 0, num / np.maximum(cnt, 1), np.nan)
+            curves = np.where(cnt > 0, num / np.maximum(cnt, 1), np.nan) / factors[:k]
         tk = np.arange(k) * dt
         halves = np.array([half_time(tk, cb) for cb in curves])
         fits = np.array([_fit_rate(tk, cb, fit_until)[0] for cb in curves])
@@ -422,6 +443,12 @@ def _diffusivity_of_table(table, n_bootstrap, seed, lag_frames, fit_until, dtype
         n_bootstrap=int(n_bootstrap) if n_traj > 1 else 0,
         time_unit=str(table.attrs["time_unit"]),
     )
+
+
+def _heading_factors(table, sigma, lag_frames, n_lags) -> np.ndarray:
+    if sigma is None:
+        return np.ones(n_lags)
+    return heading_noise_factors(table, sigma, lag_frames, n_lags)
 
 
 def _nanstd(values: np.ndarray) -> float:
@@ -508,6 +535,14 @@ def _per_particle(sums: LagSums, table: pd.DataFrame) -> PerParticle:
 def _subtract_noise(frame: pd.DataFrame, offset: float, sigma: float) -> pd.DataFrame:
     moved = frame["lag_frames"].to_numpy() >= 1
     frame.loc[moved, "msd"] = frame.loc[moved, "msd"] - offset
+    frame.attrs["localization_error"] = float(sigma)
+    return frame
+
+
+def _divide_heading_noise(frame, table, sigma: float, lag_frames: int) -> pd.DataFrame:
+    lags = frame["lag_frames"].to_numpy()
+    factors = heading_noise_factors(table, sigma, lag_frames, int(lags.max()) + 1)
+    frame["vacf"] = frame["vacf"] / factors[lags]
     frame.attrs["localization_error"] = float(sigma)
     return frame
 

@@ -60,7 +60,7 @@ def analyze_table(
     n_bootstrap: int = 200,
     seed: int = 0,
     lag_frames: int = 1,
-    subtract_localization_error: bool = False,
+    correct_localization_error: bool = True,
     progress: bool | None = False,
 ) -> Analysis:
     """Run every statistic on one table (Figs. 1-3 of the paper) and keep the curves.
@@ -82,9 +82,11 @@ def analyze_table(
         Bootstrap of D over trajectories.
     lag_frames : int
         Frames over which velocities are taken.
-    subtract_localization_error : bool
-        Remove the static tracking error from the MSD (:mod:`analysis.noise`); it is
-        estimated and reported as ``localization_error`` either way.
+    correct_localization_error : bool
+        Remove the static tracking error, estimated from the table itself
+        (:func:`analysis.localization_error`), from the MSD and from the heading
+        autocorrelation behind ``D`` (:mod:`analysis.noise`). It is reported as
+        ``localization_error`` either way.
     progress : bool or None
         Progress bars (None: only on a terminal).
 
@@ -123,14 +125,14 @@ def analyze_table(
     v0 = typical_speed(pdf)
     step("speed", "MSD+VACF")
     sigma = _localization_error(table)
+    noise = sigma if correct_localization_error and sigma > 0 else None
     msd_frame, vacf_frame = msd_vacf(
-        table,
-        lag_frames=lag_frames,
-        localization_error=sigma if subtract_localization_error and sigma > 0 else None,
-        progress=progress,
+        table, lag_frames=lag_frames, localization_error=noise, progress=progress
     )
     step("MSD+VACF", "D (bootstrap)")
-    diff = angular_diffusivity(table, n_bootstrap=n_bootstrap, seed=seed, lag_frames=lag_frames)
+    diff = angular_diffusivity(
+        table, n_bootstrap=n_bootstrap, seed=seed, lag_frames=lag_frames, localization_error=noise
+    )
     step("D", "alpha")
     t = msd_frame["t"].to_numpy()
     m = msd_frame["msd"].to_numpy()
@@ -169,7 +171,7 @@ def analyze_table(
         "counts": _counts(table, msd_frame),
         "v0": v0,
         "localization_error": sigma,
-        "msd_localization_corrected": bool(subtract_localization_error and sigma > 0),
+        "localization_error_corrected": noise is not None,
         "D_half": diff.D_half,
         "D_half_sd": diff.D_half_sd,
         "D_fit": diff.D_fit,
@@ -215,7 +217,8 @@ def analyze_table(
 def summarize(table: pd.DataFrame, obstacles=None, **kwargs) -> dict[str, Any]:
     """The numbers of ``summary.json`` for one table (see :func:`analyze_table`).
 
-    Keys: ``v0``; ``localization_error`` (static error per coordinate, length unit);
+    Keys: ``v0``; ``localization_error`` (static error per coordinate, length unit) and
+    ``localization_error_corrected`` (whether MSD and D have it removed);
     ``D_half``, ``D_fit`` and their bootstrap ``*_sd``; ``t_half``;
     ``alpha``, ``alpha_sd`` and the windows used; ``l_c``, ``L``, ``l_c_over_L``;
     ``counts`` (rows, particles, frames, missing frames, pairs); ``units``; with obstacles,

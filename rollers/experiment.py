@@ -71,7 +71,7 @@ _TOP_KEYS = {
 }
 _CAMERA_KEYS = {"pixel_size", "fps"}
 _SAMPLE_KEYS = {"roller_radius", "post_radius", "interaction_range"}
-_ANALYSIS_KEYS = {"n_bootstrap", "seed", "lag_frames"}
+_ANALYSIS_KEYS = {"n_bootstrap", "seed", "lag_frames", "correct_localization_error"}
 _COMPARE_KEYS = {"source", "n_particles", "n_realizations", "t_max", "seed"}
 _MOVIE_KEYS = {"name", "path", "posts", "frames"} | _CAMERA_KEYS | _SAMPLE_KEYS
 _MOVIE_TABLES = {"detection", "segmentation"}

@@ -155,3 +155,68 @@ def test_bad_arguments_are_one_line_errors():
         analysis.localization_error(short)
     with pytest.raises(InputError, match="needs pairs at 3 lags"):
         analysis.localization_error(short, motion="diffusive")
+
+
+@pytest.mark.parametrize("paths", [_rollers, _turning_rollers])
+def test_heading_noise_divided_out_of_d_half(paths):
+    x, y = paths(n_rollers=60, n_frames=600, seed=3)
+    clean, noisy = _table(x, y), _table(x, y, 0.3, seed=5)
+    sigma = analysis.localization_error(noisy)
+    d_clean = analysis.angular_diffusivity(clean, n_bootstrap=0).D_half
+    d_raw = analysis.angular_diffusivity(noisy, n_bootstrap=0).D_half
+    corrected = analysis.angular_diffusivity(noisy, n_bootstrap=20, localization_error=sigma)
+    # 1-frame headings: an error of variance 2 sigma^2 / (v0 dt)^2 = 0.11 rad^2 per heading.
+    assert d_raw / d_clean - 1 > 0.08
+    assert corrected.D_half == pytest.approx(d_clean, rel=0.01)
+    assert np.isfinite(corrected.D_half_sd)
+
+
+@pytest.mark.parametrize("lag_frames", [1, 4])
+def test_vacf_corrected_lag_by_lag(lag_frames):
+    x, y = _turning_rollers(n_rollers=60, n_frames=600, seed=3)
+    clean, noisy = _table(x, y), _table(x, y, 0.3, seed=5)
+    sigma = analysis.localization_error(noisy)
+    truth = analysis.vacf(clean, max_lag_frames=20, lag_frames=lag_frames)["vacf"].to_numpy()
+    raw = analysis.vacf(noisy, max_lag_frames=20, lag_frames=lag_frames)["vacf"].to_numpy()
+    frame = analysis.vacf(
+        noisy, max_lag_frames=20, lag_frames=lag_frames, localization_error=sigma
+    )
+    corrected = frame["vacf"].to_numpy()
+    assert corrected[0] == 1.0
+    raw_error = np.max(np.abs(raw[1:] - truth[1:]))  # 0.16 at 1 frame, 0.0075 at 4
+    corrected_error = np.max(np.abs(corrected[1:] - truth[1:]))  # 0.005, 0.0008
+    # lag_frames = 4 has the deeper drop at lag 4, where two displacements share a position
+    assert corrected_error < min(0.01, raw_error / 5)
+    assert frame.attrs["localization_error"] == sigma
+
+
+def test_error_as_large_as_the_displacement_is_refused():
+    x, y = _rollers(n_rollers=4, n_frames=50, seed=1)
+    with pytest.raises(InputError, match="as large as the typical displacement"):
+        analysis.vacf(_table(x, y), localization_error=1.0)
+
+
+def test_msd_vacf_corrects_the_vacf_as_vacf_does():
+    x, y = _turning_rollers(n_rollers=10, n_frames=200, seed=5)
+    noisy = _table(x, y, 0.2, seed=6)
+    sigma = analysis.localization_error(noisy)
+    alone = analysis.vacf(noisy, max_lag_frames=20, localization_error=sigma)
+    _, together = analysis.msd_vacf(noisy, max_lag_frames=20, localization_error=sigma)
+    np.testing.assert_allclose(together["vacf"], alone["vacf"], rtol=1e-12)
+
+
+def test_analyze_table_reports_and_corrects_the_error():
+    x, y = _rollers(n_rollers=60, n_frames=600, seed=3)
+    clean, noisy = _table(x, y), _table(x, y, 0.3, seed=5)
+    truth = analysis.analyze_table(clean, n_bootstrap=0).summary
+    corrected = analysis.analyze_table(noisy, n_bootstrap=0)
+    raw = analysis.analyze_table(noisy, n_bootstrap=0, correct_localization_error=False)
+    assert corrected.summary["localization_error"] == pytest.approx(0.3, rel=0.03)
+    assert corrected.summary["localization_error_corrected"] is True
+    assert raw.summary["localization_error_corrected"] is False
+    assert raw.summary["D_half"] / truth["D_half"] - 1 > 0.15
+    assert corrected.summary["D_half"] == pytest.approx(truth["D_half"], rel=0.01)
+    ratio = corrected.msd["msd"].to_numpy()[1:50] / analysis.msd(clean, max_lag_frames=49)[
+        "msd"
+    ].to_numpy()[1:]
+    np.testing.assert_allclose(ratio, 1, atol=0.01)

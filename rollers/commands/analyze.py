@@ -84,6 +84,12 @@ def register(subparsers) -> None:
         metavar="K",
         help="frames over which velocities are taken (default 1)",
     )
+    parser.add_argument(
+        "--keep-localization-error",
+        action="store_true",
+        help="do not remove the static tracking error (estimated from the table and "
+        "reported either way) from the MSD and D",
+    )
     parser.add_argument("--no-figures", action="store_true", help="write summary.json only")
     parser.set_defaults(func=run)
 
@@ -122,6 +128,7 @@ def run(args: argparse.Namespace) -> int:
             n_bootstrap=args.bootstrap,
             seed=args.seed,
             lag_frames=args.lag_frames,
+            correct_localization_error=not args.keep_localization_error,
             progress=progress,
         )
     except InputError as error:

@@ -21,7 +21,7 @@ from rollers_core import InputError, atomic_output
 
 CURVES = ("speed_pdf", "msd", "vacf", "alpha_t", "radial")
 #: Keys of ``[analysis]`` in the experiment TOML (keywords of analysis.analyze_table).
-ANALYSIS_KEYS = ("n_bootstrap", "seed", "lag_frames")
+ANALYSIS_KEYS = ("n_bootstrap", "seed", "lag_frames", "correct_localization_error")
 
 
 def analyze_to_folder(
