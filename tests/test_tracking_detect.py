@@ -252,3 +252,28 @@ def test_cli_track_writes_table_and_reports_bad_input(movie, tmp_path, capsys):
         ]
     )
     assert code == 2 and not (tmp_path / "t2.parquet").exists()
+
+
+def test_cli_refine_disc_moves_features_and_is_recorded(movie, tmp_path):
+    from analysis import read_table
+
+    tables = {}
+    for refine in (None, "disc"):
+        out = tmp_path / f"tracks_{refine}.parquet"
+        extra = ["--refine", refine] if refine else []
+        args = ["track", str(movie), "--pixel-size", "1.15", "--fps", "188"]
+        args += ["--processes", "1", "--no-progress", "--min-length", "5", "-o", str(out)]
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            assert main(args + extra) == 0
+        tables[refine] = read_table(out)
+    assert tables["disc"].attrs["params"]["detection"]["refine"] == "disc"
+    moved = np.hypot(
+        tables["disc"]["x_px"].to_numpy() - tables[None]["x_px"].to_numpy(),
+        tables["disc"]["y_px"].to_numpy() - tables[None]["y_px"].to_numpy(),
+    )
+    assert len(tables["disc"]) == len(tables[None]) and 0 < np.median(moved) < 0.5
+    png = tmp_path / "refined.png"
+    preview = ["track", str(movie), "--pixel-size", "1.15", "--fps", "188"]
+    assert main([*preview, "--refine", "disc", "--preview", "3", "-o", str(png)]) == 0
+    assert png.exists()

@@ -181,6 +181,7 @@ def annotate_frame(
     diameter: int | None = None,
     minmass: float | str | None = "auto",
     engine: str = "fast",
+    refine: str | None = None,
     **detect_options: Any,
 ) -> tuple[pd.DataFrame, np.ndarray]:
     """Detect the rollers in one frame and draw them: the picture for tuning parameters.
@@ -188,7 +189,8 @@ def annotate_frame(
     The frame is contrast-stretched (0.5 and 99.9 percentiles) to 8-bit grey; each
     feature gets a circle of the feature diameter (green; red when its mass is within
     20% of ``minmass``), and the header line gives the frame, the feature count and the
-    parameters. Written to ``path`` as PNG when given (atomically).
+    parameters. Written to ``path`` as PNG when given (atomically). ``refine`` is
+    :func:`tracking.locate`'s optional disc fit.
 
     Returns
     -------
@@ -221,7 +223,9 @@ def annotate_frame(
             handle.close()
     options = dict(params)
     feature_diameter = options.pop("diameter")
-    features = locate(raw, feature_diameter, engine=engine, frame_no=int(frame), **options)
+    features = locate(
+        raw, feature_diameter, engine=engine, frame_no=int(frame), refine=refine, **options
+    )
     image = _stretch(raw)
     picture = cv2.cvtColor(image, cv2.COLOR_GRAY2BGR)
     minmass_value = float(params.get("minmass") or 0.0)

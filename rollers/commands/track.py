@@ -50,6 +50,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     detect.add_argument("--maxsize", type=float, help="maximum radius of gyration, px")
     detect.add_argument("--invert", action="store_true", help="dark rollers on light")
     detect.add_argument("--engine", choices=("fast", "trackpy"), default="fast")
+    detect.add_argument(
+        "--refine",
+        choices=("disc",),
+        help="after trackpy's centroid, fit a blurred disc to each feature (closer to the "
+        "Cramer-Rao bound; slower)",
+    )
     detect.add_argument("--processes", type=int, default=2, help="worker processes (2)")
     detect.add_argument("--frames", metavar="START:STOP", help="track only these frames")
     link = parser.add_argument_group("linking")
@@ -105,6 +111,7 @@ def run(args: argparse.Namespace) -> int:
         "smoothing_size": args.smoothing_size,
         "maxsize": args.maxsize,
         "invert": args.invert,
+        "refine": args.refine,
     }
     options = {k: v for k, v in options.items() if v is not None}
     if args.preview is not None:
