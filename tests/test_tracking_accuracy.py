@@ -235,3 +235,25 @@ def test_reference_density_movie(tmp_path_factory, snr):
     if snr == 10:
         assert ours.rms_error_px <= 0.1, ours
     _compare_statistics(truth, tracks, n_frames, subtract_noise=snr < 10)
+
+
+@pytest.mark.parametrize("fixture", ["snr10", "snr4"])
+def test_one_frame_d_half_with_the_heading_noise_divided_out(fixture, request):
+    """``rollers analyze`` takes velocities over 1 frame (1.1 px): at SNR 4 the heading
+    noise then shortens t_half visibly; dividing it out restores D_half."""
+    _, truth, tracks = request.getfixturevalue(fixture)
+    tracked = analysis.make_table(
+        tracks[["particle", "frame", "x", "y"]], length_unit="um", time_unit="s", dt=1 / FPS
+    )
+    sigma = analysis.localization_error(tracked)
+    d_true = analysis.angular_diffusivity(_as_um(truth), n_bootstrap=0).D_half
+    d_raw = analysis.angular_diffusivity(tracked, n_bootstrap=0).D_half
+    d_corrected = analysis.angular_diffusivity(
+        tracked, n_bootstrap=0, localization_error=sigma
+    ).D_half
+    print(
+        f"{fixture}: sigma {sigma:.4f} um, D_half raw {d_raw / d_true - 1:+.1%}, "
+        f"corrected {d_corrected / d_true - 1:+.1%}"
+    )
+    assert d_corrected == pytest.approx(d_true, rel=0.05)
+    assert abs(d_corrected / d_true - 1) < abs(d_raw / d_true - 1)
