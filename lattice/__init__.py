@@ -4,6 +4,7 @@ segmentation of post images and void percolation.
 Bottom of the dependency graph: imports nothing of the toolkit but ``rollers_core``.
 """
 
+from lattice._segment_hidden import corrected_rho_pi_b2, hidden_fraction
 from lattice.core import Lattice, load_lattice, save_lattice
 from lattice.generate import poisson_lattice, poisson_lattice_reduced
 from lattice.neighbors import CellList
@@ -25,6 +26,8 @@ __all__ = [
     "Lattice",
     "Segmentation",
     "background_from_frames",
+    "corrected_rho_pi_b2",
+    "hidden_fraction",
     "largest_free_cluster_fraction",
     "load_lattice",
     "percolates",

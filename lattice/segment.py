@@ -57,13 +57,13 @@ from rollers_core import InputError, atomic_output, check_positive
 DEFAULT_INTERACTION_FACTOR = 2.0  # l ~ 2b (DESIGN.md section 2)
 ADD_FRACTION = 0.5  # proposal threshold of a new disc, relative to the keep threshold
 SPLIT_AXES = 1  # directions tried when splitting a disc (4 gained no recall on the grid)
-RESIDUAL_VOTES = 0.08
+RESIDUAL_VOTES = 0.08  # residual Hough: a proposal needs 8% of a full circle's votes
 # exact-model stage, in noise variances of the squared misfit: discs whose neighbourhood
 # misfits by more than EXACT_TRY_CHI2 are tried as pairs, a pair is kept when it lowers the
 # misfit by EXACT_SPLIT_CHI2, a disc is removed when it explains less than EXACT_KEEP_CHI2
 EXACT_TRY_CHI2 = 80.0
 EXACT_SPLIT_CHI2 = 30.0
-EXACT_KEEP_CHI2 = 30.0  # residual Hough: a proposal needs 8% of a full circle's votes
+EXACT_KEEP_CHI2 = 30.0
 
 
 @dataclass(frozen=True)
@@ -219,6 +219,8 @@ def segment_posts(
             )
     if polarity not in ("auto", "dark", "bright"):
         raise InputError(f"polarity must be 'auto', 'dark' or 'bright', got {polarity!r}")
+    if int(exact_rounds) < 0:
+        raise InputError(f"exact_rounds must be >= 0, got {exact_rounds}")
     if not 0 <= int(background_degree) <= 5:
         raise InputError(f"background_degree must be 0-5, got {background_degree}")
 

@@ -94,6 +94,7 @@ def test_picture_without_posts_gives_an_empty_lattice():
         ((np.zeros(64), 1.0), {}, "2-D"),
         ((np.full((64, 64), np.nan), 1.0), {}, "NaN"),
         ((np.zeros((64, 64)), 1.0), {"polarity": "grey"}, "polarity"),
+        ((np.zeros((64, 64)), 1.0), {"exact_rounds": -1}, "exact_rounds"),
     ],
 )
 def test_bad_inputs_are_clear_errors(args, kwargs, message):
