@@ -14,7 +14,8 @@ Each line prints the seconds of both, their ratio, and the number of posts each 
 (against the truth), so that a speed-up bought by finding fewer posts would show.
 
 Run: ``.venv/bin/python benchmarks/bench_segment.py [--sizes 512 2048]
-[--densities 0.1 0.45 1.1] [--reference-commit 4f4ff92] [--no-reference]``.
+[--densities 0.1 0.45 1.1] [--reference-commit 4f4ff92] [--no-reference]
+[--exact-rounds 0]`` (``--exact-rounds 0``: the fast model only, see ``segment_posts``).
 """
 
 from __future__ import annotations
@@ -67,6 +68,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--densities", type=float, nargs="+", default=[0.1, 0.45, 1.1])
     parser.add_argument("--reference-commit", default="4f4ff92")
     parser.add_argument("--no-reference", action="store_true", help="time only the new code")
+    parser.add_argument(
+        "--exact-rounds",
+        type=int,
+        default=None,
+        help="exact_rounds of the new code (default: segment_posts' default)",
+    )
     args = parser.parse_args(argv)
 
     from lattice.segment import segment_posts
@@ -86,7 +93,10 @@ def main(argv: list[str] | None = None) -> int:
         for size in args.sizes:
             for rho_pi_b2 in args.densities:
                 picture = post_picture(rho_pi_b2, size, seed=int(100 * rho_pi_b2))
-                after_s, after = _timed(segment_posts, picture.image, progress=False)
+                options = {"progress": False}
+                if args.exact_rounds is not None:
+                    options["exact_rounds"] = args.exact_rounds
+                after_s, after = _timed(segment_posts, picture.image, **options)
                 n_true = score(picture, after)["n_true"]
                 if before is None:
                     print(
