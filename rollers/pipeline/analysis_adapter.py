@@ -107,6 +107,15 @@ def movie_numbers(name: str, summary: Mapping[str, Any], result: Any = None) -> 
             "",
             "posts found centred in the field / field area x pi b^2; error: Poisson sqrt(n)/n",
         ),
+        (
+            "rho_pi_b2_count_corrected",
+            "obstacle density rho pi b^2 (count + hidden posts)",
+            _num(seg.get("rho_pi_b2_count_corrected")),
+            None,
+            "",
+            "the post count corrected for the Poisson posts no picture shows "
+            f"(hidden fraction {_num(seg.get('hidden_fraction')):.3f}; lattice.segment)",
+        ),
         ("n_posts", "posts in the field", float(n_posts), None, "", "segmentation"),
         (
             "b",
