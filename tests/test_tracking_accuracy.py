@@ -113,9 +113,11 @@ def test_disc_fit_refinement_beats_the_centroid_at_snr10(snr10):
     minmass = tracks.attrs["params"]["detection"]["minmass"]
     fitted, centroid = _scores(path, truth, minmass, refine="disc")
     assert fitted.recall >= 0.99 and fitted.precision >= 0.99, fitted
-    # 0.104 px against the centroid's 0.115 px (2-D): within 8% of the bound (0.097 px).
+    # 0.0997 px against the centroid's 0.115 px (2-D), 4% above the Cramer-Rao bound of
+    # 0.096 px: the goal of 0.1 px is met by 0.3% only (tracking/refine.py, steps 1-3).
     assert fitted.rms_distance_px <= 0.92 * centroid.rms_distance_px, (fitted, centroid)
     assert fitted.rms_error_px <= 0.075, fitted
+    assert fitted.rms_distance_px <= 0.1, fitted
 
 
 def test_detection_recall_precision_at_snr4(snr4):
