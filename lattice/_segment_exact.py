@@ -13,21 +13,25 @@ blurred by the point-spread function:
 which this module evaluates (``A`` by ``SUB x SUB`` sub-samples with a linear ramp across
 each sub-sample, so that ``M`` is smooth in the centres; ``G_sigma`` a Gaussian) and uses
 to refit small groups of discs (Gauss-Newton with the analytic Jacobian) and to decide,
-on the drop of its squared misfit, splits of one disc into a close pair and removals.
+on the drop of its squared misfit, splits of one disc into a close pair, new discs and
+removals.
 Pixel ``(row i, column j)`` is centred on ``(x, y) = (j, i)``.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numba
 import numpy as np
 from scipy import ndimage
 from scipy.spatial import cKDTree
+from skimage.feature import peak_local_max
 
 SUB = 4  # sub-samples per pixel side in the area coverage
 _MAX_NEAR = 32
+MIN_PAIR_SEPARATION = 0.1  # a split whose pair merges closer than this (times R) is void
 
 
 @numba.njit(cache=True)
@@ -206,12 +210,35 @@ def _blur(image, kernel):  # pragma: no cover - numba
     return out
 
 
+@numba.njit(cache=True)
+def _blurred_columns(jac, boxes, kernel, pad):  # pragma: no cover - numba
+    """The blurred derivatives of :meth:`Crop._blurred_columns` as a matrix over the crop's
+    inner pixels (row-major), column ``2 q + t`` for coordinate ``t`` of disc ``q``."""
+    m, _, height, width = jac.shape
+    inner_h, inner_w = max(height - 2 * pad, 0), max(width - 2 * pad, 0)
+    out = np.zeros((inner_h * inner_w, 2 * m))
+    for q in range(m):
+        i0, i1, j0, j1 = boxes[q, 0], boxes[q, 1], boxes[q, 2], boxes[q, 3]
+        if i1 <= i0 or j1 <= j0:
+            continue
+        for t in range(2):
+            box = _blur(np.ascontiguousarray(jac[q, t, i0:i1, j0:j1]), kernel)
+            for i in range(max(i0, pad), min(i1, height - pad)):
+                for j in range(max(j0, pad), min(j1, width - pad)):
+                    out[(i - pad) * inner_w + (j - pad), 2 * q + t] = box[i - i0, j - j0]
+    return out
+
+
+@functools.lru_cache(maxsize=16)
 def gaussian_kernel(sigma: float) -> np.ndarray:
-    """Normalised 1-D Gaussian sampled to 4 sigma (as scipy.ndimage.gaussian_filter)."""
+    """Normalised 1-D Gaussian sampled to 4 sigma (as scipy.ndimage.gaussian_filter);
+    cached (read-only): the refits ask for the same width hundreds of thousands of times."""
     half = int(4.0 * sigma + 0.5)
     offsets = np.arange(-half, half + 1)
     kernel = np.exp(-0.5 * (offsets / sigma) ** 2)
-    return kernel / kernel.sum()
+    kernel /= kernel.sum()
+    kernel.setflags(write=False)
+    return kernel
 
 
 def blur(image: np.ndarray, sigma: float) -> np.ndarray:
@@ -282,43 +309,47 @@ class Crop:
         pad = math.ceil(3.0 * sigma) + 1
         inner[pad:-pad, pad:-pad] = True
         self.inner = inner
+        self._inner_rect = (slice(pad, -pad), slice(pad, -pad))  # the same pixels, as slices
         self.radius, self.sigma = radius, sigma
 
     def misfit(self, centres: np.ndarray) -> float:
-        model = picture_model(centres, self.radius, self.sigma, self.data.shape, (self.j0, self.i0))
-        return float(np.sum(((self.data - model) ** 2)[self.inner]))
+        return self._stamped(centres)[0]
 
-    def _blurred_column(self, derivative: np.ndarray, centre: np.ndarray) -> np.ndarray:
-        """``G * dA/dx_k`` on the inner pixels, blurring only the box of disc ``k``'s edge
-        (the derivative is zero elsewhere)."""
+    def _stamped(self, centres: np.ndarray):
+        """The misfit, the inner residual and :func:`stamp_area`'s buffers (for the
+        Jacobian of the next Gauss-Newton step: one stamping per accepted step)."""
+        area, best, arg = stamp_area(
+            _c(centres), float(self.radius), *self.data.shape, float(self.j0), float(self.i0)
+        )
+        resid = (self.data - blur(area, self.sigma))[self._inner_rect].ravel()
+        return float(resid @ resid), resid, best, arg
+
+    def _blurred_columns(self, jac: np.ndarray, centres: np.ndarray) -> np.ndarray:
+        """``G * dA/dx_k`` on the inner pixels, one column per coordinate, blurring only
+        the box of each disc's edge (the derivative is zero elsewhere)."""
         reach = self.radius + 1.0 + 4.0 * self.sigma + 1.0
-        height, width = derivative.shape
-        x, y = centre[0] - self.j0, centre[1] - self.i0
-        j0, j1 = max(0, math.floor(x - reach)), min(width, math.ceil(x + reach) + 1)
-        i0, i1 = max(0, math.floor(y - reach)), min(height, math.ceil(y + reach) + 1)
-        out = np.zeros_like(derivative)
-        if i1 > i0 and j1 > j0:
-            out[i0:i1, j0:j1] = blur(derivative[i0:i1, j0:j1], self.sigma)
-        return out[self.inner]
+        height, width = jac.shape[2:]
+        x, y = centres[:, 0] - self.j0, centres[:, 1] - self.i0
+        boxes = np.stack(
+            [
+                np.maximum(0, np.floor(y - reach)),
+                np.minimum(height, np.ceil(y + reach) + 1),
+                np.maximum(0, np.floor(x - reach)),
+                np.minimum(width, np.ceil(x + reach) + 1),
+            ],
+            axis=1,
+        ).astype(np.int64)
+        pad = self._inner_rect[0].start
+        return _blurred_columns(jac, boxes, gaussian_kernel(self.sigma), pad)
 
     def refit(self, centres: np.ndarray, movable: np.ndarray, iterations: int = 5) -> float:
         """Gauss-Newton on the ``movable`` rows of ``centres`` (in place); the misfit."""
-        shape = self.data.shape
         offset = (float(self.j0), float(self.i0))
-        cost = self.misfit(centres)
+        cost, resid, best, arg = self._stamped(centres)
         damping = 1e-3
         for _ in range(iterations):
-            area, best, arg = stamp_area(_c(centres), float(self.radius), *shape, *offset)
-            resid = (self.data - blur(area, self.sigma))[self.inner]
             jac = stamped_jacobian(_c(centres), movable.astype(np.int64), best, arg, *offset)
-            columns = np.stack(
-                [
-                    self._blurred_column(jac[q, t], centres[movable[q]])
-                    for q in range(len(movable))
-                    for t in range(2)
-                ],
-                axis=1,
-            )
+            columns = self._blurred_columns(jac, centres[movable])
             normal = columns.T @ columns
             rhs = columns.T @ resid
             improved = False
@@ -329,9 +360,11 @@ class Crop:
                 step = np.clip(step, -0.3 * self.radius, 0.3 * self.radius)
                 trial = centres.copy()
                 trial[movable] += step.reshape(-1, 2)
-                new_cost = self.misfit(trial)
+                stamped = self._stamped(trial)
+                new_cost = stamped[0]
                 if new_cost < cost:
                     centres[movable] = trial[movable]
+                    _, resid, best, arg = stamped
                     improved = abs(cost - new_cost) > 1e-6 * cost
                     cost = new_cost
                     damping = max(damping / 3, 1e-4)
@@ -352,21 +385,28 @@ def exact_polish(
     candidates_chi2: float,
     sigma: float | None = None,
     focus: np.ndarray | None = None,
+    all_axes_chi2: float = math.inf,
+    add_chi2: float = math.inf,
 ) -> tuple[np.ndarray, dict]:
-    """Splits and removals decided on the exact model's misfit, with local refits.
+    """Splits, additions and removals decided on the exact model's misfit, with local refits.
 
     A disc whose neighbourhood misfits by more than ``candidates_chi2`` noise variances is
-    tried as a close pair (three directions, refit with its neighbours within ``2 R``); the
-    best pair is kept when it lowers the misfit by more than ``split_chi2`` variances. Then
-    every disc whose removal (neighbours refitted) costs less than ``keep_chi2`` is removed.
-    ``sigma`` (the PSF) is fitted when None. ``focus`` (positions, e.g. the changes of an
-    earlier round) limits both to the discs within ``3 R`` of them; None tries every disc.
+    tried as a close pair (refit with its neighbours within ``2 R``) along the major axis of
+    its positive residual, and along two more directions when it misfits by more than
+    ``all_axes_chi2`` (the axis nearly always wins: the others cost time where the misfit
+    is small); the best pair is kept when it lowers the misfit by more than ``split_chi2``
+    variances. Then new discs are tried at the peaks of the exact model's gain map above
+    ``add_chi2`` variances (:func:`_try_additions`), kept on the same ``split_chi2`` rule.
+    Then every disc whose removal (neighbours refitted) costs less than
+    ``keep_chi2`` is removed. ``sigma`` (the PSF) is fitted when None. ``focus``
+    (positions, e.g. the changes of an earlier round) limits both to the discs within
+    ``3 R`` of them; None tries every disc.
     ``info["changed"]`` holds the positions of this round's changes.
     """
     centres = _c(centres).copy()
     variance = max(noise, 1e-6) ** 2
     sigma = fit_psf_sigma(coverage, centres, radius) if sigma is None else sigma
-    info = {"psf_sigma": sigma, "exact_split": 0, "exact_removed": 0}
+    info = {"psf_sigma": sigma, "exact_split": 0, "exact_removed": 0, "exact_added": 0}
     model = picture_model(centres, radius, sigma, coverage.shape)
     excess = _disc_sums((coverage - model) ** 2 - variance, centres, radius + 2.0) / variance
     tree = cKDTree(centres)
@@ -379,8 +419,9 @@ def exact_polish(
         neighbours = [j for j in tree.query_ball_point(centres[k], 2.0 * radius) if j != k]
         if touched[[k, *neighbours]].any():
             continue
+        n_axes = 3 if excess[k] > all_axes_chi2 else 1
         result = _try_split(
-            coverage, centres, tree, k, neighbours, radius, sigma, split_chi2 * variance
+            coverage, centres, tree, k, neighbours, radius, sigma, split_chi2 * variance, n_axes
         )
         if result is None or result[0] < split_chi2 * variance:
             continue
@@ -390,10 +431,18 @@ def exact_polish(
         new_rows.append(pair[1])
         touched[[k, *neighbours]] = True
         info["exact_split"] += 1
-    changed = [centres[touched]]
     if new_rows:
         centres = np.vstack([centres, np.array(new_rows)])
-        changed.append(np.array(new_rows))
+        touched = np.concatenate([touched, np.ones(len(new_rows), bool)])
+    n_before = len(centres)
+    centres, added = _try_additions(
+        coverage, centres, touched, radius, sigma, variance, add_chi2, split_chi2, focus
+    )
+    info["exact_added"] = len(added)
+    if added:
+        centres = np.vstack([centres, np.array(added)])
+    new_rows += added
+    changed = [centres[:n_before][touched], np.array(added).reshape(-1, 2)]
     judged = np.concatenate([near_focus, np.ones(len(new_rows), bool)])
     kept, removed = _remove_weak_exact(
         coverage, centres, radius, sigma, keep_chi2 * variance, judged
@@ -402,6 +451,63 @@ def exact_polish(
     info["exact_removed"] = int(removed)
     info["changed"] = np.vstack(changed).reshape(-1, 2)
     return centres[kept], info
+
+
+def _try_additions(
+    coverage, centres, touched, radius, sigma, variance, propose_chi2, accept_chi2, focus
+):
+    """New discs where the exact model's residual asks for one: the peaks (above
+    ``propose_chi2`` variances) of the least-squares gain of one more disc with the others
+    held, each kept when, refitted with its neighbours within ``2 R``, it lowers the misfit
+    by more than ``accept_chi2`` variances. ``touched`` (updated) marks the discs that
+    moved this round; a proposal beside one waits for the next round."""
+    if not math.isfinite(propose_chi2) or len(centres) == 0:
+        return centres, []
+    model = picture_model(centres, radius, sigma, coverage.shape)
+    gain = _addition_gain(coverage, model, radius, sigma)
+    peaks = peak_local_max(
+        gain,
+        min_distance=max(1, int(radius / 4)),
+        threshold_abs=propose_chi2 * variance,
+        exclude_border=False,
+    )
+    if len(peaks) == 0:
+        return centres, []
+    peaks = peaks[np.argsort(-gain[tuple(peaks.T)])][:, ::-1].astype(np.float64)
+    peaks = peaks[_near(peaks, focus, 3.0 * radius)]
+    tree = cKDTree(centres)
+    added: list[np.ndarray] = []
+    for q in peaks:
+        if added and np.min(np.hypot(*(np.array(added) - q).T)) < 2.0 * radius:
+            continue
+        neighbours = tree.query_ball_point(q, 2.0 * radius)
+        if touched[neighbours].any():
+            continue
+        crop = Crop(coverage, centres, tree, q[None], radius, sigma)
+        local = crop.centres.copy()
+        before = crop.misfit(local)
+        slots = [int(np.flatnonzero(crop.members == j)[0]) for j in neighbours]
+        trial = np.vstack([local, q])
+        movable = np.array([*slots, len(local)], dtype=np.int64)
+        after = crop.refit(trial, movable)
+        if before - after > accept_chi2 * variance:
+            centres[neighbours] = trial[slots]
+            touched[neighbours] = True
+            added.append(trial[-1].copy())
+    return centres, added
+
+
+def _addition_gain(coverage, model, radius, sigma) -> np.ndarray:
+    """Squared-misfit drop of one more disc at each pixel, the others held: a disc ``K``
+    (the exact model of one disc) changes the model by about ``(1 - M) K``, so the gain is
+    ``2 K * [r (1 - M)] - K^2 * (1 - M)^2`` (``*``: convolution, ``K`` symmetric)."""
+    from scipy.signal import fftconvolve
+
+    half = math.ceil(radius + 4.0 * sigma + 1.0)
+    kernel = picture_model(np.zeros((1, 2)), radius, sigma, (2 * half + 1,) * 2, (-half, -half))
+    free = 1.0 - model
+    first = fftconvolve((coverage - model) * free, kernel, mode="same")
+    return 2.0 * first - fftconvolve(free * free, kernel**2, mode="same")
 
 
 def _near(centres: np.ndarray, focus: np.ndarray | None, reach: float) -> np.ndarray:
@@ -413,7 +519,7 @@ def _near(centres: np.ndarray, focus: np.ndarray | None, reach: float) -> np.nda
     return cKDTree(focus).query(centres, distance_upper_bound=reach)[0] < np.inf
 
 
-def _try_split(coverage, centres, tree, k, neighbours, radius, sigma, accept):
+def _try_split(coverage, centres, tree, k, neighbours, radius, sigma, accept, n_axes=3):
     focus = centres[[k, *neighbours]]
     crop = Crop(coverage, centres, tree, focus, radius, sigma)
     local = crop.centres.copy()
@@ -421,13 +527,13 @@ def _try_split(coverage, centres, tree, k, neighbours, radius, sigma, accept):
     movable_ids = [index_k] + [int(np.flatnonzero(crop.members == j)[0]) for j in neighbours]
     before = crop.misfit(local)
     best = None
-    for angle in _split_angles(crop, local[index_k], radius):
+    for angle in _split_angles(crop, local[index_k], radius)[:n_axes]:
         step = 0.25 * radius * np.array([math.cos(angle), math.sin(angle)])
         trial = np.vstack([local, local[index_k] + step])
         trial[index_k] -= step
         movable = np.array([*movable_ids, len(trial) - 1])
         cost = crop.refit(trial, movable)
-        if np.hypot(*(trial[index_k] - trial[-1])) < 0.1 * radius:
+        if np.hypot(*(trial[index_k] - trial[-1])) < MIN_PAIR_SEPARATION * radius:
             continue
         drop = before - cost
         if best is None or drop > best[0]:

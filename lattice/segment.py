@@ -22,9 +22,10 @@ mostly hidden under others. The pipeline:
    that no picture can show), then refitted, a few rounds.
 5. *Exact model*: that fast model blurs each disc before the union, which misfits close
    pairs (posts 0.3 b apart: ~370 noise variances at their true centres). The last rounds
-   judge splits into close pairs and removals on the exact picture model (sharp discs
-   averaged over each pixel, then blurred by a fitted Gaussian PSF), refitting the discs
-   around each change (:mod:`lattice._segment_exact`).
+   judge splits into close pairs, new discs (peaks of the exact model's gain map) and
+   removals on the exact picture model (sharp discs averaged over each pixel, then blurred
+   by a fitted Gaussian PSF), refitting the discs around each change
+   (:mod:`lattice._segment_exact`).
 6. *Density*: from the count (raw, and corrected for the posts no picture shows,
    :mod:`lattice._segment_hidden`) and from the covered area fraction, side by side.
 
@@ -59,11 +60,16 @@ ADD_FRACTION = 0.5  # proposal threshold of a new disc, relative to the keep thr
 SPLIT_AXES = 1  # directions tried when splitting a disc (4 gained no recall on the grid)
 RESIDUAL_VOTES = 0.08  # residual Hough: a proposal needs 8% of a full circle's votes
 # exact-model stage, in noise variances of the squared misfit: discs whose neighbourhood
-# misfits by more than EXACT_TRY_CHI2 are tried as pairs, a pair is kept when it lowers the
-# misfit by EXACT_SPLIT_CHI2, a disc is removed when it explains less than EXACT_KEEP_CHI2
-EXACT_TRY_CHI2 = 80.0
+# misfits by more than EXACT_TRY_CHI2 are tried as pairs, a pair (or a new disc) is kept
+# when it lowers the misfit by EXACT_SPLIT_CHI2, a disc is removed when it explains less
+# than EXACT_KEEP_CHI2. TRY 30 (was 80) with EXACT_ADD_CHI2 = 4 (was off): grid recall
+# 0.987 -> 0.9885 at rho pi b^2 = 0.45, 0.887 -> 0.895 at 1.1 (precision 0.9990, 0.970),
+# for +31% time at 2048^2 / 1.1 (187 -> 245 s)
+EXACT_TRY_CHI2 = 30.0
 EXACT_SPLIT_CHI2 = 30.0
 EXACT_KEEP_CHI2 = 30.0
+EXACT_ALL_AXES_CHI2 = 80.0  # above it a split tries three directions, below only one
+EXACT_ADD_CHI2 = 4.0  # a new disc is tried where it would gain this much (others held)
 
 
 @dataclass(frozen=True)
@@ -192,7 +198,7 @@ def segment_posts(
         A progress bar over the fitting rounds (tqdm); None shows it only on a terminal,
         and only when the work lasts more than two seconds.
     exact_rounds : int
-        Rounds of splits and removals decided on the exact picture model (sharp discs
+        Rounds of splits, additions and removals decided on the exact picture model (sharp discs
         averaged over each pixel, then blurred; :mod:`lattice._segment_exact`) after the
         fast model's rounds; 0 keeps the fast model's answer (quicker, misses close pairs).
 
@@ -480,9 +486,11 @@ def _fit_discs(
             EXACT_TRY_CHI2,
             info.get("psf_sigma"),
             focus,
+            EXACT_ALL_AXES_CHI2,
+            EXACT_ADD_CHI2,
         )
         focus = exact.pop("changed")  # the next round looks only around these changes
-        for key in ("exact_split", "exact_removed"):
+        for key in ("exact_split", "exact_removed", "exact_added"):
             info[key] = info.get(key, 0) + exact[key]
         info["psf_sigma"] = exact["psf_sigma"]
         bar.update()

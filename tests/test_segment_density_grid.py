@@ -52,13 +52,13 @@ RECALL_CASES = (
     0.3,
     _short_of_target(
         0.45,
-        "recall 0.987 (target 0.99), precision 0.9985; on a calibration picture 16 of 25 "
+        "recall 0.9885 (target 0.99), precision 0.9990; on a calibration picture 16 of 25 "
         "misses show < 5% of their edge (1% of all posts) or sit < 0.12 b from another",
     ),
     0.75,
     0.89,
     _short_of_target(
-        1.1, "recall 0.887 (target 0.90), precision 0.969: 9% of the posts show < 3% of their edge"
+        1.1, "recall 0.895 (target 0.90), precision 0.970: 9% of the posts show < 3% of their edge"
     ),
 )
 COUNT_CASES = (
@@ -66,8 +66,8 @@ COUNT_CASES = (
     0.3,
     0.45,
     0.75,
-    _short_of_target(0.89, "raw count -4.6% (hidden posts; the corrected count: -0.2%)"),
-    _short_of_target(1.1, "raw count -8.4% (hidden posts; the corrected count: +0.1%)"),
+    _short_of_target(0.89, "raw count -4.2% (hidden posts; the corrected count: +0.3%)"),
+    _short_of_target(1.1, "raw count -7.7% (hidden posts; the corrected count: +1.3%)"),
 )
 
 

@@ -79,6 +79,28 @@ def test_close_pairs_beside_a_third_post_are_resolved():
     assert len(result.centers_px) <= len(picture.centers_px) + 1
 
 
+def test_a_missing_disc_mostly_under_others_is_added_back():
+    # a post with a quarter of its area exposed, left out of the discs: the exact
+    # model's gain map proposes it and the 30-variance rule keeps it; with every disc
+    # present nothing is added
+    centres = np.array([[40.0, 40.0], [52.0, 41.0], [45.0, 50.0], [46.0, 36.0]])
+    rng = np.random.default_rng(5)
+    noise = 1 / 20
+    truth = ndimage.gaussian_filter(disc_union_coverage(centres, R_PX, (90, 90)), 1.0)
+    picture = truth + rng.normal(0, noise, truth.shape)
+    touched = np.zeros(3, bool)
+    kept, added = exact._try_additions(
+        picture, centres[:3].copy(), touched, R_PX, 1.0, noise**2, 4.0, 30.0, None
+    )
+    assert len(added) == 1
+    assert np.hypot(*(added[0] - centres[3])) < 0.1 * R_PX
+    assert np.abs(kept - centres[:3]).max() < 0.1 * R_PX
+    _, none_added = exact._try_additions(
+        picture, centres.copy(), np.zeros(4, bool), R_PX, 1.0, noise**2, 4.0, 30.0, None
+    )
+    assert none_added == []
+
+
 def test_progress_bar_is_shown_only_when_asked(capsys):
     from test_segment_truth import post_picture
 
