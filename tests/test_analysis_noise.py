@@ -83,13 +83,17 @@ def test_rollers_sigma_recovered_and_msd_corrected(paths, sigma):
     assert corrected_frame["msd"].iloc[0] == 0.0  # lag 0 carries no noise term
 
 
-def test_msd_vacf_applies_the_same_correction():
-    x, y = _rollers(n_rollers=10, n_frames=200, seed=5)
+def test_msd_vacf_applies_the_corrections_of_msd_and_vacf():
+    x, y = _turning_rollers(n_rollers=10, n_frames=200, seed=5)
     noisy = _table(x, y, 0.2, seed=6)
     sigma = analysis.localization_error(noisy)
-    alone = analysis.msd(noisy, max_lag_frames=20, localization_error=sigma)
-    together, _ = analysis.msd_vacf(noisy, max_lag_frames=20, localization_error=sigma)
-    np.testing.assert_allclose(together["msd"], alone["msd"], rtol=1e-12)
+    msd_alone = analysis.msd(noisy, max_lag_frames=20, localization_error=sigma)
+    vacf_alone = analysis.vacf(noisy, max_lag_frames=20, localization_error=sigma)
+    msd_together, vacf_together = analysis.msd_vacf(
+        noisy, max_lag_frames=20, localization_error=sigma
+    )
+    np.testing.assert_allclose(msd_together["msd"], msd_alone["msd"], rtol=1e-12)
+    np.testing.assert_allclose(vacf_together["vacf"], vacf_alone["vacf"], rtol=1e-12)
 
 
 def test_brownian_sigma_with_the_diffusive_expansion():
@@ -178,9 +182,7 @@ def test_vacf_corrected_lag_by_lag(lag_frames):
     sigma = analysis.localization_error(noisy)
     truth = analysis.vacf(clean, max_lag_frames=20, lag_frames=lag_frames)["vacf"].to_numpy()
     raw = analysis.vacf(noisy, max_lag_frames=20, lag_frames=lag_frames)["vacf"].to_numpy()
-    frame = analysis.vacf(
-        noisy, max_lag_frames=20, lag_frames=lag_frames, localization_error=sigma
-    )
+    frame = analysis.vacf(noisy, max_lag_frames=20, lag_frames=lag_frames, localization_error=sigma)
     corrected = frame["vacf"].to_numpy()
     assert corrected[0] == 1.0
     raw_error = np.max(np.abs(raw[1:] - truth[1:]))  # 0.16 at 1 frame, 0.0075 at 4
@@ -196,15 +198,6 @@ def test_error_as_large_as_the_displacement_is_refused():
         analysis.vacf(_table(x, y), localization_error=1.0)
 
 
-def test_msd_vacf_corrects_the_vacf_as_vacf_does():
-    x, y = _turning_rollers(n_rollers=10, n_frames=200, seed=5)
-    noisy = _table(x, y, 0.2, seed=6)
-    sigma = analysis.localization_error(noisy)
-    alone = analysis.vacf(noisy, max_lag_frames=20, localization_error=sigma)
-    _, together = analysis.msd_vacf(noisy, max_lag_frames=20, localization_error=sigma)
-    np.testing.assert_allclose(together["vacf"], alone["vacf"], rtol=1e-12)
-
-
 def test_analyze_table_reports_and_corrects_the_error():
     x, y = _rollers(n_rollers=60, n_frames=600, seed=3)
     clean, noisy = _table(x, y), _table(x, y, 0.3, seed=5)
@@ -216,7 +209,8 @@ def test_analyze_table_reports_and_corrects_the_error():
     assert raw.summary["localization_error_corrected"] is False
     assert raw.summary["D_half"] / truth["D_half"] - 1 > 0.15
     assert corrected.summary["D_half"] == pytest.approx(truth["D_half"], rel=0.01)
-    ratio = corrected.msd["msd"].to_numpy()[1:50] / analysis.msd(clean, max_lag_frames=49)[
-        "msd"
-    ].to_numpy()[1:]
+    ratio = (
+        corrected.msd["msd"].to_numpy()[1:50]
+        / analysis.msd(clean, max_lag_frames=49)["msd"].to_numpy()[1:]
+    )
     np.testing.assert_allclose(ratio, 1, atol=0.01)
