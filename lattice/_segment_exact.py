@@ -31,7 +31,12 @@ from skimage.feature import peak_local_max
 
 SUB = 4  # sub-samples per pixel side in the area coverage
 _MAX_NEAR = 32
-MIN_PAIR_SEPARATION = 0.1  # a split whose pair merges closer than this (times R) is void
+# a split whose pair merges closer than this (times R) is void. With R fitted, a coincident
+# pair mimics a larger radius (precision fell to 0.984 when closer pairs were accepted);
+# with R known, the pairs 0.03-0.1 R apart missed on calibration pictures at
+# rho pi b^2 = 0.45 gain 40-230 noise variances and are real
+MIN_PAIR_SEPARATION = 0.1
+MIN_PAIR_SEPARATION_KNOWN_RADIUS = 0.03
 
 
 @numba.njit(cache=True)
@@ -387,6 +392,7 @@ def exact_polish(
     focus: np.ndarray | None = None,
     all_axes_chi2: float = math.inf,
     add_chi2: float = math.inf,
+    min_pair_separation: float = MIN_PAIR_SEPARATION,
 ) -> tuple[np.ndarray, dict]:
     """Splits, additions and removals decided on the exact model's misfit, with local refits.
 
@@ -395,12 +401,12 @@ def exact_polish(
     its positive residual, and along two more directions when it misfits by more than
     ``all_axes_chi2`` (the axis nearly always wins: the others cost time where the misfit
     is small); the best pair is kept when it lowers the misfit by more than ``split_chi2``
-    variances. Then new discs are tried at the peaks of the exact model's gain map above
-    ``add_chi2`` variances (:func:`_try_additions`), kept on the same ``split_chi2`` rule.
-    Then every disc whose removal (neighbours refitted) costs less than
-    ``keep_chi2`` is removed. ``sigma`` (the PSF) is fitted when None. ``focus``
-    (positions, e.g. the changes of an earlier round) limits both to the discs within
-    ``3 R`` of them; None tries every disc.
+    variances and its discs stay ``min_pair_separation`` R apart. Then new discs are tried
+    at the peaks of the exact model's gain map above ``add_chi2`` variances
+    (:func:`_try_additions`), kept on the same ``split_chi2`` rule. Then every disc whose
+    removal (neighbours refitted) costs less than ``keep_chi2`` is removed. ``sigma`` (the
+    PSF) is fitted when None. ``focus`` (positions, e.g. the changes of an earlier round)
+    limits both to the discs within ``3 R`` of them; None tries every disc.
     ``info["changed"]`` holds the positions of this round's changes.
     """
     centres = _c(centres).copy()
@@ -421,7 +427,16 @@ def exact_polish(
             continue
         n_axes = 3 if excess[k] > all_axes_chi2 else 1
         result = _try_split(
-            coverage, centres, tree, k, neighbours, radius, sigma, split_chi2 * variance, n_axes
+            coverage,
+            centres,
+            tree,
+            k,
+            neighbours,
+            radius,
+            sigma,
+            split_chi2 * variance,
+            n_axes,
+            min_pair_separation,
         )
         if result is None or result[0] < split_chi2 * variance:
             continue
@@ -519,7 +534,18 @@ def _near(centres: np.ndarray, focus: np.ndarray | None, reach: float) -> np.nda
     return cKDTree(focus).query(centres, distance_upper_bound=reach)[0] < np.inf
 
 
-def _try_split(coverage, centres, tree, k, neighbours, radius, sigma, accept, n_axes=3):
+def _try_split(
+    coverage,
+    centres,
+    tree,
+    k,
+    neighbours,
+    radius,
+    sigma,
+    accept,
+    n_axes=3,
+    min_separation=MIN_PAIR_SEPARATION,
+):
     focus = centres[[k, *neighbours]]
     crop = Crop(coverage, centres, tree, focus, radius, sigma)
     local = crop.centres.copy()
@@ -533,7 +559,7 @@ def _try_split(coverage, centres, tree, k, neighbours, radius, sigma, accept, n_
         trial[index_k] -= step
         movable = np.array([*movable_ids, len(trial) - 1])
         cost = crop.refit(trial, movable)
-        if np.hypot(*(trial[index_k] - trial[-1])) < MIN_PAIR_SEPARATION * radius:
+        if np.hypot(*(trial[index_k] - trial[-1])) < min_separation * radius:
             continue
         drop = before - cost
         if best is None or drop > best[0]:

@@ -70,6 +70,7 @@ EXACT_SPLIT_CHI2 = 30.0
 EXACT_KEEP_CHI2 = 30.0
 EXACT_ALL_AXES_CHI2 = 80.0  # above it a split tries three directions, below only one
 EXACT_ADD_CHI2 = 4.0  # a new disc is tried where it would gain this much (others held)
+CUSP_LOSS_PER_EDGE_PX = 0.3  # polarity: opening loss of a free space with cusps (above ~0.16)
 
 
 @dataclass(frozen=True)
@@ -351,21 +352,37 @@ def _has_two_levels(values: np.ndarray) -> bool:
 
 
 def _choose_polarity(low: np.ndarray, radius_px: float | None) -> str:
-    """Posts are the class whose blobs survive an opening by a disc (unions of discs)."""
+    """Which class of the thresholded picture the posts are: the minority, unless the
+    lattice is dense (posts cover more than half of it, rho pi b^2 > ln 2).
+
+    Then the free space is the minority and is made of pockets with cusps where posts
+    meet: an opening by a disc of ``0.6 R`` cuts those cusps (0.4-1.7 px per boundary
+    pixel at rho pi b^2 = 0.3-1.6), while from a union of discs of radius ``R`` it removes
+    only the digitisation (~0.1-0.16 px per boundary pixel). ``R`` is the radius the
+    majority's blobs would have as posts when it is not given. Posts smaller than the
+    opening disc vanish whole rather than losing cusps, so a minority that loses 90% of
+    its area is not taken for free space, and neither is a minority whose blobs are mostly
+    single discs (isolated posts; free-space pockets are not discs). Checked on synthetic
+    pictures at rho pi b^2 = 0.02-2.2, both polarities, b given or not.
+    """
     fraction_low = low.mean()
-    minority = "dark" if fraction_low < 0.5 else "bright"
-    radius = (
-        radius_px if radius_px is not None else _radius_guess(low if fraction_low < 0.5 else ~low)
-    )
+    minority, majority = ("dark", "bright") if fraction_low < 0.5 else ("bright", "dark")
+    minority_mask = low if minority == "dark" else ~low
+    single_discs, n_blobs = _disc_like_areas(minority_mask)
+    if single_discs is not None and len(single_discs) > 0.5 * n_blobs:
+        return minority
+    radius = radius_px if radius_px is not None else _radius_guess(~minority_mask)
     if radius is None or radius < 2:
         return minority
     footprint = disk(max(1, int(0.6 * radius)))
-    losses = {}
-    for name, mask in (("dark", low), ("bright", ~low)):
-        opened = ndimage.binary_opening(mask, structure=footprint, border_value=1)
-        losses[name] = (mask & ~opened).sum() / max(mask.sum(), 1)
-    if abs(losses["dark"] - losses["bright"]) > 0.03:
-        return min(losses, key=losses.get)
+    boundary = max(int((low & ~ndimage.binary_erosion(low, border_value=1)).sum()), 1)
+    lost = {}
+    for name, mask in ((minority, minority_mask), (majority, ~minority_mask)):
+        lost[name] = int((mask & ~ndimage.binary_opening(mask, footprint, border_value=1)).sum())
+    cusps = lost[minority] / boundary
+    whole = lost[minority] / max(int(minority_mask.sum()), 1)
+    if cusps > CUSP_LOSS_PER_EDGE_PX and cusps > 2.0 * lost[majority] / boundary and whole < 0.9:
+        return majority
     return minority
 
 
@@ -376,21 +393,31 @@ def _radius_guess(posts: np.ndarray) -> float | None:
     space; without such blobs (dense lattices), the low quantile of the distance-transform
     maxima, since every post centre sits at least ``R`` from the free space.
     """
-    labels, count = ndimage.label(posts)
-    if count == 0:
+    areas, _ = _disc_like_areas(posts)
+    if areas is None:
         return None
+    if len(areas) >= 5:
+        return float(np.median(np.sqrt(areas / np.pi)))
     distance = ndimage.distance_transform_edt(posts)
-    index = np.arange(1, count + 1)
-    areas = ndimage.sum_labels(posts, labels, index)
-    dmax = ndimage.maximum(distance, labels, index)
-    ratio = areas / (np.pi * np.maximum(dmax, 0.5) ** 2)
-    single = (ratio > 0.8) & (ratio < 1.3) & (areas > 12)
-    if single.sum() >= 5:
-        return float(np.median(np.sqrt(areas[single] / np.pi)))
     peaks = peak_local_max(distance, min_distance=2, threshold_abs=2.0, exclude_border=False)
     if len(peaks) == 0:
         return None
     return float(np.quantile(distance[tuple(peaks.T)], 0.2)) - 0.5
+
+
+def _disc_like_areas(mask: np.ndarray) -> tuple[np.ndarray | None, int]:
+    """Areas of the blobs of ``mask`` shaped like one disc (``area ~ pi dmax^2``, ``dmax``
+    the largest distance to the other class; None when ``mask`` is empty), and the number
+    of blobs larger than 12 px."""
+    labels, count = ndimage.label(mask)
+    if count == 0:
+        return None, 0
+    distance = ndimage.distance_transform_edt(mask)
+    index = np.arange(1, count + 1)
+    areas = ndimage.sum_labels(mask, labels, index)
+    dmax = ndimage.maximum(distance, labels, index)
+    ratio = areas / (np.pi * np.maximum(dmax, 0.5) ** 2)
+    return areas[(ratio > 0.8) & (ratio < 1.3) & (areas > 12)], int(np.sum(areas > 12))
 
 
 def _robust_std(values: np.ndarray) -> float:
@@ -488,6 +515,9 @@ def _fit_discs(
             focus,
             EXACT_ALL_AXES_CHI2,
             EXACT_ADD_CHI2,
+            exact_model.MIN_PAIR_SEPARATION
+            if estimate_radius
+            else exact_model.MIN_PAIR_SEPARATION_KNOWN_RADIUS,
         )
         focus = exact.pop("changed")  # the next round looks only around these changes
         for key in ("exact_split", "exact_removed", "exact_added"):

@@ -109,3 +109,26 @@ def test_progress_bar_is_shown_only_when_asked(capsys):
     assert "segment posts" in capsys.readouterr().err
     segment_posts(picture.image, PIXEL_UM, B_UM, progress=False)
     assert "segment posts" not in capsys.readouterr().err
+
+
+def _nearly_coincident_pairs(seed: int):
+    rng = np.random.default_rng(seed)
+    centres = []
+    for k in range(12):
+        middle = np.array([30.0 + 45.0 * (k % 4), 30.0 + 45.0 * (k // 4)])
+        angle = rng.uniform(0, np.pi)
+        half = (0.06 + 0.01 * (k % 4)) * R_PX / 2
+        centres += [middle - half * np.array([np.cos(angle), np.sin(angle)])]
+        centres += [middle + half * np.array([np.cos(angle), np.sin(angle)])]
+    centres_um = np.array(centres) * PIXEL_UM
+    return render_post_image(centres_um, (160, 190), PIXEL_UM, radius_um=B_UM, seed=seed)
+
+
+def test_nearly_coincident_pairs_are_split_when_the_radius_is_known():
+    # posts 0.06-0.09 b apart (their union is 0.5-0.8 px longer than one post): with b
+    # given, the exact model keeps both (pairs down to 0.03 b); both must be found
+    picture = _nearly_coincident_pairs(seed=12)
+    result = segment_posts(picture.image, PIXEL_UM, B_UM, progress=False)
+    pairs = match(picture.centers_px, result.centers_px, 0.5 * R_PX)
+    assert len(pairs) >= 22  # of 24
+    assert len(result.centers_px) <= 25

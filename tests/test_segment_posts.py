@@ -6,10 +6,10 @@ import math
 import cv2
 import numpy as np
 import pytest
-from test_segment_truth import B_UM, PIXEL_UM, post_picture, score
+from test_segment_truth import B_UM, PIXEL_UM, R_PX, post_picture, score
 
 from lattice.core import load_lattice
-from lattice.segment import background_from_frames, segment_posts
+from lattice.segment import background_from_frames, flatten_illumination, segment_posts
 from rollers.cli import main
 from rollers_core import InputError
 
@@ -195,3 +195,19 @@ def test_command_reads_a_tiff_movie_through_its_median(tmp_path, capsys):
     still = segment_posts(picture.image, PIXEL_UM)
     assert numbers["n_posts"] == still.lattice.n
     assert numbers["b_um"] == pytest.approx(still.b_um, rel=1e-3)
+
+
+@pytest.mark.parametrize(
+    ("rho_pi_b2", "radius_known"), [(0.05, True), (0.05, False), (0.75, False), (1.1, False)]
+)
+@pytest.mark.parametrize(
+    ("mode", "polarity"), [("bright-field", "dark"), ("fluorescence", "bright")]
+)
+def test_automatic_polarity_from_sparse_to_dense(rho_pi_b2, radius_known, mode, polarity):
+    # sparse: isolated posts are the minority class; dense: the posts are the majority and
+    # the free space the class whose pockets lose their cusps to an opening (with b fitted
+    # too: at rho pi b^2 = 0.05 and 1.1 the old rule picked the wrong class)
+    picture = post_picture(rho_pi_b2, 256, seed=31, mode=mode)
+    flat = flatten_illumination(picture.image, R_PX if radius_known else None)
+    assert flat is not None
+    assert flat[1] == polarity
