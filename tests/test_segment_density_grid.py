@@ -1,8 +1,10 @@
 """Segmentation against truth over the densities of the experiment (issue 5).
 
 rho pi b^2 = 0.1 ... 1.1 on 1024 x 1024 synthetic bright-field pictures (b = 10 um at
-1.15 um/px, PSF 1 px, illumination gradient 0.3 and vignetting 0.1, SNR 20). Slow: run with
-``pytest -m slow tests/test_segment_density_grid.py -s`` (prints the measured table).
+1.15 um/px, PSF 1 px, illumination gradient 0.3 and vignetting 0.1, SNR 20), three pictures
+per density (seeds 100 rho pi b^2 + 0, 1, 2), scored over all their posts together. Slow:
+run with ``pytest -m slow tests/test_segment_density_grid.py -s`` (prints each picture and
+the pooled figures).
 
 Where the issue's target is not met the test keeps the target and is marked strict xfail
 with the measured number. The raw count misses the posts that others hide almost entirely
@@ -12,6 +14,8 @@ geometry), so it cannot come within 3% at high density; the count corrected for 
 density.
 """
 
+import math
+
 import pytest
 from test_segment_truth import B_UM, PIXEL_UM, post_picture, score
 
@@ -19,26 +23,70 @@ from lattice.segment import segment_posts
 
 DENSITIES = (0.1, 0.3, 0.45, 0.75, 0.89, 1.1)
 SIZE = 1024
+# three pictures per density, pooled: one 1024^2 picture holds ~2000 posts at 0.45, and its
+# recall scatters by ~0.5 points from picture to picture (which posts hide which), more
+# than the distance of the targets
+SEED_OFFSETS = (0, 1, 2)
 _CACHE: dict = {}
+
+
+def _pooled(per_picture: list[dict]) -> dict:
+    """Recall, precision and RMS over all posts of the pictures; densities averaged."""
+
+    def total(key: str) -> float:
+        return float(sum(numbers[key] for numbers in per_picture))
+
+    def rms(kind: str) -> float:
+        weights = [numbers[f"n_{kind}"] for numbers in per_picture]
+        if sum(weights) == 0:
+            return math.nan
+        squares = [
+            w * numbers[f"rms_{kind}"] ** 2
+            for w, numbers in zip(weights, per_picture, strict=True)
+            if w
+        ]
+        return math.sqrt(sum(squares) / sum(weights))
+
+    pooled = {
+        "n_true": total("n_true"),
+        "n_found": total("n_found"),
+        "recall": total("n_matched_true") / max(total("n_true"), 1),
+        "precision": total("n_matched_found") / max(total("n_found"), 1),
+        "rms_isolated": rms("isolated"),
+        "rms_overlapping": rms("overlapping"),
+    }
+    for key in ("rho_pi_b2_true", "rho_pi_b2_count", "rho_pi_b2_corrected"):
+        pooled[key] = total(key) / len(per_picture)
+    for key in ("rho_pi_b2_covered_true", "rho_pi_b2_covered"):
+        pooled[key] = total(key) / len(per_picture)
+    return pooled
 
 
 def _scored(rho_pi_b2: float) -> dict:
     if rho_pi_b2 not in _CACHE:
-        picture = post_picture(rho_pi_b2, SIZE, seed=int(100 * rho_pi_b2))
-        result = segment_posts(picture.image, PIXEL_UM, B_UM)
-        _CACHE[rho_pi_b2] = score(picture, result)
-        numbers = _CACHE[rho_pi_b2]
-        print(
-            f"\nrho pi b^2 = {rho_pi_b2}: n_true {numbers['n_true']}, found {numbers['n_found']}, "
-            f"recall {numbers['recall']:.4f}, precision {numbers['precision']:.4f}, rms "
-            f"isolated {numbers['rms_isolated']:.3f} px, overlapping "
-            f"{numbers['rms_overlapping']:.3f} px; rho pi b^2 true {numbers['rho_pi_b2_true']:.4f}"
-            f" count {numbers['rho_pi_b2_count']:.4f} "
-            f"corrected {numbers['rho_pi_b2_corrected']:.4f}"
-            f" | -ln(1-covered) true "
-            f"{numbers['rho_pi_b2_covered_true']:.4f} measured {numbers['rho_pi_b2_covered']:.4f}"
-        )
+        per_picture = []
+        for offset in SEED_OFFSETS:
+            seed = round(100 * rho_pi_b2) + offset
+            picture = post_picture(rho_pi_b2, SIZE, seed=seed)
+            result = segment_posts(picture.image, PIXEL_UM, B_UM)
+            per_picture.append(score(picture, result))
+            _print(f"rho pi b^2 = {rho_pi_b2}, seed {seed}", per_picture[-1])
+        _CACHE[rho_pi_b2] = _pooled(per_picture)
+        _print(f"rho pi b^2 = {rho_pi_b2}, pooled", _CACHE[rho_pi_b2])
     return _CACHE[rho_pi_b2]
+
+
+def _print(label: str, numbers: dict) -> None:
+    print(
+        f"\n{label}: n_true {numbers['n_true']:.0f}, found {numbers['n_found']:.0f}, "
+        f"recall {numbers['recall']:.4f}, precision {numbers['precision']:.4f}, rms "
+        f"isolated {numbers['rms_isolated']:.3f} px, overlapping "
+        f"{numbers['rms_overlapping']:.3f} px; rho pi b^2 true {numbers['rho_pi_b2_true']:.4f}"
+        f" count {numbers['rho_pi_b2_count']:.4f} "
+        f"corrected {numbers['rho_pi_b2_corrected']:.4f}"
+        f" | -ln(1-covered) true "
+        f"{numbers['rho_pi_b2_covered_true']:.4f} measured {numbers['rho_pi_b2_covered']:.4f}"
+    )
 
 
 def _short_of_target(value, measured: str):
@@ -52,22 +100,22 @@ RECALL_CASES = (
     0.3,
     _short_of_target(
         0.45,
-        "recall 0.9885 (target 0.99), precision 0.9990; on a calibration picture 16 of 25 "
-        "misses show < 5% of their edge (1% of all posts) or sit < 0.12 b from another",
+        "pooled recall 0.98996 (6012 of 6073 posts, one short of 0.99; pictures 0.9890, "
+        "0.9893, 0.9916), precision 0.998: the misses are posts with little edge exposed, "
+        "most of them gaining < 15 noise variances even at their true centre "
+        "(scripts/segment_misses.py)",
     ),
     0.75,
     0.89,
-    _short_of_target(
-        1.1, "recall 0.895 (target 0.90), precision 0.970: 9% of the posts show < 3% of their edge"
-    ),
+    1.1,
 )
 COUNT_CASES = (
     0.1,
     0.3,
     0.45,
     0.75,
-    _short_of_target(0.89, "raw count -4.2% (hidden posts; the corrected count: +0.3%)"),
-    _short_of_target(1.1, "raw count -7.7% (hidden posts; the corrected count: +1.3%)"),
+    _short_of_target(0.89, "raw count -3.7% (hidden posts; the corrected count: +0.8%)"),
+    _short_of_target(1.1, "raw count -6.6% (hidden posts; the corrected count: +1.8%)"),
 )
 
 

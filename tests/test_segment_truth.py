@@ -69,6 +69,10 @@ def score(picture: PostImage, segmentation) -> dict:
     return {
         "n_true": len(truth_in),
         "n_found": len(found_in),
+        "n_matched_true": int(sum(i in matched_truth for i in truth_in)),
+        "n_matched_found": int(sum(j in matched_found for j in found_in)),
+        "n_isolated": int(is_iso.sum()),
+        "n_overlapping": int(is_overlap.sum()),
         "recall": float(recall),
         "precision": float(precision),
         "rms_isolated": float(np.sqrt(np.mean(np.sum(errors[is_iso] ** 2, 1))))
