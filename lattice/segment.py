@@ -70,6 +70,7 @@ EXACT_SPLIT_CHI2 = 30.0
 EXACT_KEEP_CHI2 = 30.0
 EXACT_ALL_AXES_CHI2 = 80.0  # above it a split tries three directions, below only one
 EXACT_ADD_CHI2 = 4.0  # a new disc is tried where it would gain this much (others held)
+TWO_LEVELS_RATIO = 4.0  # a picture holds posts: Otsu levels this many spreads apart
 CUSP_LOSS_PER_EDGE_PX = 0.3  # polarity: opening loss of a free space with cusps (above ~0.16)
 
 
@@ -347,8 +348,11 @@ def _has_two_levels(values: np.ndarray) -> bool:
         return False
     spread = math.sqrt(0.5 * (_robust_std(low) ** 2 + _robust_std(high) ** 2)) + 1e-12
     # Pure Gaussian noise split by Otsu gives medians ~1.3 sigma apart and halves of
-    # robust std ~0.6 sigma: a ratio ~2; a post picture gives the contrast-to-noise ratio.
-    return (np.median(high) - np.median(low)) / spread > 6.0
+    # robust std ~0.6 sigma: a ratio ~2 (2.3 with a gradient flattened). A post picture
+    # gives up to the contrast-to-noise ratio, but less where the blurred edges widen both
+    # classes: 4.6-5.7 on dense 256^2 pictures (rho pi b^2 = 1.1-1.6, SNR 20), which a
+    # limit of 6 declared empty.
+    return (np.median(high) - np.median(low)) / spread > TWO_LEVELS_RATIO
 
 
 def _choose_polarity(low: np.ndarray, radius_px: float | None) -> str:

@@ -211,3 +211,13 @@ def test_automatic_polarity_from_sparse_to_dense(rho_pi_b2, radius_known, mode, 
     flat = flatten_illumination(picture.image, R_PX if radius_known else None)
     assert flat is not None
     assert flat[1] == polarity
+
+
+@pytest.mark.parametrize(("rho_pi_b2", "seed"), [(1.1, 32), (1.1, 39), (1.6, 30)])
+def test_small_dense_pictures_are_not_taken_for_empty_ones(rho_pi_b2, seed):
+    # blurred edges widen both intensity classes of a dense picture: these gave an Otsu
+    # separation of 5.6-5.7 spreads, under the old limit of 6 (pure noise gives ~2.3)
+    picture = post_picture(rho_pi_b2, 256, seed=seed)
+    flat = flatten_illumination(picture.image, R_PX)
+    assert flat is not None and flat[1] == "dark"
+    assert np.mean(flat[0] > 0.5) == pytest.approx(picture.covered_fraction, abs=0.02)
