@@ -182,8 +182,8 @@ def segment_posts(
         Post radius b in um (10 um in the reference experiment). Fitted when None.
     polarity : {"auto", "dark", "bright"}
         Posts darker (bright-field) or brighter (fluorescence) than the background; "auto"
-        picks the class whose blobs are unions of discs (unchanged by a morphological
-        opening), else the minority class.
+        picks the minority class, or the majority when the minority has the cusps of
+        free space between overlapping posts (a dense lattice; see ``_choose_polarity``).
     interaction_range_um : float, optional
         ``l`` of the returned Lattice; default ``2 b`` (DESIGN.md section 2).
     background_degree : int
