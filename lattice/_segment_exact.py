@@ -33,10 +33,11 @@ SUB = 4  # sub-samples per pixel side in the area coverage
 _MAX_NEAR = 32
 # a split whose pair merges closer than this (times R) is void. With R fitted, a coincident
 # pair mimics a larger radius (precision fell to 0.984 when closer pairs were accepted);
-# with R known, the pairs 0.03-0.1 R apart missed on calibration pictures at
-# rho pi b^2 = 0.45 gain 40-230 noise variances and are real
+# with R known, the pairs 0.05-0.1 R apart missed on calibration pictures at
+# rho pi b^2 = 0.45 gain 40-230 noise variances and are real (0.03 R also let a false
+# pair through on a post cut by the picture's border)
 MIN_PAIR_SEPARATION = 0.1
-MIN_PAIR_SEPARATION_KNOWN_RADIUS = 0.03
+MIN_PAIR_SEPARATION_KNOWN_RADIUS = 0.05
 
 
 @numba.njit(cache=True)

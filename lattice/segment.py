@@ -64,10 +64,15 @@ RESIDUAL_VOTES = 0.08  # residual Hough: a proposal needs 8% of a full circle's 
 # when it lowers the misfit by EXACT_SPLIT_CHI2, a disc is removed when it explains less
 # than EXACT_KEEP_CHI2. TRY 30 (was 80) with EXACT_ADD_CHI2 = 4 (was off): grid recall
 # 0.987 -> 0.9885 at rho pi b^2 = 0.45, 0.887 -> 0.895 at 1.1 (precision 0.9990, 0.970),
-# for +31% time at 2048^2 / 1.1 (187 -> 245 s)
+# for +31% time at 2048^2 / 1.1 (187 -> 245 s). SPLIT and KEEP 20 (were 30), chosen on
+# calibration pictures the tests do not use (seeds 1045-1047 at 0.45, 1110-1111 at 1.1):
+# 7 more posts of 5933 at 0.45, +0.25 points of recall at 1.1, precision -0.05 / -0.3
+# points; 15 found no more posts and cost precision (0.992 at 0.45). On the grid's own
+# pictures: no more posts at 0.45, +0.1-0.2 points of recall at 0.75-1.1, precision
+# -0.25 / -0.3 points (and the hidden-post limit recalibrated, lattice._segment_hidden)
 EXACT_TRY_CHI2 = 30.0
-EXACT_SPLIT_CHI2 = 30.0
-EXACT_KEEP_CHI2 = 30.0
+EXACT_SPLIT_CHI2 = 20.0
+EXACT_KEEP_CHI2 = 20.0
 EXACT_ALL_AXES_CHI2 = 80.0  # above it a split tries three directions, below only one
 EXACT_ADD_CHI2 = 4.0  # a new disc is tried where it would gain this much (others held)
 TWO_LEVELS_RATIO = 4.0  # a picture holds posts: Otsu levels this many spreads apart
@@ -112,7 +117,7 @@ class Segmentation:
     rho_pi_b2_corrected : float
         ``rho pi b^2`` from the count corrected for the posts no picture shows: the
         solution of ``phi = rho_pi_b2 / (1 - h(phi))``, ``h`` the expected fraction of
-        Poisson posts with less than 3% of their circumference outside every other post
+        Poisson posts with less than 1% of their circumference outside every other post
         (seeded Monte Carlo table, :mod:`lattice._segment_hidden`, which states the
         assumptions). ``rho_pi_b2`` stays the raw count.
     hidden_fraction : float

@@ -101,7 +101,7 @@ RECALL_CASES = (
     _short_of_target(
         0.45,
         "pooled recall 0.98996 (6012 of 6073 posts, one short of 0.99; pictures 0.9890, "
-        "0.9893, 0.9916), precision 0.998: the misses are posts with little edge exposed, "
+        "0.9893, 0.9916), precision 0.9955: the misses are posts with little edge exposed, "
         "most of them gaining < 15 noise variances even at their true centre "
         "(scripts/segment_misses.py)",
     ),
@@ -114,8 +114,8 @@ COUNT_CASES = (
     0.3,
     0.45,
     0.75,
-    _short_of_target(0.89, "raw count -3.7% (hidden posts; the corrected count: +0.8%)"),
-    _short_of_target(1.1, "raw count -6.6% (hidden posts; the corrected count: +1.8%)"),
+    _short_of_target(0.89, "raw count -3.3% (hidden posts; the corrected count: -0.2%)"),
+    _short_of_target(1.1, "raw count -6.1% (hidden posts; the corrected count: -0.4%)"),
 )
 
 
@@ -164,6 +164,6 @@ def test_density_from_covered_area_within_3_percent(rho_pi_b2):
 @pytest.mark.parametrize("rho_pi_b2", DENSITIES)
 def test_density_from_corrected_count_within_3_percent(rho_pi_b2):
     """The count corrected for the posts no picture shows (Poisson geometry, posts with
-    < 3% of their edge exposed) against the true density."""
+    < 1% of their edge exposed) against the true density."""
     numbers = _scored(rho_pi_b2)
     assert numbers["rho_pi_b2_corrected"] == pytest.approx(numbers["rho_pi_b2_true"], rel=0.03)

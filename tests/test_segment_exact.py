@@ -126,7 +126,7 @@ def _nearly_coincident_pairs(seed: int):
 
 def test_nearly_coincident_pairs_are_split_when_the_radius_is_known():
     # posts 0.06-0.09 b apart (their union is 0.5-0.8 px longer than one post): with b
-    # given, the exact model keeps both (pairs down to 0.03 b); both must be found
+    # given, the exact model keeps both (pairs down to 0.05 b); both must be found
     picture = _nearly_coincident_pairs(seed=12)
     result = segment_posts(picture.image, PIXEL_UM, B_UM, progress=False)
     pairs = match(picture.centers_px, result.centers_px, 0.5 * R_PX)
