@@ -9,9 +9,9 @@ For every true post that :func:`lattice.segment_posts` misses (no found centre w
   both with and without it (so that the gain is the new disc's alone).
 
 A miss whose gain at the true centre is below the segmentation's acceptance rule
-(``EXACT_SPLIT_CHI2`` = 30 variances) is one that no proposal could have kept; the summary
-line gives the recall if every miss with a gain above 15 variances had been found too
-(an optimistic ceiling of this picture at this noise).
+(``lattice.segment.EXACT_SPLIT_CHI2`` = 20 variances) is one that no proposal could have
+kept; the summary line gives the recall if every miss with a gain above 15 variances had
+been found too (an optimistic ceiling of this picture at this noise).
 
 Usage::
 
