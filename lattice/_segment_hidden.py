@@ -19,7 +19,8 @@ Assumptions, to state beside every corrected number:
 * the segmentation's count (false posts included: they offset part of the misses) equals
   the number of posts with at least ``MIN_VISIBLE_EDGE`` = 1% of their circumference
   exposed (an arc of ~0.06 b). Calibrated on synthetic pictures (1024^2 px, b = 8.7 px,
-  PSF 1 px, SNR 20, seeds 1075/1076, 1089/1090, 1110/1111, which the tests do not use):
+  PSF 1 px, SNR 20, seeds 1075/1076, 1089/1090, 1110/1111, which the tests do not use;
+  ``scripts/calibrate_hidden_edge.py``):
   with that limit the corrected density comes within 0.6% of the truth on each of them at
   rho pi b^2 = 0.75, 0.89 and 1.1 (with 3%, the limit before the exact stage's rules went
   from 30 to 20 noise variances, +0.4% to +3.6%); on the 9 pictures of
