@@ -193,27 +193,25 @@ def stamped_jacobian(centres, movable, best, arg, x_offset, y_offset):  # pragma
 
 
 @numba.njit(cache=True)
-def _blur(image, kernel):  # pragma: no cover - numba
-    """Separable convolution with a symmetric 1-D kernel, edges repeated (``nearest``)."""
+def _blur_rows(image, kernel):  # pragma: no cover - numba
+    """Convolution of each row with a symmetric 1-D kernel, edges repeated (``nearest``)."""
     height, width = image.shape
     half = kernel.shape[0] // 2
-    rows = np.empty((height, width))
-    for i in range(height):
-        for j in range(width):
-            total = 0.0
-            for t in range(-half, half + 1):
-                jj = min(max(j + t, 0), width - 1)
-                total += kernel[t + half] * image[i, jj]
-            rows[i, j] = total
     out = np.empty((height, width))
     for i in range(height):
         for j in range(width):
             total = 0.0
             for t in range(-half, half + 1):
-                ii = min(max(i + t, 0), height - 1)
-                total += kernel[t + half] * rows[ii, j]
+                total += kernel[t + half] * image[i, min(max(j + t, 0), width - 1)]
             out[i, j] = total
     return out
+
+
+@numba.njit(cache=True)
+def _blur(image, kernel):  # pragma: no cover - numba
+    """Separable convolution: the rows, then the columns (as rows of the transpose)."""
+    rows = _blur_rows(image, kernel)
+    return _blur_rows(np.ascontiguousarray(rows.T), kernel).T
 
 
 @numba.njit(cache=True)
