@@ -5,8 +5,8 @@ gradient 0.3, vignetting 0.1, SNR 20) at rho pi b^2 = 0.1, 0.45 and 1.1 and time
 ``lattice.segment.segment_posts`` with the given radius, side by side in one run, for
 
 * *after*: the working tree's ``lattice.segment``;
-* *before*: ``lattice/segment.py`` and ``lattice/_disc_model.py`` as they were at
-  ``--reference-commit`` (read with ``git show``, imported as a private package from a
+* *before*: ``lattice/segment.py`` and the private modules of ``lattice/`` as they were
+  at ``--reference-commit`` (read with ``git show``, imported as a private package from a
   temporary folder; its numba kernels are compiled once on a small warm-up picture, outside
   the timing, as are ours).
 
@@ -35,24 +35,31 @@ from test_segment_truth import B_UM, PIXEL_UM, post_picture, score  # noqa: E402
 
 
 def _reference_segment(commit: str, folder: Path):
-    """``segment_posts`` of ``commit``, imported from ``folder/_segment_reference``."""
+    """``segment_posts`` of ``commit``, imported from ``folder/_segment_reference``.
+
+    ``lattice/segment.py`` and every private module of ``lattice/`` at ``commit`` are
+    copied, and their ``from lattice import _module`` imports made relative, so that the
+    reference runs its own exact stage and hidden-post table, not the working tree's.
+    """
     package = folder / "_segment_reference"
     package.mkdir()
     (package / "__init__.py").write_text("")
-    for name in ("segment.py", "_disc_model.py"):
-        source = subprocess.run(
-            ["git", "show", f"{commit}:lattice/{name}"],
-            cwd=ROOT,
-            check=True,
-            capture_output=True,
-            text=True,
-        ).stdout
-        source = source.replace(
-            "from lattice import _disc_model as model", "from . import _disc_model as model"
-        )
-        (package / name).write_text(source)
+    listing = _git("ls-tree", "--name-only", f"{commit}:lattice/").split()
+    private = [name[:-3] for name in listing if name.startswith("_") and name.endswith(".py")]
+    private.remove("__init__")
+    for name in ["segment", *private]:
+        source = _git("show", f"{commit}:lattice/{name}.py")
+        for module in private:
+            source = source.replace(f"from lattice import {module} ", f"from . import {module} ")
+        (package / f"{name}.py").write_text(source)
     sys.path.insert(0, str(folder))
     return importlib.import_module("_segment_reference.segment").segment_posts
+
+
+def _git(*command: str) -> str:
+    return subprocess.run(
+        ["git", *command], cwd=ROOT, check=True, capture_output=True, text=True
+    ).stdout
 
 
 def _timed(segment, image, **kwargs) -> tuple[float, object]:

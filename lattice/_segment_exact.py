@@ -386,21 +386,22 @@ def exact_polish(
     noise: float,
     split_chi2: float,
     keep_chi2: float,
-    candidates_chi2: float,
+    candidates_z: float,
     sigma: float | None = None,
     focus: np.ndarray | None = None,
-    all_axes_chi2: float = math.inf,
+    all_axes_z: float = math.inf,
     add_chi2: float = math.inf,
     min_pair_separation: float = MIN_PAIR_SEPARATION,
 ) -> tuple[np.ndarray, dict]:
     """Splits, additions and removals decided on the exact model's misfit, with local refits.
 
-    A disc whose neighbourhood misfits by more than ``candidates_chi2`` noise variances is
-    tried as a close pair (refit with its neighbours within ``2 R``) along the major axis of
-    its positive residual, and along two more directions when it misfits by more than
-    ``all_axes_chi2`` (the axis nearly always wins: the others cost time where the misfit
-    is small); the best pair is kept when it lowers the misfit by more than ``split_chi2``
-    variances and its discs stay ``min_pair_separation`` R apart. Then new discs are tried
+    A disc whose neighbourhood's residual holds structure above the noise (the z-score of
+    :func:`residual_structure` above ``candidates_z``) is tried as a close pair (refit with
+    its neighbours within ``2 R``) along the major axis of its positive residual, and along
+    two more directions when the z-score is above ``all_axes_z`` (the axis nearly always
+    wins: the others cost time where the residual is weak); the best pair is kept when it
+    lowers the misfit by more than ``split_chi2`` variances and its discs stay
+    ``min_pair_separation`` R apart. Then new discs are tried
     at the peaks of the exact model's gain map above ``add_chi2`` variances
     (:func:`_try_additions`), kept on the same ``split_chi2`` rule. Then every disc whose
     removal (neighbours refitted) costs less than ``keep_chi2`` is removed. ``sigma`` (the
@@ -413,18 +414,18 @@ def exact_polish(
     sigma = fit_psf_sigma(coverage, centres, radius) if sigma is None else sigma
     info = {"psf_sigma": sigma, "exact_split": 0, "exact_removed": 0, "exact_added": 0}
     model = picture_model(centres, radius, sigma, coverage.shape)
-    excess = _disc_sums((coverage - model) ** 2 - variance, centres, radius + 2.0) / variance
+    structure = residual_structure(coverage - model, centres, radius, variance)
     tree = cKDTree(centres)
     near_focus = _near(centres, focus, 3.0 * radius)
-    order = np.flatnonzero((excess > candidates_chi2) & near_focus)
-    order = order[np.argsort(-excess[order])]
+    order = np.flatnonzero((structure > candidates_z) & near_focus)
+    order = order[np.argsort(-structure[order])]
     touched = np.zeros(len(centres), bool)
     new_rows: list[np.ndarray] = []
     for k in order:
         neighbours = [j for j in tree.query_ball_point(centres[k], 2.0 * radius) if j != k]
         if touched[[k, *neighbours]].any():
             continue
-        n_axes = 3 if excess[k] > all_axes_chi2 else 1
+        n_axes = 3 if structure[k] > all_axes_z else 1
         result = _try_split(
             coverage,
             centres,
@@ -615,6 +616,27 @@ def _remove_weak_exact(coverage, centres, radius, sigma, threshold, judged):
             alive[k] = False
             removed += 1
     return alive, removed
+
+
+def residual_structure(
+    residual: np.ndarray, centres: np.ndarray, radius: float, variance: float, width: float = 1.0
+) -> np.ndarray:
+    """How much structure the residual holds around each disc, as a z-score against noise.
+
+    The residual smoothed over ``width`` px keeps a buried post's crescent and averages the
+    pixel noise down (the plain squared residual within ``R + 2``, ~360 px, scatters by
+    ~27 noise variances and hid 20-variance posts). Its power above the smoothed noise's
+    (``variance * sum(g^2)``) within ``R + 2`` of each centre is divided by the spread of
+    that sum for pure noise, ``v_s sqrt(4 pi w^2 A)`` (Gaussian smoothing: correlation
+    area ``4 pi w^2`` over a disc of area ``A``): about 0 +- 1 where the model explains the
+    picture.
+    """
+    smoothed = ndimage.gaussian_filter(residual, width, mode="nearest")
+    kernel = gaussian_kernel(width)
+    smoothed_variance = variance * float(kernel @ kernel) ** 2
+    reach = radius + 2.0
+    spread = smoothed_variance * math.sqrt(4.0 * math.pi * width**2 * math.pi * reach**2)
+    return _disc_sums(smoothed**2 - smoothed_variance, centres, reach) / spread
 
 
 def _disc_sums(values: np.ndarray, centres: np.ndarray, reach: float) -> np.ndarray:

@@ -59,21 +59,23 @@ DEFAULT_INTERACTION_FACTOR = 2.0  # l ~ 2b (DESIGN.md section 2)
 ADD_FRACTION = 0.5  # proposal threshold of a new disc, relative to the keep threshold
 SPLIT_AXES = 1  # directions tried when splitting a disc (4 gained no recall on the grid)
 RESIDUAL_VOTES = 0.08  # residual Hough: a proposal needs 8% of a full circle's votes
-# exact-model stage, in noise variances of the squared misfit: discs whose neighbourhood
-# misfits by more than EXACT_TRY_CHI2 are tried as pairs, a pair (or a new disc) is kept
-# when it lowers the misfit by EXACT_SPLIT_CHI2, a disc is removed when it explains less
-# than EXACT_KEEP_CHI2. TRY 30 (was 80) with EXACT_ADD_CHI2 = 4 (was off): grid recall
-# 0.987 -> 0.9885 at rho pi b^2 = 0.45, 0.887 -> 0.895 at 1.1 (precision 0.9990, 0.970),
-# for +31% time at 2048^2 / 1.1 (187 -> 245 s). SPLIT and KEEP 20 (were 30), chosen on
-# calibration pictures the tests do not use (seeds 1045-1047 at 0.45, 1110-1111 at 1.1):
-# 7 more posts of 5933 at 0.45, +0.25 points of recall at 1.1, precision -0.05 / -0.3
-# points; 15 found no more posts and cost precision (0.992 at 0.45). On the grid's own
-# pictures: no more posts at 0.45, +0.1-0.2 points of recall at 0.75-1.1, precision
-# -0.25 / -0.3 points (and the hidden-post limit recalibrated, lattice._segment_hidden)
-EXACT_TRY_CHI2 = 30.0
+# exact-model stage. A disc is tried as a pair where its residual holds structure (z-score
+# of exact_model.residual_structure above EXACT_TRY_Z; three directions above
+# EXACT_ALL_AXES_Z), a pair (or a new disc) is kept when it lowers the squared misfit by
+# EXACT_SPLIT_CHI2 noise variances, a disc is removed when it explains less than
+# EXACT_KEEP_CHI2. SPLIT and KEEP 20 (were 30), chosen on calibration pictures the tests do
+# not use (seeds 1045-1047 at rho pi b^2 = 0.45, 1110-1111 at 1.1): 7 more posts of 5933 at
+# 0.45, +0.25 points of recall at 1.1, precision -0.05 / -0.3 points; 15 found no more posts
+# and cost precision (0.992 at 0.45). The screen was the plain squared residual within
+# R + 2 (above 30 variances; three directions above 80), whose noise (~27 variances)
+# hid posts that a split finds: on the same pictures the z-screen finds 5 more posts of
+# 5933 at 0.45 (recall 0.9907 -> 0.9916) and recall 0.909 -> 0.914 at 1.1, precision
+# unchanged (0.9959 -> 0.9961, 0.9668 -> 0.9664), for ~+10% / +18% time; 1.5 / 2 found
+# one more post at 0.45 for +35% time at 1.1.
+EXACT_TRY_Z = 2.0
 EXACT_SPLIT_CHI2 = 20.0
 EXACT_KEEP_CHI2 = 20.0
-EXACT_ALL_AXES_CHI2 = 80.0  # above it a split tries three directions, below only one
+EXACT_ALL_AXES_Z = 3.0
 EXACT_ADD_CHI2 = 4.0  # a new disc is tried where it would gain this much (others held)
 TWO_LEVELS_RATIO = 4.0  # a picture holds posts: Otsu levels this many spreads apart
 CUSP_LOSS_PER_EDGE_PX = 0.3  # polarity: opening loss of a free space with cusps (above ~0.16)
@@ -519,10 +521,10 @@ def _fit_discs(
             noise,
             EXACT_SPLIT_CHI2,
             EXACT_KEEP_CHI2,
-            EXACT_TRY_CHI2,
+            EXACT_TRY_Z,
             info.get("psf_sigma"),
             focus,
-            EXACT_ALL_AXES_CHI2,
+            EXACT_ALL_AXES_Z,
             EXACT_ADD_CHI2,
             exact_model.MIN_PAIR_SEPARATION
             if estimate_radius

@@ -11,7 +11,8 @@ with the measured number. The raw count misses the posts that others hide almost
 (no picture shows them: ~4% of all posts at rho pi b^2 = 0.89, ~8% at 1.1, Poisson
 geometry), so it cannot come within 3% at high density; the count corrected for them
 (``rho_pi_b2_corrected``, lattice._segment_hidden) and -ln(1 - covered) are tested at every
-density.
+density. At 0.89 the raw count comes out -2.9%, inside the target only because false posts
+offset part of the hidden ones: marked xfail, not strict.
 """
 
 import math
@@ -95,27 +96,21 @@ def _short_of_target(value, measured: str):
     return pytest.param(value, marks=pytest.mark.xfail(strict=True, reason=measured))
 
 
-RECALL_CASES = (
-    0.1,
-    0.3,
-    _short_of_target(
-        0.45,
-        "pooled recall 0.98996 (6012 of 6073 posts, one short of 0.99; pictures 0.9890, "
-        "0.9893, 0.9916), precision 0.9955: the misses are posts with little edge exposed, "
-        "most of them gaining < 15 noise variances even at their true centre "
-        "(scripts/segment_misses.py)",
-    ),
-    0.75,
-    0.89,
-    1.1,
-)
+RECALL_CASES = DENSITIES
 COUNT_CASES = (
     0.1,
     0.3,
     0.45,
     0.75,
-    _short_of_target(0.89, "raw count -3.3% (hidden posts; the corrected count: -0.2%)"),
-    _short_of_target(1.1, "raw count -6.1% (hidden posts; the corrected count: -0.4%)"),
+    # false posts (precision 0.977) offset part of the hidden ones (~4.4%): measured -2.9%,
+    # at the edge of the target either way, so not strict
+    pytest.param(
+        0.89,
+        marks=pytest.mark.xfail(
+            strict=False, reason="raw count -2.9% (hidden posts; the corrected count: +0.2%)"
+        ),
+    ),
+    _short_of_target(1.1, "raw count -5.7% (hidden posts; the corrected count: +0.2%)"),
 )
 
 
