@@ -67,11 +67,13 @@ RESIDUAL_VOTES = 0.08  # residual Hough: a proposal needs 8% of a full circle's 
 # not use (seeds 1045-1047 at rho pi b^2 = 0.45, 1110-1111 at 1.1): 7 more posts of 5933 at
 # 0.45, +0.25 points of recall at 1.1, precision -0.05 / -0.3 points; 15 found no more posts
 # and cost precision (0.992 at 0.45). The screen was the plain squared residual within
-# R + 2 (above 30 variances; three directions above 80), whose noise (~27 variances)
-# hid posts that a split finds: on the same pictures the z-screen finds 5 more posts of
-# 5933 at 0.45 (recall 0.9907 -> 0.9916) and recall 0.909 -> 0.914 at 1.1, precision
-# unchanged (0.9959 -> 0.9961, 0.9668 -> 0.9664), for ~+10% / +18% time; 1.5 / 2 found
-# one more post at 0.45 for +35% time at 1.1.
+# R + 2 (above 30 variances; three directions above 80): it ranked the discs that hid a
+# findable post in the top 58% of the picture where the z-score ranks them in the top 19%.
+# The z-screen tries 46% of the discs at 0.45 (was 40%) and 79% at 1.1 (was 57%); on
+# the same pictures it finds 5 more posts of 5933 at 0.45 (recall 0.9907 -> 0.9916) and
+# recall 0.909 -> 0.914 at 1.1, precision 0.9958 -> 0.9956 and 0.9668 -> 0.9641, for
+# +0% / +15% time (benchmarks/bench_segment.py); 1.5 / 2 found one more post at 0.45
+# for +35% time at 1.1; every disc with three directions, 2 more for +100%.
 EXACT_TRY_Z = 2.0
 EXACT_SPLIT_CHI2 = 20.0
 EXACT_KEEP_CHI2 = 20.0

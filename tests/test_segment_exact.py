@@ -79,6 +79,27 @@ def test_close_pairs_beside_a_third_post_are_resolved():
     assert len(result.centers_px) <= len(picture.centers_px) + 1
 
 
+def test_residual_structure_is_a_noise_z_score_that_flags_a_buried_post():
+    noise = 1 / 20
+    rng = np.random.default_rng(6)
+    grid = np.stack(np.meshgrid(np.arange(20, 400, 38.0), np.arange(20, 400, 38.0)), -1)
+    centres = grid.reshape(-1, 2)
+    z_noise = exact.residual_structure(rng.normal(0, noise, (420, 420)), centres, R_PX, noise**2)
+    assert abs(z_noise.mean()) < 0.3
+    assert 0.8 < z_noise.std() < 1.2
+    # a post almost wholly under three others (its sliver is worth ~46 noise variances),
+    # left out of the model: the discs around it are flagged; with it, none is
+    posts = np.array([[40.0, 40.0], [52.0, 41.0], [45.0, 50.0], [47.3, 45.3]])
+    truth = ndimage.gaussian_filter(disc_union_coverage(posts, R_PX, (90, 90)), 1.0)
+    picture = truth + rng.normal(0, noise, truth.shape)
+    sliver = truth - exact.picture_model(posts[:3], R_PX, 1.0, truth.shape)
+    assert np.sum(sliver**2) / noise**2 == pytest.approx(46, abs=3)
+    without = picture - exact.picture_model(posts[:3], R_PX, 1.0, truth.shape)
+    assert exact.residual_structure(without, posts[:3], R_PX, noise**2).max() > 2.0
+    with_it = picture - exact.picture_model(posts, R_PX, 1.0, truth.shape)
+    assert exact.residual_structure(with_it, posts, R_PX, noise**2).max() < 2.0
+
+
 def test_a_missing_disc_mostly_under_others_is_added_back():
     # a post with a quarter of its area exposed, left out of the discs: the exact
     # model's gain map proposes it and the 30-variance rule keeps it; with every disc
