@@ -38,6 +38,13 @@ _MAX_NEAR = 32
 # pair through on a post cut by the picture's border)
 MIN_PAIR_SEPARATION = 0.1
 MIN_PAIR_SEPARATION_KNOWN_RADIUS = 0.05
+# the last split trial of a disc with strong residual structure: a partner 0.7 R away,
+# kept if the pair ends 0.5 R apart or more. With R fitted it is not tried: there it left
+# a false duplicate post (tests/test_segment_posts.py::test_overlapping_posts_and_fitted_
+# radius, rho pi b^2 = 0.3), as closer pairs do when R is fitted
+FAR_PARTNER_STEP = 0.7
+FAR_PARTNER_SEPARATION = 0.5
+FAR_PARTNER_ITERATIONS = 10  # Gauss-Newton steps from the far start (5 from the others)
 
 
 @numba.njit(cache=True)
@@ -392,6 +399,7 @@ def exact_polish(
     all_axes_z: float = math.inf,
     add_chi2: float = math.inf,
     min_pair_separation: float = MIN_PAIR_SEPARATION,
+    far_partner_step: float = 0.0,
 ) -> tuple[np.ndarray, dict]:
     """Splits, additions and removals decided on the exact model's misfit, with local refits.
 
@@ -401,7 +409,8 @@ def exact_polish(
     two more directions when the z-score is above ``all_axes_z`` (the axis nearly always
     wins: the others cost time where the residual is weak); the best pair is kept when it
     lowers the misfit by more than ``split_chi2`` variances and its discs stay
-    ``min_pair_separation`` R apart. Then new discs are tried
+    ``min_pair_separation`` R apart (a disc whose three directions all fail is last tried
+    with a partner ``far_partner_step`` R away, 0: never). Then new discs are tried
     at the peaks of the exact model's gain map above ``add_chi2`` variances
     (:func:`_try_additions`), kept on the same ``split_chi2`` rule. Then every disc whose
     removal (neighbours refitted) costs less than ``keep_chi2`` is removed. ``sigma`` (the
@@ -437,6 +446,7 @@ def exact_polish(
             split_chi2 * variance,
             n_axes,
             min_pair_separation,
+            far_partner_step,
         )
         if result is None or result[0] < split_chi2 * variance:
             continue
@@ -545,40 +555,65 @@ def _try_split(
     accept,
     n_axes=3,
     min_separation=MIN_PAIR_SEPARATION,
+    far_step=0.0,
 ):
+    """The best pair that disc ``k`` can become (misfit drop, the pair, its neighbours
+    refitted), or None: split symmetrically by 0.25 R along the residual's axis (and two
+    more directions when ``n_axes`` is 3); when all three fail, a partner ``far_step`` R
+    away toward the positive residual (0: not tried), kept only if the pair ends
+    ``FAR_PARTNER_SEPARATION`` R apart (closer pairs are the symmetric trials' business)."""
     focus = centres[[k, *neighbours]]
     crop = Crop(coverage, centres, tree, focus, radius, sigma)
     local = crop.centres.copy()
     index_k = int(np.flatnonzero(crop.members == k)[0])
     movable_ids = [index_k] + [int(np.flatnonzero(crop.members == j)[0]) for j in neighbours]
+    movable = np.array([*movable_ids, len(local)])
     before = crop.misfit(local)
+    weights, dx, dy = _positive_residual(crop, local[index_k], radius)
     best = None
-    for angle in _split_angles(crop, local[index_k], radius)[:n_axes]:
+
+    def consider(trial: np.ndarray, separation: float = min_separation, iterations: int = 5):
+        nonlocal best
+        cost = crop.refit(trial, movable, iterations)
+        if np.hypot(*(trial[index_k] - trial[-1])) < separation * radius:
+            return -math.inf
+        drop = before - cost
+        if best is None or drop > best[0]:
+            best = (drop, np.array([trial[index_k], trial[-1]]), trial[movable_ids[1:]])
+        return drop
+
+    for angle in _split_angles(weights, dx, dy)[:n_axes]:
         step = 0.25 * radius * np.array([math.cos(angle), math.sin(angle)])
         trial = np.vstack([local, local[index_k] + step])
         trial[index_k] -= step
-        movable = np.array([*movable_ids, len(trial) - 1])
-        cost = crop.refit(trial, movable)
-        if np.hypot(*(trial[index_k] - trial[-1])) < min_separation * radius:
-            continue
-        drop = before - cost
-        if best is None or drop > best[0]:
-            pair = np.array([trial[index_k], trial[-1]])
-            best = (drop, pair, trial[movable_ids[1:]])
-        if drop > accept:
-            break  # the residual's own axis (tried first) nearly always wins: stop there
+        if consider(trial) > accept:
+            return best  # the residual's own axis (tried first) nearly always wins
+    towards = np.array([(weights * dx).sum(), (weights * dy).sum()])
+    if n_axes == 3 and far_step > 0 and np.hypot(*towards) > 0:
+        # a post that the disc half covers, 0.5-0.7 b from it: the symmetric start does
+        # not reach it (calibration pictures: 2 more posts of 5933 at 0.45; at 1.1 the
+        # same recall and +0.2 points of precision)
+        far = far_step * radius * towards / np.hypot(*towards)
+        consider(
+            np.vstack([local, local[index_k] + far]), FAR_PARTNER_SEPARATION, FAR_PARTNER_ITERATIONS
+        )
     return best
 
 
-def _split_angles(crop, centre, radius) -> np.ndarray:
-    """The major axis of the squared positive residual around ``centre``, then two more."""
+def _positive_residual(crop, centre, radius):
+    """The squared positive residual within ``R + 3`` of ``centre`` and the offsets of
+    its pixels from it."""
     model = picture_model(crop.centres, radius, crop.sigma, crop.data.shape, (crop.j0, crop.i0))
     positive = np.clip(crop.data - model, 0.0, None) ** 2
     rows, cols = np.mgrid[crop.i0 : crop.i1 + 1, crop.j0 : crop.j1 + 1]
     dx, dy = cols - centre[0], rows - centre[1]
-    near = np.hypot(dx, dy) < radius + 3.0
-    w = positive * near
-    angle = 0.5 * math.atan2(2.0 * (w * dx * dy).sum(), (w * (dx * dx - dy * dy)).sum())
+    return positive * (np.hypot(dx, dy) < radius + 3.0), dx, dy
+
+
+def _split_angles(weights, dx, dy) -> np.ndarray:
+    """The major axis of the weights (the squared positive residual), then two more."""
+    xy = (weights * dx * dy).sum()
+    angle = 0.5 * math.atan2(2.0 * xy, (weights * (dx * dx - dy * dy)).sum())
     return angle + np.arange(3) * math.pi / 3
 
 

@@ -531,6 +531,7 @@ def _fit_discs(
             exact_model.MIN_PAIR_SEPARATION
             if estimate_radius
             else exact_model.MIN_PAIR_SEPARATION_KNOWN_RADIUS,
+            0.0 if estimate_radius else exact_model.FAR_PARTNER_STEP,
         )
         focus = exact.pop("changed")  # the next round looks only around these changes
         for key in ("exact_split", "exact_removed", "exact_added"):

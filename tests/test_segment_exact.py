@@ -100,6 +100,36 @@ def test_residual_structure_is_a_noise_z_score_that_flags_a_buried_post():
     assert exact.residual_structure(with_it, posts, R_PX, noise**2).max() < 2.0
 
 
+def test_a_post_half_under_a_fitted_disc_is_found_by_the_far_partner():
+    # post B 0.68 b from post A and under two more; the discs fitted without B: A's
+    # symmetric split trials (0.25 R each way) do not reach B, a partner 0.7 R away does
+    noise = 1 / 40
+    a = np.array([44.6, 45.5])
+    b = a + 0.68 * R_PX * np.array([np.cos(4.69), np.sin(4.69)])
+    others = np.array([[49.0, 32.1], [48.2, 31.7]])
+    truth = disc_union_coverage(np.vstack([a, b, others]), R_PX, (90, 90))
+    truth = ndimage.gaussian_filter(truth, 1.0)
+    kept = {0.0: 0, exact.FAR_PARTNER_STEP: 0}
+    for seed in range(10):
+        picture = truth + np.random.default_rng(seed).normal(0, noise, truth.shape)
+        start = np.vstack([a, others])
+        crop = exact.Crop(picture, start, cKDTree(start), start, R_PX, 1.0)
+        fitted = crop.centres.copy()
+        crop.refit(fitted, np.arange(len(fitted)), iterations=20)
+        discs = np.empty_like(start)
+        discs[crop.members] = fitted
+        tree = cKDTree(discs)
+        for far_step in kept:
+            accept = 20 * noise**2
+            pair = exact._try_split(
+                picture, discs, tree, 0, [1, 2], R_PX, 1.0, accept, 3, 0.05, far_step
+            )
+            if pair is not None and pair[0] > accept:
+                kept[far_step] += int(np.hypot(*(pair[1] - b).T).min() < 0.2 * R_PX)
+    assert kept[0.0] == 0
+    assert kept[exact.FAR_PARTNER_STEP] >= 7
+
+
 def test_a_missing_disc_mostly_under_others_is_added_back():
     # a post with a quarter of its area exposed, left out of the discs: the exact
     # model's gain map proposes it and the 30-variance rule keeps it; with every disc
