@@ -21,11 +21,11 @@ Assumptions, to state beside every corrected number:
   exposed (an arc of ~0.06 b). Calibrated on synthetic pictures (1024^2 px, b = 8.7 px,
   PSF 1 px, SNR 20, seeds 1075/1076, 1089/1090, 1110/1111, which the tests do not use;
   ``scripts/calibrate_hidden_edge.py``):
-  with that limit the corrected density comes within 1.0% of the truth on each of them at
-  rho pi b^2 = 0.75, 0.89 and 1.1 (-0.5% to +1.0%; 0.5% gives 0.8%, 3%, the limit before
-  the exact stage's rules went from 30 to 20 noise variances, +4.2%), and on the 9
-  pictures of tests/test_segment_density_grid.py at 0.75-1.1 within -0.9% to +0.7%
-  (the exact stage's split screen as of the residual-structure z-score). Few posts
+  with that limit the corrected density comes within 0.7% of the truth on each of them at
+  rho pi b^2 = 0.75, 0.89 and 1.1 (-0.5% to +0.7%; 0.5% gives 0.8%, 3%, the limit before
+  the exact stage's rules went from 30 to 20 noise variances, +4.0%), and on the 9
+  pictures of tests/test_segment_density_grid.py at 0.75-1.1 within -1.1% to +0.6%
+  (the exact stage as of its residual-structure screen and far partners). Few posts
   with 1-3% of their edge exposed are found; the false posts of dense pictures make up
   for them. A picture that is sharper or less noisy resolves smaller slivers, a worse one
   fewer; whatever else the segmentation misses or adds stays in the corrected count as an
