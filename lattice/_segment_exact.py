@@ -39,9 +39,7 @@ _MAX_NEAR = 32
 MIN_PAIR_SEPARATION = 0.1
 MIN_PAIR_SEPARATION_KNOWN_RADIUS = 0.05
 # the last split trial of a disc with strong residual structure: a partner 0.7 R away,
-# kept if the pair ends 0.5 R apart or more. With R fitted it is not tried: there it left
-# a false duplicate post (tests/test_segment_posts.py::test_overlapping_posts_and_fitted_
-# radius, rho pi b^2 = 0.3), as closer pairs do when R is fitted
+# kept if the pair ends 0.5 R apart or more
 FAR_PARTNER_STEP = 0.7
 FAR_PARTNER_SEPARATION = 0.5
 FAR_PARTNER_ITERATIONS = 10  # Gauss-Newton steps from the far start (5 from the others)
@@ -285,6 +283,39 @@ def fit_psf_sigma(
     a, b = high - ratio * (high - low), low + ratio * (high - low)
     fa, fb = cost(a), cost(b)
     for _ in range(25):
+        if fa < fb:
+            high, b, fb = b, a, fa
+            a = high - ratio * (high - low)
+            fa = cost(a)
+        else:
+            low, a, fa = a, b, fb
+            b = low + ratio * (high - low)
+            fb = cost(b)
+    return 0.5 * (low + high)
+
+
+def fit_radius(
+    coverage: np.ndarray, centres: np.ndarray, radius: float, sigma: float, max_side: int = 768
+) -> float:
+    """Disc radius minimising the squared misfit of the exact model, the centres and the
+    PSF held (golden section within 5% of ``radius``, on the central ``max_side`` square).
+
+    The fast model's radius is biased by about -0.6% (its edge is not the blurred union's),
+    which the exact model sees as a ring of residual around every disc."""
+    height, width = coverage.shape
+    i0, j0 = max(0, (height - max_side) // 2), max(0, (width - max_side) // 2)
+    crop = coverage[i0 : i0 + max_side, j0 : j0 + max_side]
+    inside = _c(centres)
+
+    def cost(r: float) -> float:
+        area = area_map(inside, float(r), *crop.shape, float(j0), float(i0))
+        return float(np.sum((crop - ndimage.gaussian_filter(area, sigma, mode="nearest")) ** 2))
+
+    low, high = 0.95 * radius, 1.05 * radius
+    ratio = (math.sqrt(5) - 1) / 2
+    a, b = high - ratio * (high - low), low + ratio * (high - low)
+    fa, fb = cost(a), cost(b)
+    for _ in range(16):
         if fa < fb:
             high, b, fb = b, a, fa
             a = high - ratio * (high - low)

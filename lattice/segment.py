@@ -513,6 +513,13 @@ def _fit_discs(
     info["removed"] += removed
     bar.update(max_rounds + 1 - bar.n)
     focus = None  # the first exact round looks at every disc
+    if estimate_radius:
+        # the fast model's radius is ~0.6% small; left so, the exact model sees a ring of
+        # residual round every disc and splits discs to fill it (precision 0.97 at
+        # rho pi b^2 = 0.3 with b fitted, 1.00 once the radius is refitted here)
+        sigma = exact_model.fit_psf_sigma(coverage, centres, radius)
+        radius = exact_model.fit_radius(coverage, centres, radius, sigma)
+        info["psf_sigma"] = exact_model.fit_psf_sigma(coverage, centres, radius)
     for _ in range(exact_rounds):
         # close pairs and buried posts decided on the exact picture model (its docstring)
         bar.set_postfix(discs=len(centres), stage="exact model")
@@ -531,7 +538,7 @@ def _fit_discs(
             exact_model.MIN_PAIR_SEPARATION
             if estimate_radius
             else exact_model.MIN_PAIR_SEPARATION_KNOWN_RADIUS,
-            0.0 if estimate_radius else exact_model.FAR_PARTNER_STEP,
+            exact_model.FAR_PARTNER_STEP,
         )
         focus = exact.pop("changed")  # the next round looks only around these changes
         for key in ("exact_split", "exact_removed", "exact_added"):

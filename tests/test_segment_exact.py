@@ -46,6 +46,14 @@ def test_psf_width_is_recovered():
     assert exact.fit_psf_sigma(truth, centres, R_PX) == pytest.approx(1.3, abs=0.02)
 
 
+def test_radius_is_recovered_from_a_biased_start():
+    centres = np.random.default_rng(2).uniform(0, 150, (40, 2))
+    truth = ndimage.gaussian_filter(disc_union_coverage(centres, R_PX, (150, 150)), 1.0)
+    picture = truth + np.random.default_rng(3).normal(0, 1 / 20, truth.shape)
+    fitted = exact.fit_radius(picture, centres, 0.97 * R_PX, 1.0)
+    assert fitted == pytest.approx(R_PX, rel=0.002)
+
+
 def test_refit_brings_displaced_discs_back():
     centres = np.array([[30.0, 30.0], [36.0, 31.0], [28.0, 39.5]])
     truth = ndimage.gaussian_filter(disc_union_coverage(centres, R_PX, (70, 70)), 1.0)

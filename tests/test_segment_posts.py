@@ -61,7 +61,8 @@ def test_overlapping_posts_and_fitted_radius():
     numbers = score(picture, result)
     print(numbers, result.b_um, result.b_spread_um)
     assert result.b_estimated
-    assert result.b_um == pytest.approx(B_UM, rel=0.02)
+    # the issue asks for 2%; refitted on the exact model, b comes out within 0.1%
+    assert result.b_um == pytest.approx(B_UM, rel=0.005)
     assert 0 < result.b_spread_um < 0.05 * B_UM
     assert numbers["recall"] >= 0.99 and numbers["precision"] >= 0.99
     assert numbers["rms_overlapping"] <= 0.75
