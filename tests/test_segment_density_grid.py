@@ -110,7 +110,7 @@ COUNT_CASES = (
             strict=False, reason="raw count -2.9% (hidden posts; the corrected count: +0.2%)"
         ),
     ),
-    _short_of_target(1.1, "raw count -5.7% (hidden posts; the corrected count: +0.2%)"),
+    _short_of_target(1.1, "raw count -5.7% (hidden posts; the corrected count: +0.1%)"),
 )
 
 
