@@ -71,7 +71,9 @@ def radial_density(
     if not (xmax > xmin and ymax > ymin):
         raise InputError(f"window must have max > min, got {win}")
     inside = (
-        (points[:, 0] >= xmin) & (points[:, 0] <= xmax) & (points[:, 1] >= ymin)
+        (points[:, 0] >= xmin)
+        & (points[:, 0] <= xmax)
+        & (points[:, 1] >= ymin)
         & (points[:, 1] <= ymax)
     )
     points = points[inside]

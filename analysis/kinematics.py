@@ -142,9 +142,7 @@ def _speeds(table: pd.DataFrame, lag_frames: int) -> np.ndarray:
     else:
         speed = velocities(table, lag_frames)["speed"].to_numpy()
     if len(speed) == 0:
-        raise InputError(
-            f"no velocity: no particle is present at two frames {lag_frames} apart"
-        )
+        raise InputError(f"no velocity: no particle is present at two frames {lag_frames} apart")
     return speed
 
 

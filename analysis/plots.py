@@ -39,8 +39,7 @@ def _items(curves) -> list[tuple[str, object]]:
     if isinstance(curves, Mapping):
         return [(str(k), v) for k, v in curves.items()]
     if isinstance(curves, list) and all(
-        isinstance(c, tuple) and len(c) == 2 and isinstance(c[0], str | int | float)
-        for c in curves
+        isinstance(c, tuple) and len(c) == 2 and isinstance(c[0], str | int | float) for c in curves
     ):
         return [(str(k), v) for k, v in curves]
     return [("", curves)]
@@ -81,8 +80,14 @@ def fig2a(curves, v0: float | None = None, bins: int = 80, unit: str = "") -> Fi
         ax.plot(centers, density, "o-", ms=3, lw=1, label=label or None)
     if v0 is not None:
         ax.axvline(v0, ls="--", c="0.4", lw=1)
-        ax.annotate(f"$v_0$ = {v0:.3g} {unit}", (v0, ax.get_ylim()[1] * 0.92), ha="left",
-                    fontsize="small", xytext=(4, 0), textcoords="offset points")
+        ax.annotate(
+            f"$v_0$ = {v0:.3g} {unit}",
+            (v0, ax.get_ylim()[1] * 0.92),
+            ha="left",
+            fontsize="small",
+            xytext=(4, 0),
+            textcoords="offset points",
+        )
     ax.set_xlabel(f"speed $v$ ({unit})" if unit else "speed $v$")
     ax.set_ylabel("PDF")
     _legend(ax, items)
@@ -98,12 +103,23 @@ def fig2b(density: pd.DataFrame | None = None, fit=None, vacfs=None) -> Figure:
     ax = fig.add_subplot()
     vacf_items = _items(vacfs) if vacfs is not None else []
     if density is not None:
-        ax.errorbar(density["rho_pi_b2"], density["D"], yerr=density.get("D_sd"), fmt="o",
-                    capsize=2, label="$D = 1/t_{1/2}$")
+        ax.errorbar(
+            density["rho_pi_b2"],
+            density["D"],
+            yerr=density.get("D_sd"),
+            fmt="o",
+            capsize=2,
+            label="$D = 1/t_{1/2}$",
+        )
         if fit is not None:
             xs = np.linspace(0, float(density["rho_pi_b2"].max()) * 1.05, 50)
-            ax.plot(xs, fit(xs), "k--", lw=1,
-                    label=f"{fit.intercept:.3g} + {fit.slope:.3g} $\\rho\\pi b^2$")
+            ax.plot(
+                xs,
+                fit(xs),
+                "k--",
+                lw=1,
+                label=f"{fit.intercept:.3g} + {fit.slope:.3g} $\\rho\\pi b^2$",
+            )
         ax.set_xlabel(r"$\rho \pi b^2$")
         ax.set_ylabel("angular diffusivity $D$")
         ax.legend(frameon=False, fontsize="small")
@@ -162,8 +178,13 @@ def fig2c(curves, guides: bool = True, shade: tuple[float, float] | None = None)
             span = np.exp([centre - half, centre + half])
             level = np.exp(np.interp(centre, lt, lm)) * shift
             ax.loglog(span, level * (span / np.exp(centre)) ** slope, "k--", lw=0.8)
-            ax.annotate(str(slope), (span[1], level * (span[1] / np.exp(centre)) ** slope),
-                        fontsize="small", xytext=(2, -2), textcoords="offset points")
+            ax.annotate(
+                str(slope),
+                (span[1], level * (span[1] / np.exp(centre)) ** slope),
+                fontsize="small",
+                xytext=(2, -2),
+                textcoords="offset points",
+            )
     if shade is not None:
         ax.axvspan(*shade, color="0.85", zorder=0)
     length, time = _units(items[0][1]) if items else ("", "")
@@ -177,8 +198,7 @@ def fig2d(frame: pd.DataFrame, rho_c: float | None = None, alpha_lorentz: float 
     """alpha versus ``rho pi b^2`` (columns ``rho_pi_b2``, ``alpha``, ``alpha_sd``)."""
     fig = Figure(figsize=_SIZE, layout="constrained")
     ax = fig.add_subplot()
-    ax.errorbar(frame["rho_pi_b2"], frame["alpha"], yerr=frame.get("alpha_sd"), fmt="o",
-                capsize=2)
+    ax.errorbar(frame["rho_pi_b2"], frame["alpha"], yerr=frame.get("alpha_sd"), fmt="o", capsize=2)
     if alpha_lorentz is not None:
         ax.axhline(alpha_lorentz, ls="--", c="0.5", lw=1)
     if rho_c is not None:
@@ -259,29 +279,43 @@ def fig1bd(extent, obstacles=None, title: str | None = None) -> Figure:
     else:
         window = extent.window
     cmap = ListedColormap(["white", "#f2c200", "#d7191c"])
-    ax.imshow(image, cmap=cmap, vmin=0, vmax=2, origin="lower", extent=window,
-              interpolation="nearest")
+    ax.imshow(
+        image, cmap=cmap, vmin=0, vmax=2, origin="lower", extent=window, interpolation="nearest"
+    )
     xmin, xmax, ymin, ymax = extent.window
     if obstacles is not None:
         centers = np.asarray(getattr(obstacles, "centers", obstacles), dtype=float).reshape(-1, 2)
         radius = getattr(obstacles, "b", None) or getattr(obstacles, "l", None)
         inside = (
-            (centers[:, 0] >= xmin) & (centers[:, 0] <= xmax) & (centers[:, 1] >= ymin)
+            (centers[:, 0] >= xmin)
+            & (centers[:, 0] <= xmax)
+            & (centers[:, 1] >= ymin)
             & (centers[:, 1] <= ymax)
         )
         if radius:
             from matplotlib.collections import EllipseCollection
 
-            ax.add_collection(EllipseCollection(
-                2 * radius, 2 * radius, 0, units="xy", offsets=centers[inside],
-                offset_transform=ax.transData, facecolors="0.55", edgecolors="none"))
+            ax.add_collection(
+                EllipseCollection(
+                    2 * radius,
+                    2 * radius,
+                    0,
+                    units="xy",
+                    offsets=centers[inside],
+                    offset_transform=ax.transData,
+                    facecolors="0.55",
+                    edgecolors="none",
+                )
+            )
         else:
             ax.plot(*centers[inside].T, ".", c="0.55", ms=2)
     ax.set_xlim(xmin, xmax)
     ax.set_ylim(ymin, ymax)
     ax.set_aspect("equal")
-    ax.set_title(title or f"$l_c/L$ = {extent.l_c_over_L:.2f} ({extent.n_components} clusters)",
-                 fontsize="small")
+    ax.set_title(
+        title or f"$l_c/L$ = {extent.l_c_over_L:.2f} ({extent.n_components} clusters)",
+        fontsize="small",
+    )
     return fig
 
 
@@ -304,14 +338,26 @@ def fig1a(curves, l: float | None = None) -> Figure:
     ax = fig.add_subplot()
     items = _items(curves)
     for label, data in items:
-        ax.errorbar(data["r"], data["g"], yerr=data.get("g_err"),
-                    xerr=0.5 * (data["r_hi"] - data["r_lo"]), fmt="o", ms=3, lw=0.8,
-                    label=label or None)
+        ax.errorbar(
+            data["r"],
+            data["g"],
+            yerr=data.get("g_err"),
+            xerr=0.5 * (data["r_hi"] - data["r_lo"]),
+            fmt="o",
+            ms=3,
+            lw=0.8,
+            label=label or None,
+        )
     ax.axhline(1, c="0.6", lw=0.8)
     if l is not None and np.isfinite(l):
         ax.axvline(l, ls="--", c="k", lw=1)
-        ax.annotate(f"$\\ell$ = {l:.3g}", (l, 0.1), xytext=(4, 0), textcoords="offset points",
-                    fontsize="small")
+        ax.annotate(
+            f"$\\ell$ = {l:.3g}",
+            (l, 0.1),
+            xytext=(4, 0),
+            textcoords="offset points",
+            fontsize="small",
+        )
     length = (items[0][1].attrs.get("length_unit") or "") if items else ""
     ax.set_xlabel(f"$r$ ({length})" if length else "$r$")
     ax.set_ylabel("roller density / far density")
@@ -322,8 +368,11 @@ def fig1a(curves, l: float | None = None) -> Figure:
 def analysis_figures(result) -> dict[str, Figure]:
     """The figures of one :class:`analysis.summary.Analysis`, keyed by file stem."""
     figures = {
-        "fig2a_speed_pdf": fig2a({"": result.speed_pdf}, v0=result.summary.get("v0"),
-                                 unit=result.summary["units"]["speed"]),
+        "fig2a_speed_pdf": fig2a(
+            {"": result.speed_pdf},
+            v0=result.summary.get("v0"),
+            unit=result.summary["units"]["speed"],
+        ),
         "fig2b_vacf": fig2b(vacfs={"": result.vacf}),
         "fig2c_msd": fig2c({"": result.msd}, shade=_shade(result)),
         "fig3b_alpha_t": fig_alpha_t({"": result.alpha_t}),
@@ -331,8 +380,9 @@ def analysis_figures(result) -> dict[str, Figure]:
     if result.clusters is not None:
         figures["fig1bd_clusters"] = fig1bd(result.clusters, result.obstacles)
     if result.radial is not None:
-        figures["fig1a_radial_density"] = fig1a({"": result.radial},
-                                                l=result.summary.get("radial_range_l"))
+        figures["fig1a_radial_density"] = fig1a(
+            {"": result.radial}, l=result.summary.get("radial_range_l")
+        )
     return figures
 
 

@@ -40,7 +40,12 @@ FPS = 188.0
 def build_table(n_particles: int, n_frames: int, seed: int = 0) -> pd.DataFrame:
     """Persistent rollers: v0 = 240 um/s, D = 1.5 1/s, 188 fps, no gaps."""
     x, y, _ = walkers(
-        n_particles, n_frames - 1, step=240.0 / FPS, D=1.5, dt=1 / FPS, seed=seed,
+        n_particles,
+        n_frames - 1,
+        step=240.0 / FPS,
+        D=1.5,
+        dt=1 / FPS,
+        seed=seed,
         start_box=2400.0,
     )
     raw = pd.DataFrame(
@@ -88,17 +93,22 @@ def run_trackpy(table: pd.DataFrame, max_lagtime: int):
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        return trackpy.emsd(table[["particle", "frame", "x", "y"]], mpp=1.0, fps=FPS,
-                            max_lagtime=max_lagtime)
+        return trackpy.emsd(
+            table[["particle", "frame", "x", "y"]], mpp=1.0, fps=FPS, max_lagtime=max_lagtime
+        )
 
 
 def scenario(name, table, args, trackpy_subset=None):
     n_particles = table["particle"].nunique()
-    print(f"\n== {name}: {n_particles} trajectories, {len(table):,} rows, "
-          f"{int(table['frame'].max()) + 1:,} frames ==")
+    print(
+        f"\n== {name}: {n_particles} trajectories, {len(table):,} rows, "
+        f"{int(table['frame'].max()) + 1:,} frames =="
+    )
     ours_t, ours_mem, (m, v) = timed(lambda: msd_vacf(table), args.repeat)
-    print(f"ours    msd_vacf, all {len(m):,} MSD lags + {len(v):,} VACF lags: "
-          f"{ours_t:8.3f} s   peak traced memory {ours_mem / 2**20:7.1f} MiB")
+    print(
+        f"ours    msd_vacf, all {len(m):,} MSD lags + {len(v):,} VACF lags: "
+        f"{ours_t:8.3f} s   peak traced memory {ours_mem / 2**20:7.1f} MiB"
+    )
     single_t, _, _ = timed(lambda: msd_vacf(table, precision="single"), args.repeat, False)
     print(f"ours    the same with the VACF transforms in single precision: {single_t:8.3f} s")
     if args.no_trackpy:
@@ -107,9 +117,11 @@ def scenario(name, table, args, trackpy_subset=None):
         sub = table[table["particle"] < trackpy_subset]
         tp_t, _, tp = timed(lambda: run_trackpy(sub, args.max_lagtime), 1, False)
         scaled = tp_t * n_particles / trackpy_subset
-        print(f"trackpy emsd, lags 1..{args.max_lagtime}, MEASURED ON {trackpy_subset} of "
-              f"{n_particles} trajectories: {tp_t:8.3f} s; scaled linearly to all "
-              f"{n_particles}: {scaled:8.3f} s (estimate)")
+        print(
+            f"trackpy emsd, lags 1..{args.max_lagtime}, MEASURED ON {trackpy_subset} of "
+            f"{n_particles} trajectories: {tp_t:8.3f} s; scaled linearly to all "
+            f"{n_particles}: {scaled:8.3f} s (estimate)"
+        )
         tp_t = scaled
         ours_sub = msd_vacf(sub, max_lag_frames=args.max_lagtime)[0]
     else:
@@ -121,12 +133,19 @@ def scenario(name, table, args, trackpy_subset=None):
     rel = np.max(np.abs(ours_at.to_numpy() / tp.to_numpy() - 1))
     ratio = tp_t / ours_t
     goal = "meets" if ratio >= 20 else "MISSES"
-    print(f"ratio trackpy / ours = {ratio:6.1f}x ({goal} the 20x goal); single-precision "
-          f"VACF: {tp_t / single_t:6.1f}x")
-    print(f"max relative MSD difference at lags 1..{args.max_lagtime}: {rel:.1e}"
-          + ("" if name.startswith("gap-free") else
-             " (trackpy weights each trajectory by its effective number of independent "
-             "measurements, not by its pairs: with gaps the two averages differ)"))
+    print(
+        f"ratio trackpy / ours = {ratio:6.1f}x ({goal} the 20x goal); single-precision "
+        f"VACF: {tp_t / single_t:6.1f}x"
+    )
+    print(
+        f"max relative MSD difference at lags 1..{args.max_lagtime}: {rel:.1e}"
+        + (
+            ""
+            if name.startswith("gap-free")
+            else " (trackpy weights each trajectory by its effective number of independent "
+            "measurements, not by its pairs: with gaps the two averages differ)"
+        )
+    )
     return ratio
 
 
@@ -136,17 +155,27 @@ def main(argv=None) -> int:
     parser.add_argument("--frames", type=int, default=56_400)
     parser.add_argument("--max-lagtime", type=int, default=1000)
     parser.add_argument("--repeat", type=int, default=3, help="best of N (default 3)")
-    parser.add_argument("--repeat-gapped", type=int, default=1,
-                        help="best of N for trackpy on the gapped table (default 1)")
+    parser.add_argument(
+        "--repeat-gapped",
+        type=int,
+        default=1,
+        help="best of N for trackpy on the gapped table (default 1)",
+    )
     parser.add_argument("--gap-fraction", type=float, default=0.01)
-    parser.add_argument("--trackpy-subset", type=int, default=None,
-                        help="time trackpy on the gapped table for this many trajectories "
-                        "only and scale (stated in the output)")
+    parser.add_argument(
+        "--trackpy-subset",
+        type=int,
+        default=None,
+        help="time trackpy on the gapped table for this many trajectories "
+        "only and scale (stated in the output)",
+    )
     parser.add_argument("--no-gaps", action="store_true", help="skip the gapped table")
     parser.add_argument("--no-trackpy", action="store_true")
     args = parser.parse_args(argv)
-    print(f"python {sys.version.split()[0]}, numpy {np.__version__}, "
-          f"scipy.fft workers {fft_workers()}")
+    print(
+        f"python {sys.version.split()[0]}, numpy {np.__version__}, "
+        f"scipy.fft workers {fft_workers()}"
+    )
     table = build_table(args.particles, args.frames)
     small = build_table(4, 2000)  # warm up both codes (imports, FFT plans)
     msd_vacf(small)
@@ -156,11 +185,17 @@ def main(argv=None) -> int:
     scenario("gap-free table", table, args)
     if not args.no_gaps:
         gapped = drop(table, args.gap_fraction)
-        scenario(f"gapped table ({args.gap_fraction:.0%} of detections deleted)", gapped,
-                 args, args.trackpy_subset)
+        scenario(
+            f"gapped table ({args.gap_fraction:.0%} of detections deleted)",
+            gapped,
+            args,
+            args.trackpy_subset,
+        )
     peak_rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**10
-    print(f"\nprocess peak resident memory (everything above, tables included): "
-          f"{peak_rss:,.0f} MiB (goal < 2048 MiB)")
+    print(
+        f"\nprocess peak resident memory (everything above, tables included): "
+        f"{peak_rss:,.0f} MiB (goal < 2048 MiB)"
+    )
     return 0
 
 

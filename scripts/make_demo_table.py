@@ -43,9 +43,7 @@ def make_demo_table(seed: int = SEED) -> pd.DataFrame:
     """The demo trajectory table (um, s)."""
     rng = np.random.default_rng(seed)
     dt = 1.0 / FPS
-    x, y, _ = walkers(
-        N_ROLLERS, N_FRAMES - 1, step=V0 * dt, D=D, dt=dt, seed=rng, start_box=FIELD
-    )
+    x, y, _ = walkers(N_ROLLERS, N_FRAMES - 1, step=V0 * dt, D=D, dt=dt, seed=rng, start_box=FIELD)
     x = x + rng.normal(0.0, NOISE, x.shape)
     y = y + rng.normal(0.0, NOISE, y.shape)
     frame = np.broadcast_to(np.arange(N_FRAMES), x.shape)

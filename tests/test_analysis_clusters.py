@@ -17,8 +17,7 @@ def _table(parts, window):
         pd.DataFrame({"particle": p, "frame": np.arange(len(xy)), "x": xy[:, 0], "y": xy[:, 1]})
         for p, xy in enumerate(parts)
     ]
-    return make_table(pd.concat(frames), length_unit="um", time_unit="s", dt=1 / 188,
-                      window=window)
+    return make_table(pd.concat(frames), length_unit="um", time_unit="s", dt=1 / 188, window=window)
 
 
 def test_one_straight_trajectory_across_the_window_spans_it():
@@ -38,8 +37,9 @@ def test_disjoint_small_loops_have_the_loop_diameter_plus_2a():
     d = 60.0
     phi = np.linspace(0, 2 * np.pi, 400)
     centres = [(300, 300), (900, 500), (500, 1500), (1700, 1700)]
-    loops = [np.stack((cx + d / 2 * np.cos(phi), cy + d / 2 * np.sin(phi)), axis=1)
-             for cx, cy in centres]
+    loops = [
+        np.stack((cx + d / 2 * np.cos(phi), cy + d / 2 * np.sin(phi)), axis=1) for cx, cy in centres
+    ]
     res = cluster_extent(_table(loops, (0, 2400, 0, 2400)), A, pixel=0.5)
     assert res.n_components == 4
     np.testing.assert_allclose(res.extents, d + 2 * A, atol=2 * res.pixel)
@@ -51,12 +51,14 @@ def test_long_gaps_are_not_joined_and_the_largest_cluster_wins():
     # One roller seen on both sides of a 50-frame gap: two clusters, not a bridge.
     first = np.stack((np.linspace(100, 200, 50), np.full(50, 500.0)), axis=1)
     second = np.stack((np.linspace(900, 1300, 50), np.full(50, 500.0)), axis=1)
-    raw = pd.DataFrame({
-        "particle": 0,
-        "frame": np.r_[np.arange(50), np.arange(100, 150)],
-        "x": np.r_[first[:, 0], second[:, 0]],
-        "y": np.r_[first[:, 1], second[:, 1]],
-    })
+    raw = pd.DataFrame(
+        {
+            "particle": 0,
+            "frame": np.r_[np.arange(50), np.arange(100, 150)],
+            "x": np.r_[first[:, 0], second[:, 0]],
+            "y": np.r_[first[:, 1], second[:, 1]],
+        }
+    )
     table = make_table(raw, length_unit="um", time_unit="s", dt=0.01, window=(0, 1400, 0, 1000))
     res = cluster_extent(table, A, max_gap_frames=10)
     assert res.n_components == 2

@@ -105,8 +105,9 @@ def _small_gappy_table(seed=3):
         y = -40 + np.cumsum(np.sin(theta))
         if p == 2:
             x[4], y[4] = x[3], y[3]  # a zero-speed step: no heading there
-        parts.append(pd.DataFrame({"particle": p, "frame": frames[keep], "x": x[keep],
-                                   "y": y[keep]}))
+        parts.append(
+            pd.DataFrame({"particle": p, "frame": frames[keep], "x": x[keep], "y": y[keep]})
+        )
     return make_table(pd.concat(parts), length_unit="px", time_unit="frame", dt=1.0)
 
 
@@ -177,29 +178,37 @@ def test_agrees_with_trackpy_emsd_on_gap_free_tracks():
     trackpy = pytest.importorskip("trackpy")
     fps = 188.0
     x, y, _ = walkers(20, 1499, step=1.3, D=1.5, dt=1 / fps, seed=11, start_box=2000.0)
-    raw = pd.DataFrame({
-        "particle": np.repeat(np.arange(20), 1500),
-        "frame": np.tile(np.arange(1500), 20),
-        "x": x.ravel(),
-        "y": y.ravel(),
-    })
+    raw = pd.DataFrame(
+        {
+            "particle": np.repeat(np.arange(20), 1500),
+            "frame": np.tile(np.arange(1500), 20),
+            "x": x.ravel(),
+            "y": y.ravel(),
+        }
+    )
     table = make_table(raw, length_unit="um", time_unit="s", dt=1 / fps, fps=fps)
     # trackpy: positions in px times mpp, lag times lag / fps; here mpp = 1 (um already).
     theirs = trackpy.emsd(raw, mpp=1.0, fps=fps, max_lagtime=300)
     ours = msd(table, max_lag_frames=300).set_index("lag_frames")
     common = np.arange(1, 301)
-    np.testing.assert_allclose(ours.loc[common, "t"].to_numpy(), theirs.index.to_numpy(),
-                               rtol=1e-12)
-    np.testing.assert_allclose(ours.loc[common, "msd"].to_numpy(), theirs.to_numpy(),
-                               rtol=1e-9)
+    np.testing.assert_allclose(
+        ours.loc[common, "t"].to_numpy(), theirs.index.to_numpy(), rtol=1e-12
+    )
+    np.testing.assert_allclose(ours.loc[common, "msd"].to_numpy(), theirs.to_numpy(), rtol=1e-9)
 
 
 def test_per_particle_msd_with_gaps_agrees_with_trackpy_imsd():
     """trackpy's gap path (a NaN-aware loop over lags) is an independent check of ours."""
     trackpy = pytest.importorskip("trackpy")
     x, y, _ = walkers(8, 799, step=1.3, D=1.5, dt=1 / 188, seed=12, start_box=300.0)
-    raw = pd.DataFrame({"particle": np.repeat(np.arange(8), 800),
-                        "frame": np.tile(np.arange(800), 8), "x": x.ravel(), "y": y.ravel()})
+    raw = pd.DataFrame(
+        {
+            "particle": np.repeat(np.arange(8), 800),
+            "frame": np.tile(np.arange(800), 8),
+            "x": x.ravel(),
+            "y": y.ravel(),
+        }
+    )
     raw = raw[np.random.default_rng(2).random(len(raw)) >= 0.1].reset_index(drop=True)
     table = make_table(raw, length_unit="um", time_unit="s", dt=1 / 188)
     theirs = trackpy.imsd(raw, mpp=1.0, fps=188.0, max_lagtime=100)
@@ -217,8 +226,7 @@ def test_lag_selection_and_units(walker_table):
     assert log["lag_frames"].iat[0] == 1 and log["lag_frames"].iat[-1] == N_STEPS
     assert np.all(np.diff(log["lag_frames"]) > 0) and len(log) <= 31
     picked = msd(walker_table, lags=[3, 7, 50])
-    np.testing.assert_allclose(picked["msd"], every.set_index("lag_frames").loc[[3, 7, 50],
-                                                                                 "msd"])
+    np.testing.assert_allclose(picked["msd"], every.set_index("lag_frames").loc[[3, 7, 50], "msd"])
     with pytest.raises(InputError, match="lags"):
         msd(walker_table, lags="sometimes")
     with pytest.raises(InputError, match="max_lag_frames"):
@@ -229,13 +237,15 @@ def test_msd_from_origin_on_a_log_sampled_table():
     x, y, _ = walkers(600, 2000, step=STEP, D=D, dt=DT, seed=5)
     frames = np.unique(np.rint(np.geomspace(1, 2000, 25)).astype(int))
     frames = np.r_[0, frames]
-    raw = pd.DataFrame({
-        "particle": np.repeat(np.arange(600), len(frames)),
-        "frame": np.tile(frames, 600),
-        "x": x[:, frames].ravel(),
-        "y": y[:, frames].ravel(),
-        "t": np.tile(frames * DT, 600),
-    })
+    raw = pd.DataFrame(
+        {
+            "particle": np.repeat(np.arange(600), len(frames)),
+            "frame": np.tile(frames, 600),
+            "x": x[:, frames].ravel(),
+            "y": y[:, frames].ravel(),
+            "t": np.tile(frames * DT, 600),
+        }
+    )
     table = make_table(raw, length_unit="l", time_unit="l/v0", dt=DT, uniform=False)
     with pytest.raises(InputError, match="msd_from_origin"):
         msd(table)

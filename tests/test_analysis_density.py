@@ -13,8 +13,7 @@ from rollers_core import InputError
 
 
 def _points_table(xy, window):
-    raw = pd.DataFrame({"particle": np.arange(len(xy)), "frame": 0, "x": xy[:, 0],
-                        "y": xy[:, 1]})
+    raw = pd.DataFrame({"particle": np.arange(len(xy)), "frame": 0, "x": xy[:, 0], "y": xy[:, 1]})
     return make_table(raw, length_unit="um", time_unit="s", dt=1.0, window=window)
 
 

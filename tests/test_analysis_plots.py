@@ -20,8 +20,14 @@ from analysis.theory import walkers
 @pytest.fixture(scope="module")
 def table():
     x, y, _ = walkers(10, 600, step=1.2, D=1.5, dt=1 / 188, seed=0, start_box=300.0)
-    raw = pd.DataFrame({"particle": np.repeat(np.arange(10), 601),
-                        "frame": np.tile(np.arange(601), 10), "x": x.ravel(), "y": y.ravel()})
+    raw = pd.DataFrame(
+        {
+            "particle": np.repeat(np.arange(10), 601),
+            "frame": np.tile(np.arange(601), 10),
+            "x": x.ravel(),
+            "y": y.ravel(),
+        }
+    )
     return make_table(raw, length_unit="um", time_unit="s", dt=1 / 188)
 
 
@@ -38,8 +44,9 @@ def test_all_figures_render(table):
     _png(plots.fig2b(trend, fit, vacfs={"0": v, "0.5": v}))
     _png(plots.fig2b(vacfs=v))
     _png(plots.fig2c({"a": m, "b": (m["t"], 2 * m["msd"])}, shade=(0.1, 1.0)))
-    alphas = pd.DataFrame({"rho_pi_b2": [0, 0.5, 0.9], "alpha": [1, 0.8, 0.2],
-                           "alpha_sd": [0.05, 0.05, 0.1]})
+    alphas = pd.DataFrame(
+        {"rho_pi_b2": [0, 0.5, 0.9], "alpha": [1, 0.8, 0.2], "alpha_sd": [0.05, 0.05, 0.1]}
+    )
     _png(plots.fig2d(alphas, rho_c=0.75))
     _png(plots.fig3b({0.1: m, 0.3: (m["t"], m["msd"] ** 0.8)}, times=[0.1, 1.0]))
     _png(plots.fig_alpha_t([("one", m)]))

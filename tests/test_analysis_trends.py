@@ -26,8 +26,14 @@ def test_linear_fit_recovers_a_line_with_errors():
 def test_diffusivity_vs_density_from_mixed_inputs():
     fps = 100.0
     x, y, _ = walkers(40, 1500, step=1.0, D=2.0, dt=1 / fps, seed=8)
-    raw = pd.DataFrame({"particle": np.repeat(np.arange(40), 1501),
-                        "frame": np.tile(np.arange(1501), 40), "x": x.ravel(), "y": y.ravel()})
+    raw = pd.DataFrame(
+        {
+            "particle": np.repeat(np.arange(40), 1501),
+            "frame": np.tile(np.arange(1501), 40),
+            "x": x.ravel(),
+            "y": y.ravel(),
+        }
+    )
     table = make_table(raw, length_unit="um", time_unit="s", dt=1 / fps)
     known = AngularDiffusivity(5.0, 0.2, 3.6, 0.2, math.log(2) / 3.6, 1.0, 10, 100, "s")
     frame, fit = diffusivity_vs_density(
