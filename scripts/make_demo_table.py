@@ -18,6 +18,7 @@ Usage: python scripts/make_demo_table.py [OUT.parquet]
 
 from __future__ import annotations
 
+import argparse
 import sys
 from pathlib import Path
 
@@ -93,8 +94,16 @@ def _window(raw: pd.DataFrame, step: float = 100.0) -> tuple[float, float, float
     return (float(lo), float(hi), float(lo), float(hi))
 
 
-def main(argv: list[str]) -> int:
-    out = Path(argv[1]) if len(argv) > 1 else Path(__file__).parents[1] / "data/demo_tracks.parquet"
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument(
+        "out",
+        nargs="?",
+        type=Path,
+        default=Path(__file__).parents[1] / "data/demo_tracks.parquet",
+        help="where to write the table (default: data/demo_tracks.parquet)",
+    )
+    out = parser.parse_args(argv).out
     table = make_demo_table()
     write_table(table, out)
     print(
@@ -105,4 +114,4 @@ def main(argv: list[str]) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main(sys.argv))
+    sys.exit(main())
