@@ -278,20 +278,7 @@ def fit_psf_sigma(
     def cost(sigma: float) -> float:
         return float(np.sum((coverage - ndimage.gaussian_filter(area, sigma, mode="nearest")) ** 2))
 
-    low, high = 0.2, 3.0
-    ratio = (math.sqrt(5) - 1) / 2
-    a, b = high - ratio * (high - low), low + ratio * (high - low)
-    fa, fb = cost(a), cost(b)
-    for _ in range(25):
-        if fa < fb:
-            high, b, fb = b, a, fa
-            a = high - ratio * (high - low)
-            fa = cost(a)
-        else:
-            low, a, fa = a, b, fb
-            b = low + ratio * (high - low)
-            fb = cost(b)
-    return 0.5 * (low + high)
+    return _golden_section(cost, 0.2, 3.0, 25)
 
 
 def fit_radius(
@@ -311,11 +298,15 @@ def fit_radius(
         area = area_map(inside, float(r), *crop.shape, float(j0), float(i0))
         return float(np.sum((crop - ndimage.gaussian_filter(area, sigma, mode="nearest")) ** 2))
 
-    low, high = 0.95 * radius, 1.05 * radius
+    return _golden_section(cost, 0.95 * radius, 1.05 * radius, 16)
+
+
+def _golden_section(cost, low: float, high: float, steps: int) -> float:
+    """The minimum of a unimodal ``cost`` on ``[low, high]``, to ``0.618^steps`` of it."""
     ratio = (math.sqrt(5) - 1) / 2
     a, b = high - ratio * (high - low), low + ratio * (high - low)
     fa, fb = cost(a), cost(b)
-    for _ in range(16):
+    for _ in range(steps):
         if fa < fb:
             high, b, fb = b, a, fa
             a = high - ratio * (high - low)
