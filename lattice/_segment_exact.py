@@ -31,13 +31,12 @@ from skimage.feature import peak_local_max
 
 SUB = 4  # sub-samples per pixel side in the area coverage
 _MAX_NEAR = 32
-# a split whose pair merges closer than this (times R) is void. With R fitted, a coincident
-# pair mimics a larger radius (precision fell to 0.984 when closer pairs were accepted);
-# with R known, the pairs 0.05-0.1 R apart missed on calibration pictures at
-# rho pi b^2 = 0.45 gain 40-230 noise variances and are real (0.03 R also let a false
-# pair through on a post cut by the picture's border)
-MIN_PAIR_SEPARATION = 0.1
-MIN_PAIR_SEPARATION_KNOWN_RADIUS = 0.05
+# a split whose pair merges closer than this (times R) is void. The pairs 0.05-0.1 R apart
+# missed on calibration pictures at rho pi b^2 = 0.45 gain 40-230 noise variances and are
+# real (0.03 R let a false pair through on a post cut by the picture's border). With R
+# fitted the limit was 0.1 (a coincident pair mimicked a larger radius); since the radius
+# is refitted on the exact model first, 0.05 gives the same posts there too
+MIN_PAIR_SEPARATION = 0.05
 # the last split trial of a disc with strong residual structure: a partner 0.7 R away,
 # kept if the pair ends 0.5 R apart or more
 FAR_PARTNER_STEP = 0.7

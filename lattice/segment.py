@@ -535,9 +535,7 @@ def _fit_discs(
             focus,
             EXACT_ALL_AXES_Z,
             EXACT_ADD_CHI2,
-            exact_model.MIN_PAIR_SEPARATION
-            if estimate_radius
-            else exact_model.MIN_PAIR_SEPARATION_KNOWN_RADIUS,
+            exact_model.MIN_PAIR_SEPARATION,
             exact_model.FAR_PARTNER_STEP,
         )
         focus = exact.pop("changed")  # the next round looks only around these changes
