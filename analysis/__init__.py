@@ -22,8 +22,8 @@ function                                  figure of the paper
 ========================================  =================================================
 """
 
-from analysis.clusters import ClusterExtent, cluster_extent
-from analysis.correlations import (
+from rollers.analysis.clusters import ClusterExtent, cluster_extent
+from rollers.analysis.correlations import (
     AngularDiffusivity,
     PerParticle,
     angular_diffusivity,
@@ -35,12 +35,17 @@ from analysis.correlations import (
     vacf,
     vacf_per_particle,
 )
-from analysis.density import disc_rectangle_area, isolated_obstacles, plateau_range, radial_density
-from analysis.exponent import WindowedExponent, local_exponent, windowed_exponent
-from analysis.kinematics import speed_pdf, typical_speed, velocities
-from analysis.noise import localization_error
-from analysis.summary import Analysis, analyze_table, summarize
-from analysis.table import (
+from rollers.analysis.density import (
+    disc_rectangle_area,
+    isolated_obstacles,
+    plateau_range,
+    radial_density,
+)
+from rollers.analysis.exponent import WindowedExponent, local_exponent, windowed_exponent
+from rollers.analysis.kinematics import speed_pdf, typical_speed, velocities
+from rollers.analysis.noise import localization_error
+from rollers.analysis.summary import Analysis, analyze_table, summarize
+from rollers.analysis.table import (
     LENGTH_UNITS,
     META_KEYS,
     REQUIRED_COLUMNS,
@@ -54,7 +59,7 @@ from analysis.table import (
     validate_table,
     write_table,
 )
-from analysis.trends import LinearFit, diffusivity_vs_density, linear_fit
+from rollers.analysis.trends import LinearFit, diffusivity_vs_density, linear_fit
 
 __all__ = [
     "LENGTH_UNITS",

@@ -36,7 +36,7 @@ import pandas as pd
 import scipy.fft as sfft
 from tqdm.auto import tqdm
 
-from rollers_core import InputError
+from rollers.core import InputError
 
 # Elements (trajectories x rows x padded length) transformed at once: bounds the memory to
 # some hundred MB whatever the size of the table.

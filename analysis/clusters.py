@@ -22,9 +22,9 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 import pandas as pd
+from rollers.analysis.table import validate_table
 
-from analysis.table import validate_table
-from rollers_core import InputError, check_positive
+from rollers.core import InputError, check_positive
 
 _SHIFT = 4  # sub-pixel bits of the OpenCV polylines
 _MAX_PIXELS = 4096

@@ -14,11 +14,11 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 import pandas as pd
+from rollers.analysis._lagsums import LagSums, lag_sums
+from rollers.analysis.noise import heading_noise_factors, noise_offset
+from rollers.analysis.table import frame_times, validate_table
 
-from analysis._lagsums import LagSums, lag_sums
-from analysis.noise import heading_noise_factors, noise_offset
-from analysis.table import frame_times, validate_table
-from rollers_core import InputError
+from rollers.core import InputError
 
 _PRECISIONS = {"double": np.float64, "single": np.float32}
 

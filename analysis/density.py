@@ -13,10 +13,10 @@ import math
 
 import numpy as np
 import pandas as pd
+from rollers.analysis.table import validate_table
 from scipy.spatial import cKDTree
 
-from analysis.table import validate_table
-from rollers_core import InputError, check_positive
+from rollers.core import InputError, check_positive
 
 
 def radial_density(

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from rollers_core import InputError, check_positive
+from rollers.core import InputError, check_positive
 
 
 def local_exponent(t, msd, window: float = 0.2, min_points: int = 3) -> np.ndarray:

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pandas as pd
+from rollers.analysis._lagsums import heading_rows
+from rollers.analysis.table import frame_times, validate_table
 
-from analysis._lagsums import heading_rows
-from analysis.table import frame_times, validate_table
-from rollers_core import InputError
+from rollers.core import InputError
 
 
 def velocities(table: pd.DataFrame, lag_frames: int = 1) -> pd.DataFrame:

@@ -46,9 +46,9 @@ import warnings
 
 import numpy as np
 import pandas as pd
+from rollers.analysis.table import validate_table
 
-from analysis.table import validate_table
-from rollers_core import InputError
+from rollers.core import InputError
 
 N_COORDINATES = 2
 _GAUSSIAN_MAD = 0.6744897501960817  # median |z| of a standard normal
@@ -116,7 +116,7 @@ def _from_differences(table: pd.DataFrame, order: int) -> float:
 
 
 def _from_msd_intercept(table: pd.DataFrame, max_lag: int) -> float:
-    from analysis.correlations import msd  # correlations imports this module
+    from rollers.analysis.correlations import msd  # correlations imports this module
 
     curve = msd(table, max_lag_frames=max_lag)
     curve = curve.loc[curve["lag_frames"] >= 1]
@@ -177,7 +177,7 @@ def heading_noise_factors(
     ndarray
         ``g[n]`` such that ``VACF_measured(n) = g[n] VACF_true(n)``.
     """
-    from analysis._lagsums import heading_rows  # the VACF's own displacements
+    from rollers.analysis._lagsums import heading_rows  # the VACF's own displacements
 
     offset = noise_offset(sigma)
     factors = np.ones(n_lags)

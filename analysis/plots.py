@@ -28,9 +28,8 @@ import numpy as np
 import pandas as pd
 from matplotlib.colors import ListedColormap
 from matplotlib.figure import Figure
-
-from analysis.exponent import local_exponent
-from analysis.kinematics import speed_pdf
+from rollers.analysis.exponent import local_exponent
+from rollers.analysis.kinematics import speed_pdf
 
 _SIZE = (4.8, 3.6)
 

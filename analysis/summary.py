@@ -18,16 +18,16 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
+from rollers.analysis.clusters import ClusterExtent, cluster_extent
+from rollers.analysis.correlations import AngularDiffusivity, angular_diffusivity, msd_vacf
+from rollers.analysis.density import isolated_obstacles, plateau_range, radial_density
+from rollers.analysis.exponent import WindowedExponent, local_exponent, windowed_exponent
+from rollers.analysis.kinematics import speed_pdf, typical_speed
+from rollers.analysis.noise import localization_error
+from rollers.analysis.table import validate_table
 from tqdm.auto import tqdm
 
-from analysis.clusters import ClusterExtent, cluster_extent
-from analysis.correlations import AngularDiffusivity, angular_diffusivity, msd_vacf
-from analysis.density import isolated_obstacles, plateau_range, radial_density
-from analysis.exponent import WindowedExponent, local_exponent, windowed_exponent
-from analysis.kinematics import speed_pdf, typical_speed
-from analysis.noise import localization_error
-from analysis.table import validate_table
-from rollers_core import InputError, __version__
+from rollers.core import InputError, __version__
 
 # Reference experiment (DESIGN.md section 2), in um.
 ROLLER_RADIUS_UM = 2.4

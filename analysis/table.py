@@ -32,7 +32,7 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from rollers_core import InputError, __version__, atomic_output
+from rollers.core import InputError, __version__, atomic_output
 
 REQUIRED_COLUMNS = ("particle", "frame", "x", "y")
 LENGTH_UNITS = ("um", "px", "l")

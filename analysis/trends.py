@@ -8,9 +8,9 @@ from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
+from rollers.analysis.correlations import AngularDiffusivity, angular_diffusivity
 
-from analysis.correlations import AngularDiffusivity, angular_diffusivity
-from rollers_core import InputError
+from rollers.core import InputError
 
 
 @dataclass(frozen=True)

@@ -29,10 +29,9 @@ import warnings
 
 import numpy as np
 import pandas as pd
-
-from analysis import make_table, msd_vacf
-from analysis._lagsums import fft_workers
-from analysis.theory import walkers
+from rollers.analysis import make_table, msd_vacf
+from rollers.analysis._lagsums import fft_workers
+from rollers.analysis.theory import walkers
 
 FPS = 188.0
 

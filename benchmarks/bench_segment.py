@@ -83,7 +83,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     args = parser.parse_args(argv)
 
-    from lattice.segment import segment_posts
+    from rollers.lattice.segment import segment_posts
 
     with tempfile.TemporaryDirectory() as folder:
         before = (

@@ -23,8 +23,7 @@ import resource
 import time
 
 import numpy as np
-
-from simulate import SimParams, realization_setup, simulate, simulate_trajectories
+from rollers.simulate import SimParams, realization_setup, simulate, simulate_trajectories
 
 SETUPS = {
     "B=100, rho pi l^2=1.17": {"B": 100.0, "rho_pi_l2": 1.17, "b": None},

@@ -41,7 +41,7 @@ MOVIE_FRAMES_5MIN = 56_400
 def _render(
     path: Path, size: int, n_frames: int, n_rollers: int, seed: int, bit_depth: int = 16
 ) -> None:
-    from simulate.movie import movie_lattice, render_movie, roller_motion
+    from rollers.simulate.movie import movie_lattice, render_movie, roller_motion
 
     pixel = 1.15
     field = (size * pixel, size * pixel)
@@ -123,9 +123,8 @@ def _peak_memory(command: list[str]) -> dict[str, float]:
 def _detection_one_core(path: Path, n_frames: int) -> dict:
     import cv2
     import trackpy
+    from rollers.tracking import auto_minmass, locate, open_movie
     from scipy.spatial import cKDTree
-
-    from tracking import auto_minmass, locate, open_movie
 
     trackpy.quiet()
     cv2.setNumThreads(1)
@@ -158,9 +157,8 @@ def _detection_one_core(path: Path, n_frames: int) -> dict:
 def _trackpy_batch(path: Path, minmass: float) -> float:
     """trackpy.batch(processes=2) + link + filter_stubs, timed (frames read by our reader)."""
     import trackpy
-
-    from tracking import open_movie
-    from tracking.link import default_search_range, expected_step_px
+    from rollers.tracking import open_movie
+    from rollers.tracking.link import default_search_range, expected_step_px
 
     trackpy.quiet()
     step = expected_step_px(240.0, 188.0, 1.15)
@@ -174,7 +172,7 @@ def _trackpy_batch(path: Path, minmass: float) -> float:
 
 def _steady_detection(long_movie: Path, short_movie: Path, n_frames: int, minmass: float) -> float:
     """Frames/s of locate_frames on 2 processes with the pool start-up subtracted."""
-    from tracking import locate_frames
+    from rollers.tracking import locate_frames
 
     times = []
     for movie in (long_movie, short_movie):
@@ -232,10 +230,15 @@ def _memory_only(long_movie: Path, short_movie: Path, n_frames: int) -> None:
 
 def _accuracy(path: Path, size: int, n_frames: int, n_rollers: int, snr: float, seed: int):
     """Print the issue's accuracy list on a movie of simulated rollers (no timing)."""
-    import analysis
-    from simulate.movie import render_movie, simulated_motion
-    from tracking import locate_frames, track_movie
-    from tracking.evaluate import detection_score, disc_localization_bound, trajectory_recovery
+    from rollers.simulate.movie import render_movie, simulated_motion
+    from rollers.tracking import locate_frames, track_movie
+    from rollers.tracking.evaluate import (
+        detection_score,
+        disc_localization_bound,
+        trajectory_recovery,
+    )
+
+    from rollers import analysis
 
     pixel, fps, shape = 1.15, 188.0, (size, size)
     motion = simulated_motion(

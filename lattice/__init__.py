@@ -1,14 +1,14 @@
 """The obstacle set: the Lattice value, random generation, neighbour queries,
 segmentation of post images and void percolation.
 
-Bottom of the dependency graph: imports nothing of the toolkit but ``rollers_core``.
+Bottom of the dependency graph: imports nothing of the toolkit but ``rollers.core``.
 """
 
-from lattice._segment_hidden import corrected_rho_pi_b2, hidden_fraction
-from lattice.core import Lattice, load_lattice, save_lattice
-from lattice.generate import poisson_lattice, poisson_lattice_reduced
-from lattice.neighbors import CellList
-from lattice.percolation import (
+from rollers.lattice._segment_hidden import corrected_rho_pi_b2, hidden_fraction
+from rollers.lattice.core import Lattice, load_lattice, save_lattice
+from rollers.lattice.generate import poisson_lattice, poisson_lattice_reduced
+from rollers.lattice.neighbors import CellList
+from rollers.lattice.percolation import (
     MERTENS_MOORE_PHI_C,
     largest_free_cluster_fraction,
     percolates,
@@ -18,7 +18,12 @@ from lattice.percolation import (
     wrapping_radii,
     wrapping_radius,
 )
-from lattice.segment import Segmentation, background_from_frames, plot_overlay, segment_posts
+from rollers.lattice.segment import (
+    Segmentation,
+    background_from_frames,
+    plot_overlay,
+    segment_posts,
+)
 
 __all__ = [
     "MERTENS_MOORE_PHI_C",

@@ -13,7 +13,7 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from rollers_core import InputError, __version__, atomic_output, check_finite, check_positive
+from rollers.core import InputError, __version__, atomic_output, check_finite, check_positive
 
 _PARQUET_META_KEY = b"rollers_lattice"
 

@@ -12,9 +12,9 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
+from rollers.lattice.core import Lattice
 
-from lattice.core import Lattice
-from rollers_core import InputError, check_positive
+from rollers.core import InputError, check_positive
 
 SeedLike = int | np.random.Generator | np.random.SeedSequence | None
 

@@ -14,9 +14,9 @@ import math
 
 import numba
 import numpy as np
+from rollers.lattice.core import Lattice
 
-from lattice.core import Lattice
-from rollers_core import InputError
+from rollers.core import InputError
 
 __all__ = ["CellList", "build_cells", "neighbors_within"]
 

@@ -30,12 +30,12 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 import pandas as pd
+from rollers.lattice.core import Lattice
 from scipy import ndimage
 from scipy.spatial import Voronoi
 from tqdm.auto import tqdm
 
-from lattice.core import Lattice
-from rollers_core import InputError, check_positive
+from rollers.core import InputError, check_positive
 
 MERTENS_MOORE_PHI_C = 1.12808737  # overlapping discs (and their void) in 2D
 
@@ -454,7 +454,7 @@ def threshold_samples(
     -------
     DataFrame with columns ``seed``, ``direction``, ``n``, ``box``, ``r_c``, ``phi_c``.
     """
-    from lattice.generate import poisson_lattice
+    from rollers.lattice.generate import poisson_lattice
 
     seed_list = list(range(seeds)) if isinstance(seeds, int) else list(seeds)
     directions = ("x", "y") if direction == "xy" else (direction,)

@@ -43,17 +43,17 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from rollers.lattice import _disc_model as model
+from rollers.lattice import _segment_exact as exact_model
+from rollers.lattice import _segment_hidden as hidden_posts
+from rollers.lattice.core import Lattice
 from scipy import fft, ndimage
 from skimage.feature import peak_local_max
 from skimage.filters import threshold_otsu
 from skimage.morphology import disk
 from tqdm.auto import tqdm
 
-from lattice import _disc_model as model
-from lattice import _segment_exact as exact_model
-from lattice import _segment_hidden as hidden_posts
-from lattice.core import Lattice
-from rollers_core import InputError, atomic_output, check_positive
+from rollers.core import InputError, atomic_output, check_positive
 
 DEFAULT_INTERACTION_FACTOR = 2.0  # l ~ 2b (DESIGN.md section 2)
 ADD_FRACTION = 0.5  # proposal threshold of a new disc, relative to the keep threshold

@@ -14,7 +14,7 @@ import pkgutil
 import sys
 from collections.abc import Sequence
 
-from rollers_core import InputError, __version__
+from rollers.core import InputError, __version__
 
 DESCRIPTION = """\
 Quincke rollers among random posts: track movies, segment post lattices, simulate the

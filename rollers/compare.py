@@ -24,8 +24,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from rollers.core import InputError, atomic_output
 from rollers.report import Number
-from rollers_core import InputError, atomic_output
 
 #: The paper's model of the experiment (Fig. 5): B l/v0 = 5 plus a hard core.
 B_EXPERIMENT = 5.0
@@ -136,7 +136,7 @@ def reference_model_curves(match: ModelMatch) -> tuple[dict[str, pd.DataFrame], 
     info : dict
         The study and the bundled point used (its rho pi b^2, rho pi l^2, b/l).
     """
-    from simulate.reference_curves import list_references, load_reference
+    from rollers.simulate.reference_curves import list_references, load_reference
 
     available = [study for study in REFERENCE_STUDIES if study in list_references()]
     if not available:
@@ -203,8 +203,8 @@ def simulated_model_curves(
     The simulated table goes through the same :mod:`analysis` functions as the
     experiment (speed PDF, MSD, VACF, local exponent) at the movie's frame interval.
     """
-    from analysis import local_exponent, make_table, msd_vacf, speed_pdf, typical_speed
-    from simulate import SimParams, simulate
+    from rollers.analysis import local_exponent, make_table, msd_vacf, speed_pdf, typical_speed
+    from rollers.simulate import SimParams, simulate
 
     tau = match.time_unit_s
     n_out = max(2, round(duration_s / dt_s))
@@ -402,7 +402,7 @@ def _panel_speed(ax, exp, mod, v0) -> None:
 
 def _model_alpha(msd: pd.DataFrame, summary: Mapping[str, Any], match: ModelMatch) -> dict:
     """alpha of the model in the same 7 windows of v0 t/(2b) as the experiment's."""
-    from analysis import windowed_exponent
+    from rollers.analysis import windowed_exponent
 
     windows = summary.get("alpha_windows", {})
     start, width = windows.get("start"), windows.get("width")

@@ -48,7 +48,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from rollers_core import InputError
+from rollers.core import InputError
 
 #: Allowed units per physical quantity, with the factor converting them to the canonical one.
 LENGTH_UNITS_UM = {"um": 1.0, "µm": 1.0, "micron": 1.0, "nm": 1e-3, "mm": 1e3, "m": 1e6}

@@ -24,7 +24,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-from rollers_core import __version__, atomic_output
+from rollers.core import __version__, atomic_output
 
 #: Packages whose versions the report lists.
 SOFTWARE = (

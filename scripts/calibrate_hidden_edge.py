@@ -24,10 +24,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
+from rollers.lattice._segment_hidden import hidden_fraction_monte_carlo, visible_edge_fractions
+from rollers.lattice.segment import segment_posts
 from test_segment_truth import B_UM, PIXEL_UM, post_picture
-
-from lattice._segment_hidden import hidden_fraction_monte_carlo, visible_edge_fractions
-from lattice.segment import segment_posts
 
 CANDIDATES = (0.005, 0.01, 0.015, 0.02, 0.03)
 

@@ -28,10 +28,10 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+from rollers.lattice import Lattice
+from rollers.simulate.movie import SimulatedMotion
 
-from lattice import Lattice
-from rollers_core import atomic_output
-from simulate.movie import SimulatedMotion
+from rollers.core import atomic_output
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -84,7 +84,7 @@ def _simulated(
     settings: SyntheticSettings, rho_pi_b2: float, seed: int, pixel_size_um: float | None
 ) -> SimulatedMotion:
     """:func:`simulate.movie.simulated_motion` at ``settings``, labelled as this script's."""
-    from simulate.movie import simulated_motion
+    from rollers.simulate.movie import simulated_motion
 
     motion = simulated_motion(
         settings.n_rollers,
@@ -111,9 +111,8 @@ def render_acquisition(
 ) -> dict[str, object]:
     """Simulate, render the movie and the post picture of one density; return its truth."""
     from PIL import Image
-
-    from simulate.movie import render_movie
-    from simulate.post_image import render_post_image
+    from rollers.simulate.movie import render_movie
+    from rollers.simulate.post_image import render_post_image
 
     # Pixel (i, j) is centred on (j p, i p): the box is shifted by half a pixel so that it
     # coincides with the picture's window (-p/2, (W - 1/2) p).

@@ -24,9 +24,8 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-
-from analysis import make_table, write_table
-from analysis.theory import walkers
+from rollers.analysis import make_table, write_table
+from rollers.analysis.theory import walkers
 
 N_ROLLERS = 40
 N_FRAMES = 2256  # 12 s

@@ -16,10 +16,10 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import pandas as pd
+from rollers.simulate.reference_curves import write_reference
+from rollers.simulate.sweep import collect_results, expand_tasks, load_config, run_sweep
 
-from rollers_core import InputError, atomic_output
-from simulate.reference_curves import write_reference
-from simulate.sweep import collect_results, expand_tasks, load_config, run_sweep
+from rollers.core import InputError, atomic_output
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -14,8 +14,7 @@ from __future__ import annotations
 import argparse
 
 import numpy as np
-
-from simulate.sweep import collect_results, expand_tasks, load_config
+from rollers.simulate.sweep import collect_results, expand_tasks, load_config
 
 
 def main() -> int:

@@ -21,8 +21,7 @@ from reproduce_common import (
     save_figure,
     save_numbers,
 )
-
-from simulate.sweep.studies import (
+from rollers.simulate.sweep.studies import (
     BETA,
     NU,
     alpha_at,

@@ -14,9 +14,8 @@ from __future__ import annotations
 import matplotlib.pyplot as plt
 import numpy as np
 from reproduce_common import cost_line, parse_args, run_and_collect, save_figure, save_numbers
-
-from analysis import local_exponent
-from simulate.sweep.studies import late_alpha, pool_curves
+from rollers.analysis import local_exponent
+from rollers.simulate.sweep.studies import late_alpha, pool_curves
 
 CONTROL = "rho_pi_l2"
 

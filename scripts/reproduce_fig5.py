@@ -15,9 +15,8 @@ from __future__ import annotations
 import matplotlib.pyplot as plt
 import numpy as np
 from reproduce_common import cost_line, parse_args, run_and_collect, save_figure, save_numbers
-
-from analysis import local_exponent
-from simulate.sweep.studies import alpha_crossing, late_alpha, point_columns, pool_curves
+from rollers.analysis import local_exponent
+from rollers.simulate.sweep.studies import alpha_crossing, late_alpha, point_columns, pool_curves
 
 CONTROL = "phi"
 PHI_LORENTZ = 1.12808737  # void percolation of overlapping discs (Mertens & Moore 2012)

@@ -29,11 +29,10 @@ from scipy.spatial import cKDTree
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
+from rollers.lattice import _segment_exact as exact_model
+from rollers.lattice._segment_hidden import visible_edge_fractions
+from rollers.lattice.segment import segment_posts
 from test_segment_truth import B_UM, PIXEL_UM, match, post_picture
-
-from lattice import _segment_exact as exact_model
-from lattice._segment_hidden import visible_edge_fractions
-from lattice.segment import segment_posts
 
 EXPOSED_BINS = (0.0, 0.01, 0.03, 0.10, 1.01)
 GAIN_BINS = (-np.inf, 15.0, 30.0, np.inf)

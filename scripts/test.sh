@@ -13,6 +13,6 @@ if ! command -v chromium >/dev/null 2>&1 && [ "$(id -u)" = 0 ] && command -v apt
   (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium) >/dev/null 2>&1 \
     || echo "note: could not install chromium; the browser test will be skipped"
 fi
-.venv/bin/python -c "import analysis, lattice, simulate, tracking, rollers" # install check
+.venv/bin/python -c "import rollers.analysis, rollers.lattice, rollers.simulate, rollers.tracking, rollers.cli" # install check
 .venv/bin/ruff check .
 .venv/bin/python -m pytest "$@"

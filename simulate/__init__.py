@@ -6,8 +6,8 @@ flight + adaptive Dormand-Prince with event location at disc boundaries) and "re
 (the paper's forward Euler with its adaptive step).
 """
 
-from simulate.params import SimParams
-from simulate.run import (
+from rollers.simulate.params import SimParams
+from rollers.simulate.run import (
     ENGINES,
     Trajectories,
     initial_states,

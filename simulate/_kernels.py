@@ -29,9 +29,8 @@ import math
 
 import numba
 import numpy as np
-
-from lattice.neighbors import neighbors_within
-from simulate._rng import standard_normal
+from rollers.lattice.neighbors import neighbors_within
+from rollers.simulate._rng import standard_normal
 
 SKIN = 0.6  # Verlet-list skin (in l): candidates are obstacles within 1 + SKIN
 H_MAX = 0.5 * SKIN  # longest RK step; the list is rebuilt after moving SKIN / 2

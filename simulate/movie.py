@@ -29,11 +29,11 @@ from pathlib import Path
 import numba
 import numpy as np
 import pandas as pd
+from rollers.analysis.table import frame_times, make_table, validate_table
+from rollers.lattice.core import Lattice
 from tqdm.auto import tqdm
 
-from analysis.table import frame_times, make_table, validate_table
-from lattice.core import Lattice
-from rollers_core import InputError, atomic_output, check_positive
+from rollers.core import InputError, atomic_output, check_positive
 
 #: Above this many bytes of pixel data a TIFF stack is written as BigTIFF (classic TIFF
 #: offsets are 32-bit and stop at 4 GiB; keep a safety margin for the page headers).
@@ -412,8 +412,8 @@ def simulated_motion(
         unshifted) and ``posts`` (with periodic images within ``2 b`` of the box, shifted
         as the table).
     """
-    from lattice.generate import poisson_lattice
-    from simulate.run import initial_states, simulate_trajectories
+    from rollers.lattice.generate import poisson_lattice
+    from rollers.simulate.run import initial_states, simulate_trajectories
 
     if int(n_rollers) < 1 or int(n_frames) < 1:
         raise InputError(f"need n_rollers >= 1 and n_frames >= 1, got {n_rollers}, {n_frames}")
@@ -547,7 +547,7 @@ def movie_lattice(
     Uses :func:`lattice.generate.poisson_lattice` (uniform, overlapping posts) in a box
     enlarged by ``margin_um`` and shifts it so that the field is ``[0, W] x [0, H]``.
     """
-    from lattice.generate import poisson_lattice
+    from rollers.lattice.generate import poisson_lattice
 
     width_um, height_um = (float(v) for v in field_um)
     box = (width_um + 2 * margin_um, height_um + 2 * margin_um)

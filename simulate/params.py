@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from rollers_core import InputError, check_positive
+from rollers.core import InputError, check_positive
 
 PLACEMENTS = ("outside", "anywhere")
 

@@ -21,10 +21,10 @@ from typing import Any
 
 import numba
 import numpy as np
+from rollers.lattice.core import Lattice
 from scipy import ndimage
 
-from lattice.core import Lattice
-from rollers_core import InputError, check_positive
+from rollers.core import InputError, check_positive
 
 SeedLike = int | np.random.Generator | np.random.SeedSequence | None
 

@@ -20,13 +20,13 @@ from typing import Any
 import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
+from rollers.simulate.sweep.config import SweepConfig, expand_tasks, load_config
+from rollers.simulate.sweep.results import collect_results
+from rollers.simulate.sweep.studies import point_columns, pool_curves
 
-from rollers_core import InputError, __version__, atomic_output, check_positive
-from simulate.sweep.config import SweepConfig, expand_tasks, load_config
-from simulate.sweep.results import collect_results
-from simulate.sweep.studies import point_columns, pool_curves
+from rollers.core import InputError, __version__, atomic_output, check_positive, data_path
 
-REFERENCE_DIR = Path(__file__).resolve().parents[1] / "data" / "reference"
+REFERENCE_DIR = data_path("reference")
 _META_KEY = b"rollers_reference"
 
 

@@ -16,15 +16,15 @@ from typing import Any
 import numba
 import numpy as np
 import pandas as pd
+from rollers.analysis.table import make_table
+from rollers.lattice import Lattice, poisson_lattice
+from rollers.lattice.neighbors import build_cells
+from rollers.simulate import _kernels
+from rollers.simulate.params import SimParams
 from scipy.spatial import cKDTree
 from tqdm.auto import tqdm
 
-from analysis.table import make_table
-from lattice import Lattice, poisson_lattice
-from lattice.neighbors import build_cells
-from rollers_core import InputError, __version__
-from simulate import _kernels
-from simulate.params import SimParams
+from rollers.core import InputError, __version__
 
 ENGINES = ("fast", "reference")
 
@@ -367,7 +367,7 @@ def to_physical_units(table: pd.DataFrame, l_um: float, v0_um_s: float) -> pd.Da
     unchanged. ``l_um`` and ``v0_um_s`` join ``attrs["params"]`` so the conversion is
     recorded (the experiment of DESIGN.md: l ~ 20 um, v0 ~ 225-250 um/s).
     """
-    from rollers_core import check_positive
+    from rollers.core import check_positive
 
     l_um = check_positive("l_um (interaction range in um)", l_um)
     v0_um_s = check_positive("v0_um_s (roller speed in um/s)", v0_um_s)

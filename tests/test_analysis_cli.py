@@ -9,10 +9,10 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
+from rollers.analysis import make_table, summarize, write_table
+from rollers.analysis.theory import walkers
+from rollers.lattice import Lattice, save_lattice
 
-from analysis import make_table, summarize, write_table
-from analysis.theory import walkers
-from lattice import Lattice, save_lattice
 from rollers.cli import main
 
 KEYS = {

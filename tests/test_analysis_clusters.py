@@ -3,11 +3,11 @@
 import numpy as np
 import pandas as pd
 import pytest
+from rollers.analysis import cluster_extent, make_table
+from rollers.analysis.clusters import feret_diameter
 from skimage.measure import label, regionprops
 
-from analysis import cluster_extent, make_table
-from analysis.clusters import feret_diameter
-from rollers_core import InputError
+from rollers.core import InputError
 
 A = 2.4  # roller radius, um
 

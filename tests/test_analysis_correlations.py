@@ -5,10 +5,8 @@ import math
 import numpy as np
 import pandas as pd
 import pytest
-
-import analysis
-import analysis._lagsums
-from analysis import (
+import rollers.analysis._lagsums as lagsums
+from rollers.analysis import (
     angular_diffusivity,
     make_table,
     msd,
@@ -18,8 +16,10 @@ from analysis import (
     vacf,
     vacf_per_particle,
 )
-from analysis.theory import discrete_msd, discrete_vacf, walkers
-from rollers_core import InputError
+from rollers.analysis.theory import discrete_msd, discrete_vacf, walkers
+
+from rollers import analysis
+from rollers.core import InputError
 
 STEP, D, DT = 1.0, 2.0, 0.01  # c = exp(-D dt) = 0.980: persistence ~50 steps
 N_WALKERS, N_STEPS = 400, 1000
@@ -115,7 +115,7 @@ def _small_gappy_table(seed=3):
 @pytest.mark.parametrize("lag_frames", [1, 3])
 def test_fft_sums_equal_the_double_loop_with_gaps(lag_frames, batch, monkeypatch):
     if batch is not None:  # many small FFT batches: reused buffers, mixed lengths
-        monkeypatch.setattr(analysis._lagsums, "_BATCH_ELEMENTS", batch)
+        monkeypatch.setattr(lagsums, "_BATCH_ELEMENTS", batch)
     table = _small_gappy_table()
     m, v = msd_vacf(table, lag_frames=lag_frames)
     for frame, kind in ((m, "msd"), (v, "vacf")):

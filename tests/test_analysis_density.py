@@ -5,11 +5,11 @@ import math
 import numpy as np
 import pandas as pd
 import pytest
+from rollers.analysis import disc_rectangle_area, make_table, plateau_range, radial_density
+from rollers.lattice import Lattice
 from scipy.spatial import cKDTree
 
-from analysis import disc_rectangle_area, make_table, plateau_range, radial_density
-from lattice import Lattice
-from rollers_core import InputError
+from rollers.core import InputError
 
 
 def _points_table(xy, window):

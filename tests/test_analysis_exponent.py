@@ -4,10 +4,10 @@ import math
 
 import numpy as np
 import pytest
+from rollers.analysis import local_exponent, windowed_exponent
+from rollers.analysis.theory import abp_alpha, abp_msd
 
-from analysis import local_exponent, windowed_exponent
-from analysis.theory import abp_alpha, abp_msd
-from rollers_core import InputError
+from rollers.core import InputError
 
 
 def test_alpha_formula_limits():

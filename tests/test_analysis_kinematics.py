@@ -3,10 +3,10 @@
 import numpy as np
 import pandas as pd
 import pytest
+from rollers.analysis import make_table, speed_pdf, typical_speed, velocities
+from rollers.analysis.theory import walkers
 
-from analysis import make_table, speed_pdf, typical_speed, velocities
-from analysis.theory import walkers
-from rollers_core import InputError
+from rollers.core import InputError
 
 
 def test_velocities_never_difference_across_a_missing_frame():

@@ -4,8 +4,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-import analysis
-from rollers_core import InputError
+from rollers import analysis
+from rollers.core import InputError
 
 DT = 1 / 188.0
 V0 = 240.0  # um/s: 1.28 um per frame, as in the reference experiment

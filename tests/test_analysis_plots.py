@@ -4,8 +4,7 @@ import numpy as np
 import pandas as pd
 import pytest
 from matplotlib.figure import Figure
-
-from analysis import (
+from rollers.analysis import (
     cluster_extent,
     diffusivity_vs_density,
     make_table,
@@ -14,7 +13,7 @@ from analysis import (
     radial_density,
     vacf,
 )
-from analysis.theory import walkers
+from rollers.analysis.theory import walkers
 
 
 @pytest.fixture(scope="module")

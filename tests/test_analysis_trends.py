@@ -5,10 +5,10 @@ import math
 import numpy as np
 import pandas as pd
 import pytest
+from rollers.analysis import AngularDiffusivity, diffusivity_vs_density, linear_fit, make_table
+from rollers.analysis.theory import walkers
 
-from analysis import AngularDiffusivity, diffusivity_vs_density, linear_fit, make_table
-from analysis.theory import walkers
-from rollers_core import InputError
+from rollers.core import InputError
 
 
 def test_linear_fit_recovers_a_line_with_errors():

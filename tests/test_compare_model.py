@@ -6,8 +6,8 @@ import math
 import numpy as np
 import pandas as pd
 import pytest
+import rollers.simulate.reference_curves as reference_curves
 
-import simulate.reference_curves as reference_curves
 from rollers.compare import (
     ModelMatch,
     match_model,
@@ -15,7 +15,7 @@ from rollers.compare import (
     reference_model_curves,
     simulated_model_curves,
 )
-from rollers_core import InputError
+from rollers.core import InputError
 
 SUMMARY = {
     "v0": 240.0,

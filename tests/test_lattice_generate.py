@@ -4,9 +4,9 @@ import math
 
 import numpy as np
 import pytest
+from rollers.lattice import poisson_lattice, poisson_lattice_reduced
 
-from lattice import poisson_lattice, poisson_lattice_reduced
-from rollers_core import InputError
+from rollers.core import InputError
 
 
 def test_same_seed_same_lattice_and_centres_in_box():

@@ -2,9 +2,9 @@
 
 import numpy as np
 import pytest
+from rollers.lattice import CellList, Lattice, poisson_lattice
 
-from lattice import CellList, Lattice, poisson_lattice
-from rollers_core import InputError
+from rollers.core import InputError
 
 
 def _brute(centers, box, point, radius):

@@ -6,13 +6,13 @@ import numpy as np
 import pandas as pd
 import pytest
 import tifffile
+from rollers.analysis import make_table
+from rollers.lattice import Lattice
+from rollers.simulate.movie import movie_lattice, render_movie, roller_motion
+from rollers.tracking import open_movie
 
-from analysis import make_table
-from lattice import Lattice
 from rollers.cli import main
-from rollers_core import InputError
-from simulate.movie import movie_lattice, render_movie, roller_motion
-from tracking import open_movie
+from rollers.core import InputError
 
 
 def _still(n_frames=4, x_um=(20.0,), y_um=(20.0,)):
@@ -246,7 +246,7 @@ def test_cli_synth(tmp_path):
 
 
 def test_simulated_motion_folds_the_periodic_box_into_the_field():
-    from simulate.movie import simulated_motion
+    from rollers.simulate.movie import simulated_motion
 
     motion = simulated_motion(6, 200, field_um=120.0, pixel_size_um=1.0, seed=5)
     table = motion.table

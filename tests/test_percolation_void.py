@@ -4,10 +4,9 @@ import math
 
 import numpy as np
 import pytest
-
-from lattice.core import Lattice
-from lattice.generate import poisson_lattice
-from lattice.percolation import (
+from rollers.lattice.core import Lattice
+from rollers.lattice.generate import poisson_lattice
+from rollers.lattice.percolation import (
     MERTENS_MOORE_PHI_C,
     largest_free_cluster_fraction,
     percolates,
@@ -16,7 +15,8 @@ from lattice.percolation import (
     voronoi_network,
     wrapping_radius,
 )
-from rollers_core import InputError
+
+from rollers.core import InputError
 
 
 def test_periodic_voronoi_network_has_torus_topology():

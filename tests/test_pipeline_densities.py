@@ -59,7 +59,7 @@ def three_densities(tmp_path_factory):
 def _truth_alpha(generator, settings, rho, seed):
     """alpha (and its sd) of the movie's own simulated trajectories, fitted as the
     pipeline fits it (same table the camera saw: cut where rollers wrap around)."""
-    from analysis import analyze_table
+    from rollers.analysis import analyze_table
 
     table, _ = generator.simulate_movie_tracks(settings, rho, seed)
     result = analyze_table(table, None, radius=settings.roller_radius_um, b=settings.post_radius_um)

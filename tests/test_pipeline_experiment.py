@@ -7,6 +7,7 @@ import pytest
 import tifffile
 from PIL import Image
 
+from rollers.core import InputError
 from rollers.experiment import (
     LENGTH_UNITS_UM,
     PIXEL_SIZE_UNITS,
@@ -14,7 +15,6 @@ from rollers.experiment import (
     load_experiment,
     parse_quantity,
 )
-from rollers_core import InputError
 
 
 def _movie(path: Path, shape=(40, 50), n=3) -> Path:

@@ -4,10 +4,10 @@ import math
 
 import numpy as np
 import pytest
+from rollers.lattice.core import Lattice
+from rollers.simulate.post_image import disc_union_coverage, image_window_um, render_post_image
 
-from lattice.core import Lattice
-from rollers_core import InputError
-from simulate.post_image import disc_union_coverage, image_window_um, render_post_image
+from rollers.core import InputError
 
 
 def test_one_disc_covers_pi_r_squared_with_its_centroid_in_place():

@@ -6,9 +6,7 @@ import math
 import numpy as np
 import pandas as pd
 import pytest
-
-from rollers_core import InputError
-from simulate.reference_curves import (
+from rollers.simulate.reference_curves import (
     REFERENCE_DIR,
     list_references,
     load_reference,
@@ -16,8 +14,10 @@ from simulate.reference_curves import (
     read_reference,
     write_reference,
 )
-from simulate.sweep import expand_tasks, load_config, result_path, write_result
-from simulate.sweep.tasks import simulate_and_analyse
+from rollers.simulate.sweep import expand_tasks, load_config, result_path, write_result
+from rollers.simulate.sweep.tasks import simulate_and_analyse
+
+from rollers.core import InputError
 
 BUNDLED = ("fig3_reduced", "fig4_reduced", "fig5_reduced", "fig3", "fig4", "fig5")
 CHECK_TIMES = (1.0, 3.0, 10.0, 30.0, 100.0)

@@ -18,9 +18,8 @@ offset part of the hidden ones: marked xfail, not strict.
 import math
 
 import pytest
+from rollers.lattice.segment import segment_posts
 from test_segment_truth import B_UM, PIXEL_UM, post_picture, score
-
-from lattice.segment import segment_posts
 
 DENSITIES = (0.1, 0.3, 0.45, 0.75, 0.89, 1.1)
 SIZE = 1024

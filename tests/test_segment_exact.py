@@ -2,13 +2,12 @@
 
 import numpy as np
 import pytest
+from rollers.lattice import _segment_exact as exact
+from rollers.lattice.segment import segment_posts
+from rollers.simulate.post_image import disc_union_coverage, render_post_image
 from scipy import ndimage
 from scipy.spatial import cKDTree
 from test_segment_truth import B_UM, PIXEL_UM, R_PX, match
-
-from lattice import _segment_exact as exact
-from lattice.segment import segment_posts
-from simulate.post_image import disc_union_coverage, render_post_image
 
 
 def test_stamped_and_cell_list_renderings_agree():
@@ -32,7 +31,7 @@ def test_model_is_the_blurred_area_coverage_of_the_union(separation):
 def test_fast_product_model_misfits_close_pairs():
     """Why the exact stage exists: blurring each disc before the union is exact for
     crossing edges and wrong for parallel ones (posts 0.3 b apart: > 300 noise variances)."""
-    from lattice import _disc_model as model
+    from rollers.lattice import _disc_model as model
 
     centres = np.array([[40.3, 40.2], [40.3 + 0.3 * R_PX, 40.2]])
     truth = ndimage.gaussian_filter(disc_union_coverage(centres, R_PX, (80, 100)), 1.0)

@@ -4,9 +4,7 @@ import math
 
 import numpy as np
 import pytest
-from test_segment_truth import B_UM, PIXEL_UM, post_picture
-
-from lattice._segment_hidden import (
+from rollers.lattice._segment_hidden import (
     MIN_VISIBLE_EDGE,
     TABLE_HIDDEN,
     TABLE_RHO_PI_B2,
@@ -15,7 +13,8 @@ from lattice._segment_hidden import (
     hidden_fraction_monte_carlo,
     visible_edge_fractions,
 )
-from lattice.segment import segment_posts
+from rollers.lattice.segment import segment_posts
+from test_segment_truth import B_UM, PIXEL_UM, post_picture
 
 
 def test_visible_edge_of_a_pair_is_the_exposed_arc():

@@ -6,12 +6,12 @@ import math
 import cv2
 import numpy as np
 import pytest
+from rollers.lattice.core import load_lattice
+from rollers.lattice.segment import background_from_frames, flatten_illumination, segment_posts
 from test_segment_truth import B_UM, PIXEL_UM, R_PX, post_picture, score
 
-from lattice.core import load_lattice
-from lattice.segment import background_from_frames, flatten_illumination, segment_posts
 from rollers.cli import main
-from rollers_core import InputError
+from rollers.core import InputError
 
 
 @pytest.fixture(scope="module")
@@ -47,7 +47,7 @@ def test_lattice_is_in_um_with_window_and_edge_flags(sparse, tmp_path):
     cut = (x - radius < -0.5) | (x + radius > 383.5) | (y - radius < -0.5) | (y + radius > 383.5)
     assert lattice.edge.tolist() == cut.tolist() and cut.any()
     save = tmp_path / "lattice.parquet"
-    from lattice.core import save_lattice
+    from rollers.lattice.core import save_lattice
 
     save_lattice(lattice, save)
     back = load_lattice(save)

@@ -6,10 +6,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from rollers.lattice.generate import poisson_lattice
+from rollers.simulate.post_image import PostImage, render_post_image
 from scipy.spatial import cKDTree
-
-from lattice.generate import poisson_lattice
-from simulate.post_image import PostImage, render_post_image
 
 PIXEL_UM = 1.15  # DESIGN.md section 2
 B_UM = 10.0

@@ -2,10 +2,10 @@
 
 import numpy as np
 import pytest
+from rollers.analysis import read_table
+from rollers.simulate import SimParams
 
-from analysis import read_table
 from rollers.cli import main
-from simulate import SimParams
 
 ARGS = ["--box", "10", "--n-particles", "4", "--t-max", "2", "--dt-out", "0.5", "--no-progress"]
 

@@ -1,10 +1,9 @@
 """Free flight and noise-only motion against exact results (DESIGN.md section 3)."""
 
 import numpy as np
-
-from analysis import msd_per_particle, vacf_per_particle
-from lattice import Lattice
-from simulate import SimParams, simulate, simulate_trajectories
+from rollers.analysis import msd_per_particle, vacf_per_particle
+from rollers.lattice import Lattice
+from rollers.simulate import SimParams, simulate, simulate_trajectories
 
 
 def test_free_flight_is_exact_and_speed_is_v0():

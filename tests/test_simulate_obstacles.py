@@ -3,10 +3,9 @@ channels between overlapping discs, the hard core and the periodic box."""
 
 import numpy as np
 import pytest
+from rollers.lattice import Lattice, poisson_lattice
+from rollers.simulate import SimParams, realization_setup, simulate_trajectories
 from scipy.spatial import cKDTree
-
-from lattice import Lattice, poisson_lattice
-from simulate import SimParams, realization_setup, simulate_trajectories
 
 CENTRE = 10.0
 ONE = Lattice(centers=np.array([[CENTRE, CENTRE]]), l=1.0, box=(20.0, 20.0))

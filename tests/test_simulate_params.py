@@ -3,10 +3,10 @@
 import numpy as np
 import pandas as pd
 import pytest
+from rollers.analysis import validate_table
+from rollers.simulate import SimParams, realization_setup, simulate
 
-from analysis import validate_table
-from rollers_core import InputError
-from simulate import SimParams, realization_setup, simulate
+from rollers.core import InputError
 
 SMALL = {"box": 12.0, "n_particles": 6, "t_max": 3.0, "dt_out": 0.5, "rho_pi_l2": 1.0}
 

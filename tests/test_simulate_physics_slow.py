@@ -6,9 +6,8 @@ rises towards 1; well above it the rollers are caged and alpha(t) falls towards 
 
 import numpy as np
 import pytest
-
-from analysis import msd_from_origin
-from simulate import SimParams, simulate
+from rollers.analysis import msd_from_origin
+from rollers.simulate import SimParams, simulate
 
 
 def _late_alpha(rho_pi_l2: float) -> float:

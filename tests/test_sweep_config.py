@@ -2,9 +2,7 @@
 
 import pandas as pd
 import pytest
-
-from rollers_core import InputError
-from simulate.sweep import (
+from rollers.simulate.sweep import (
     expand_tasks,
     is_finished,
     load_config,
@@ -13,7 +11,9 @@ from simulate.sweep import (
     task_id,
     write_result,
 )
-from simulate.sweep.results import collect_results
+from rollers.simulate.sweep.results import collect_results
+
+from rollers.core import InputError
 
 TOML = """
 [sweep]
@@ -157,7 +157,7 @@ def test_a_folder_held_by_a_live_sweep_is_refused(tmp_path):
     import os
     import socket
 
-    from simulate.sweep import run_sweep
+    from rollers.simulate.sweep import run_sweep
 
     out = tmp_path / "out"
     out.mkdir()

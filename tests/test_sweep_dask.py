@@ -17,8 +17,13 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-
-from simulate.sweep import collect_results, expand_tasks, load_config, read_result, run_sweep
+from rollers.simulate.sweep import (
+    collect_results,
+    expand_tasks,
+    load_config,
+    read_result,
+    run_sweep,
+)
 
 TESTS_DIR = Path(__file__).resolve().parent
 REPO = TESTS_DIR.parent
@@ -215,7 +220,7 @@ def test_external_scheduler_on_loopback_gives_the_local_results(
 
 
 def test_default_task_runs_the_simulator_through_the_analysis(external_cluster, tmp_path):
-    from simulate.sweep.tasks import simulate_and_analyse
+    from rollers.simulate.sweep.tasks import simulate_and_analyse
 
     report = run_sweep(TINY_REAL, tmp_path, scheduler=external_cluster, progress=False)
     assert report.complete and report.n_run == 2

@@ -4,8 +4,7 @@ alpha(rho, t) (paper Fig. 3b), the scaled-MSD collapse exponent (Fig. 3c), late 
 import numpy as np
 import pandas as pd
 import pytest
-
-from simulate.sweep.studies import (
+from rollers.simulate.sweep.studies import (
     alpha_crossing,
     best_collapse_exponent,
     late_alpha,

@@ -3,9 +3,9 @@
 import numpy as np
 import pandas as pd
 import pytest
+from rollers.analysis import concat_tables, cut_window, make_table, read_table, write_table
 
-from analysis import concat_tables, cut_window, make_table, read_table, write_table
-from rollers_core import InputError
+from rollers.core import InputError
 
 
 def _raw(n_particles=3, n_frames=5):
@@ -68,7 +68,7 @@ def test_non_monotonic_t_rejected():
 
 
 def test_unsorted_table_rejected_by_validate():
-    from analysis import validate_table
+    from rollers.analysis import validate_table
 
     table = _table()
     shuffled = table.iloc[::-1].reset_index(drop=True)

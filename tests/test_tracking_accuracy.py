@@ -16,11 +16,11 @@ statistics use every roller of both tables.
 
 import numpy as np
 import pytest
+from rollers.simulate.movie import render_movie, simulated_motion
+from rollers.tracking import link_features, locate_frames, track_movie
+from rollers.tracking.evaluate import detection_score, trajectory_recovery
 
-import analysis
-from simulate.movie import render_movie, simulated_motion
-from tracking import link_features, locate_frames, track_movie
-from tracking.evaluate import detection_score, trajectory_recovery
+from rollers import analysis
 
 PIXEL_UM = 1.15
 FPS = 188.0

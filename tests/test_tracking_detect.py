@@ -6,12 +6,8 @@ import numpy as np
 import pandas as pd
 import pytest
 import tifffile
-from scipy.spatial import cKDTree
-
-from rollers.cli import main
-from rollers_core import InputError
-from simulate.movie import movie_lattice, render_movie, roller_motion
-from tracking import (
+from rollers.simulate.movie import movie_lattice, render_movie, roller_motion
+from rollers.tracking import (
     annotate_frame,
     default_diameter,
     detection_params,
@@ -19,7 +15,11 @@ from tracking import (
     locate_frames,
     suggest_minmass,
 )
-from tracking.detect import _percentile_nonzero
+from rollers.tracking.detect import _percentile_nonzero
+from scipy.spatial import cKDTree
+
+from rollers.cli import main
+from rollers.core import InputError
 
 _TRUTH = {}
 
@@ -150,7 +150,7 @@ def test_all_black_movie_gives_empty_table_and_warning(tmp_path):
     with pytest.warns(UserWarning, match="no features"):
         found = locate_frames(path, diameter=7, progress=False)
     assert len(found) == 0
-    from tracking import link_features
+    from rollers.tracking import link_features
 
     with pytest.warns(UserWarning, match="empty"):
         table = link_features(found, pixel_size_um=1.15, fps=188)
@@ -169,7 +169,7 @@ def test_suggest_minmass_separates_rollers_from_noise(movie):
     everything = locate(frame, 7, minmass=0)
     cut = suggest_minmass(everything)
     kept = locate(frame, 7, minmass=cut)
-    from tracking.evaluate import detection_score
+    from rollers.tracking.evaluate import detection_score
 
     truth = _TRUTH[str(movie)].loc[lambda t: t["frame"] == 0]
     score = detection_score(kept, truth, (256, 256))
@@ -199,7 +199,7 @@ def test_annotate_frame_and_cli_preview(movie, tmp_path):
 
 
 def test_cli_track_writes_table_and_reports_bad_input(movie, tmp_path, capsys):
-    from analysis import read_table
+    from rollers.analysis import read_table
 
     out = tmp_path / "tracks.parquet"
     with warnings.catch_warnings():
@@ -255,7 +255,7 @@ def test_cli_track_writes_table_and_reports_bad_input(movie, tmp_path, capsys):
 
 
 def test_cli_refine_disc_moves_features_and_is_recorded(movie, tmp_path):
-    from analysis import read_table
+    from rollers.analysis import read_table
 
     tables = {}
     for refine in (None, "disc"):

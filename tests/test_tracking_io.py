@@ -6,10 +6,10 @@ import cv2
 import numpy as np
 import pytest
 import tifffile
+from rollers.tracking import open_movie
+from rollers.tracking.io import natural_key
 
-from rollers_core import InputError
-from tracking import open_movie
-from tracking.io import natural_key
+from rollers.core import InputError
 
 
 def _stack(n=5, shape=(24, 32), dtype=np.uint16, seed=0):

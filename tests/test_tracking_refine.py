@@ -5,12 +5,12 @@ import math
 import numpy as np
 import pandas as pd
 import pytest
+from rollers.tracking import locate
+from rollers.tracking.evaluate import disc_localization_bound
+from rollers.tracking.refine import refine_disc
 from scipy.special import erfc
 
-from rollers_core import InputError
-from tracking import locate
-from tracking.evaluate import disc_localization_bound
-from tracking.refine import refine_disc
+from rollers.core import InputError
 
 
 def _disc_image(centres, *, radius=2.09, edge=0.6, peak=200.0, background=100.0, size=48):

@@ -10,12 +10,12 @@ labels, frames, times and positions exactly, the float32 columns to float32 roun
 import numpy as np
 import pandas as pd
 import pytest
+from rollers.simulate.movie import movie_lattice, render_movie, roller_motion
+from rollers.tracking import auto_minmass, link_features, locate_frames, open_movie, track_movie
+from rollers.tracking.detect import COLUMNS
+from rollers.tracking.link import FEATURE_DTYPES, FeatureFile, link_feature_file
 
-from rollers_core import InputError
-from simulate.movie import movie_lattice, render_movie, roller_motion
-from tracking import auto_minmass, link_features, locate_frames, open_movie, track_movie
-from tracking.detect import COLUMNS
-from tracking.link import FEATURE_DTYPES, FeatureFile, link_feature_file
+from rollers.core import InputError
 
 PIXEL_UM = 1.15
 FPS = 188.0

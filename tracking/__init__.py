@@ -10,7 +10,7 @@
 - :func:`track_movie` does all of it; :func:`annotate_frame` draws one frame's features.
 """
 
-from tracking.detect import (
+from rollers.tracking.detect import (
     COLUMNS,
     ENGINES,
     TRACKPY_DEFAULTS,
@@ -20,7 +20,7 @@ from tracking.detect import (
     locate_frames,
     suggest_minmass,
 )
-from tracking.io import (
+from rollers.tracking.io import (
     ArrayMovie,
     FolderMovie,
     Movie,
@@ -30,9 +30,9 @@ from tracking.io import (
     open_movie,
     to_grey,
 )
-from tracking.link import default_search_range, expected_step_px, link_features
-from tracking.pipeline import annotate_frame, auto_minmass, track_movie
-from tracking.refine import REFINEMENTS, refine_disc
+from rollers.tracking.link import default_search_range, expected_step_px, link_features
+from rollers.tracking.pipeline import annotate_frame, auto_minmass, track_movie
+from rollers.tracking.refine import REFINEMENTS, refine_disc
 
 __all__ = [
     "COLUMNS",

@@ -5,8 +5,7 @@ the worker processes forked from it start ready (no per-worker compile time).
 """
 
 import numpy as np
-
-from tracking.detect import locate
+from rollers.tracking.detect import locate
 
 _frame = np.zeros((32, 32), np.uint16)
 _frame[14:19, 14:19] = 100

@@ -37,11 +37,11 @@ from typing import Any
 import numba
 import numpy as np
 import pandas as pd
+from rollers.tracking.io import Movie, open_movie
+from rollers.tracking.refine import REFINEMENTS, refine_disc
 from tqdm.auto import tqdm
 
-from rollers_core import InputError, check_positive
-from tracking.io import Movie, open_movie
-from tracking.refine import REFINEMENTS, refine_disc
+from rollers.core import InputError, check_positive
 
 COLUMNS = ["y", "x", "mass", "size", "ecc", "signal", "raw_mass", "ep", "frame"]
 ENGINES = ("fast", "trackpy")
@@ -795,7 +795,7 @@ def _run_chunks(
     methods = multiprocessing.get_all_start_methods()
     context = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
     if "forkserver" in methods:
-        context.set_forkserver_preload(["tracking._worker"])
+        context.set_forkserver_preload(["rollers.tracking._worker"])
     spec = movie.spec
     in_flight: list[Future] = []
     with ProcessPoolExecutor(max_workers=processes, mp_context=context) as pool:

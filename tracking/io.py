@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from rollers_core import InputError
+from rollers.core import InputError
 
 TIFF_SUFFIXES = (".tif", ".tiff")
 VIDEO_SUFFIXES = (".avi", ".mp4", ".mov", ".mkv")

@@ -26,9 +26,9 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
+from rollers.analysis.table import make_table
 
-from analysis.table import make_table
-from rollers_core import InputError, check_positive
+from rollers.core import InputError, check_positive
 
 PREDICTORS = (None, "nearest_velocity")
 #: Column dtypes of the feature file: positions and frame exact, the rest compact.

@@ -10,17 +10,17 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
-
-from rollers_core import InputError, atomic_output, check_positive
-from tracking.detect import (
+from rollers.tracking.detect import (
     detection_params,
     iter_locate_frames,
     locate,
     suggest_minmass,
     warn_no_features,
 )
-from tracking.io import Movie, open_movie
-from tracking.link import FeatureFile, link_feature_file
+from rollers.tracking.io import Movie, open_movie
+from rollers.tracking.link import FeatureFile, link_feature_file
+
+from rollers.core import InputError, atomic_output, check_positive
 
 
 def track_movie(

@@ -46,7 +46,7 @@ import numba
 import numpy as np
 import pandas as pd
 
-from rollers_core import InputError
+from rollers.core import InputError
 
 #: Sub-pixel refinements :func:`tracking.detect.locate` offers after trackpy's centroid.
 REFINEMENTS = (None, "disc")

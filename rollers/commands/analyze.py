@@ -8,7 +8,7 @@ import os
 import sys
 from pathlib import Path
 
-from rollers_core import InputError, atomic_output
+from rollers.core import InputError, atomic_output
 
 HELP = "statistics and figures of one trajectory table (speed, VACF, D, MSD, alpha, l_c/L)"
 
@@ -96,15 +96,15 @@ def register(subparsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Analyse ``args.table``; write the summary and figures atomically."""
-    from analysis import read_table
-    from analysis.summary import analyze_table
+    from rollers.analysis import read_table
+    from rollers.analysis.summary import analyze_table
 
     if args.bootstrap < 0:
         raise InputError(f"--bootstrap must be >= 0, got {args.bootstrap}")
     table = read_table(args.table)
     obstacles = None
     if args.obstacles:
-        from lattice import load_lattice
+        from rollers.lattice import load_lattice
 
         try:
             obstacles = load_lattice(args.obstacles)
@@ -142,7 +142,7 @@ def run(args: argparse.Namespace) -> int:
         "summary.json": (json.dumps(summary, indent=2, allow_nan=False) + "\n").encode()
     }
     if not args.no_figures:
-        from analysis.plots import analysis_figures, png_bytes
+        from rollers.analysis.plots import analysis_figures, png_bytes
 
         for name, fig in analysis_figures(result).items():
             files[f"{name}.png"] = png_bytes(fig)

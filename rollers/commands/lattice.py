@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rollers_core import InputError, check_positive
+from rollers.core import InputError, check_positive
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp")
 TIFF_SUFFIXES = (".tif", ".tiff")
@@ -76,8 +76,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Segment, write the lattice and the overlay, print the numbers."""
-    from lattice.core import save_lattice
-    from lattice.segment import plot_overlay, segment_posts
+    from rollers.lattice.core import save_lattice
+    from rollers.lattice.segment import plot_overlay, segment_posts
 
     pixel_size = check_positive("--pixel-size", args.pixel_size)
     if args.post_radius_um is not None:
@@ -111,7 +111,7 @@ def read_post_image(path: str, background: str = "median", max_frames: int = 51)
     videos and folders of frames go through :func:`tracking.open_movie` and
     :func:`lattice.segment.background_from_frames` (median or minimum over time).
     """
-    from lattice.segment import background_from_frames
+    from rollers.lattice.segment import background_from_frames
 
     name = os.fspath(path)
     if not os.path.exists(name):
@@ -125,7 +125,7 @@ def read_post_image(path: str, background: str = "median", max_frames: int = 51)
             return _read_still(name)
         return background_from_frames(stack, background, max_frames)
     try:
-        from tracking import open_movie
+        from rollers.tracking import open_movie
     except ImportError as error:  # tracking is optional for this command
         raise InputError(f"{name}: cannot read movies without the tracking package") from error
     movie = open_movie(name)

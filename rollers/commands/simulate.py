@@ -5,9 +5,9 @@ from __future__ import annotations
 import argparse
 import dataclasses
 
-from analysis import write_table
-from rollers_core import InputError
-from simulate import ENGINES, SimParams, simulate, to_physical_units
+from rollers.analysis import write_table
+from rollers.core import InputError
+from rollers.simulate import ENGINES, SimParams, simulate, to_physical_units
 
 _DEFAULTS = SimParams()
 

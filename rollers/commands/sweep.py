@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from simulate.sweep import expand_tasks, is_finished, load_config, result_path, run_sweep
+from rollers.simulate.sweep import expand_tasks, is_finished, load_config, result_path, run_sweep
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

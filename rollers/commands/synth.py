@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from rollers_core import InputError
+from rollers.core import InputError
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -58,9 +58,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``rollers synth``."""
-    from analysis import read_table, write_table
-    from lattice import load_lattice
-    from simulate.movie import movie_lattice, render_movie, roller_motion
+    from rollers.analysis import read_table, write_table
+    from rollers.lattice import load_lattice
+    from rollers.simulate.movie import movie_lattice, render_movie, roller_motion
 
     height, width = args.shape
     field = (width * args.pixel_size, height * args.pixel_size)

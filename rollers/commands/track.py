@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from rollers_core import InputError
+from rollers.core import InputError
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -101,8 +101,8 @@ def _frames(value: str | None) -> range | None:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``rollers track``."""
-    from analysis import write_table
-    from tracking import annotate_frame, track_movie
+    from rollers.analysis import write_table
+    from rollers.tracking import annotate_frame, track_movie
 
     options = {
         "separation": args.separation,

@@ -16,8 +16,8 @@ from typing import Any
 
 import pandas as pd
 
+from rollers.core import InputError, atomic_output
 from rollers.report import Number
-from rollers_core import InputError, atomic_output
 
 CURVES = ("speed_pdf", "msd", "vacf", "alpha_t", "radial")
 #: Keys of ``[analysis]`` in the experiment TOML (keywords of analysis.analyze_table).
@@ -34,9 +34,9 @@ def analyze_to_folder(
     progress: bool = True,
 ) -> dict[str, Any]:
     """Run the analysis of one movie and write its outputs into ``folder``."""
-    from analysis import analyze_table, read_table
-    from analysis.plots import analysis_figures, png_bytes
-    from lattice.core import load_lattice
+    from rollers.analysis import analyze_table, read_table
+    from rollers.analysis.plots import analysis_figures, png_bytes
+    from rollers.lattice.core import load_lattice
 
     table = read_table(Path(track_folder) / "tracks.parquet")
     lattice = load_lattice(Path(segment_folder) / "lattice.parquet")

@@ -128,8 +128,8 @@ def _across_figures(
     rho_c: float,
     numbers: list[Number],
 ) -> list[ReportFigure]:
-    from analysis import linear_fit
-    from analysis.plots import fig1e, fig2a, fig2b, fig2c, fig2d
+    from rollers.analysis import linear_fit
+    from rollers.analysis.plots import fig1e, fig2a, fig2b, fig2c, fig2d
 
     frame = _densities(summaries)
     order = list(frame["movie"])

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from rollers_core import InputError, __version__
+from rollers.core import InputError, __version__
 
 MANIFEST = "manifest.json"
 _SAMPLE_BYTES = 1 << 20  # head and tail bytes hashed per file: cheap on a 10 GB movie

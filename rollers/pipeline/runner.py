@@ -15,10 +15,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from rollers.core import InputError
 from rollers.experiment import Acquisition, Experiment
 from rollers.pipeline import stages as stage_functions
 from rollers.pipeline.cache import StageCache, StageResult, StageSpec, fingerprint
-from rollers_core import InputError
 
 
 @dataclass(frozen=True)

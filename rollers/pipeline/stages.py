@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from rollers_core import InputError
+from rollers.core import InputError
 
 #: Versions of the stage outputs; bump one to invalidate its cached outputs.
 VERSIONS = {"track": "1", "segment": "1", "analyze": "2", "compare": "3"}
@@ -76,7 +76,7 @@ def _source_hash(packages: tuple[str, ...]) -> str:
 
 def movie_frame_shape(path: str | os.PathLike[str]) -> tuple[int, int]:
     """Frame shape ``(rows, columns)`` of a movie, read from its header."""
-    from tracking.io import open_movie
+    from rollers.tracking.io import open_movie
 
     movie = open_movie(path)
     try:
@@ -106,7 +106,7 @@ def image_shape(path: str | os.PathLike[str]) -> tuple[int, int]:
 
 def read_image(path: str | os.PathLike[str]) -> np.ndarray:
     """A still picture as a 2-D float array (colour converted to grey)."""
-    from tracking.io import to_grey
+    from rollers.tracking.io import to_grey
 
     name = os.fspath(path)
     try:
@@ -128,7 +128,7 @@ def detection_function() -> Callable[..., Any] | set[str]:
     """What ``[detection]`` may override: tracking.track_movie's keywords, and trackpy.locate's
     (track_movie forwards its ``**detect_options`` there)."""
     try:
-        from tracking import track_movie
+        from rollers.tracking import track_movie
     except ImportError:
         return _accept_anything
     names = _keywords(track_movie)
@@ -144,7 +144,7 @@ def detection_function() -> Callable[..., Any] | set[str]:
 def segmentation_function() -> Callable[..., Any]:
     """The function whose keywords ``[segmentation]`` overrides (post segmentation)."""
     try:
-        from lattice.segment import segment_posts
+        from rollers.lattice.segment import segment_posts
     except ImportError:
         return _accept_anything
     return segment_posts
@@ -181,8 +181,8 @@ def call_with_supported(function: Callable[..., Any], *args: Any, **kwargs: Any)
 
 def track_acquisition(acquisition: Any, folder: Path, *, progress: bool = True) -> dict[str, Any]:
     """Track the movie (tracking.track_movie) and write ``tracks.parquet`` in um and s."""
-    from analysis.table import write_table
-    from tracking import track_movie
+    from rollers.analysis.table import write_table
+    from rollers.tracking import track_movie
 
     extras: dict[str, Any] = {
         "progress": progress,
@@ -214,13 +214,13 @@ def segment_acquisition(acquisition: Any, folder: Path, *, progress: bool = True
     ``segmentation.json`` (both density estimates, fit diagnostics) and ``background.npy``
     (the image segmented, for the report's trajectory figures).
     """
-    from lattice.core import save_lattice
-    from lattice.segment import background_from_frames, segment_posts
+    from rollers.lattice.core import save_lattice
+    from rollers.lattice.segment import background_from_frames, segment_posts
 
     if acquisition.posts is not None:
         image = read_image(acquisition.posts)
     else:
-        from tracking.io import open_movie
+        from rollers.tracking.io import open_movie
 
         movie = open_movie(acquisition.movie)
         try:

@@ -6,7 +6,7 @@ TOML grid of parameters (:func:`load_config`) expanded into tasks with stable id
 scheduler, one atomically written Parquet file per task (:mod:`simulate.sweep.results`).
 """
 
-from simulate.sweep.config import (
+from rollers.simulate.sweep.config import (
     DEFAULT_TASK,
     SweepConfig,
     SweepTask,
@@ -15,7 +15,7 @@ from simulate.sweep.config import (
     resolve_task,
     task_id,
 )
-from simulate.sweep.results import (
+from rollers.simulate.sweep.results import (
     collect_results,
     is_finished,
     read_result,
@@ -23,7 +23,7 @@ from simulate.sweep.results import (
     result_path,
     write_result,
 )
-from simulate.sweep.runner import SweepReport, run_sweep
+from rollers.simulate.sweep.runner import SweepReport, run_sweep
 
 __all__ = [
     "DEFAULT_TASK",

@@ -21,9 +21,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from rollers_core import InputError
+from rollers.core import InputError
 
-DEFAULT_TASK = "simulate.sweep.tasks:simulate_and_analyse"
+DEFAULT_TASK = "rollers.simulate.sweep.tasks:simulate_and_analyse"
 _NAME_PATTERN = re.compile(r"^[A-Za-z0-9_.-]+$")
 _TOP_LEVEL_KEYS = ("sweep", "params", "grid")
 _SWEEP_KEYS = ("name", "task", "description")
@@ -82,7 +82,7 @@ def load_config(config: str | os.PathLike[str] | Mapping[str, Any] | SweepConfig
 
         [sweep]
         name = "fig3"                  # letters, digits, "_", "-", "."
-        task = "simulate.sweep.tasks:simulate_and_analyse"   # optional (the default)
+        task = "rollers.simulate.sweep.tasks:simulate_and_analyse"   # optional (the default)
         description = "Fig. 3: B l/v0 = 100 around rho pi l^2 = 1.17"
 
         [params]                       # shared by every task; nested tables allowed

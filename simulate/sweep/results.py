@@ -3,7 +3,7 @@
 A result file ``<task_id>.parquet`` holds the task's curves (a table with a ``t`` column,
 e.g. the MSD and alpha(t) of paper Figs. 3-5) and, in its Parquet metadata, the task id,
 its parameters, the task function, a summary and the wall time. It is written atomically
-(:func:`rollers_core.atomic_output`), so a file with its final name is always complete: an
+(:func:`rollers.core.atomic_output`), so a file with its final name is always complete: an
 interrupted sweep never leaves a half-written result that a later run would trust.
 """
 
@@ -20,7 +20,7 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from rollers_core import InputError, __version__, atomic_output
+from rollers.core import InputError, __version__, atomic_output
 
 RESULT_SUFFIX = ".parquet"
 _META_KEY = b"rollers_sweep"

@@ -21,10 +21,7 @@ from pathlib import Path
 from typing import Any
 
 import pandas as pd
-from tqdm.auto import tqdm
-
-from rollers_core import InputError, atomic_output
-from simulate.sweep.config import (
+from rollers.simulate.sweep.config import (
     SweepConfig,
     SweepTask,
     TaskFunction,
@@ -32,7 +29,10 @@ from simulate.sweep.config import (
     load_config,
     resolve_task,
 )
-from simulate.sweep.results import is_finished, result_path, write_result
+from rollers.simulate.sweep.results import is_finished, result_path, write_result
+from tqdm.auto import tqdm
+
+from rollers.core import InputError, atomic_output
 
 LOCK_NAME = ".sweep.lock"
 JOURNAL_NAME = "journal.log"

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from rollers_core import InputError
+from rollers.core import InputError
 
 SEED = "seed"
 CURVE_COLUMNS = ("t", "msd", "msd_sem", "alpha", "alpha_sem", "n")
@@ -51,7 +51,7 @@ def pool_curves(curves: pd.DataFrame, by: Sequence[str] | None = None) -> pd.Dat
         ``by`` columns, ``t``, ``msd``, ``msd_sem``, ``alpha``, ``alpha_sem``,
         ``n_tasks``.
     """
-    from analysis import local_exponent
+    from rollers.analysis import local_exponent
 
     by = list(point_columns(curves) if by is None else by)
     parts = []
@@ -120,7 +120,7 @@ def alpha_at(
     DataFrame
         Index: control values; columns: the times.
     """
-    from analysis import local_exponent
+    from rollers.analysis import local_exponent
 
     rows = {}
     for value, group in pooled.groupby(control, sort=True):

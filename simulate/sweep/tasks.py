@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from rollers_core import InputError
+from rollers.core import InputError
 
 ANALYSIS_KEY = "analysis"
 ENGINE_KEY = "engine"
@@ -47,7 +47,7 @@ def simulate_and_analyse(params: Mapping[str, Any]) -> tuple[pd.DataFrame, dict[
     """
     import time
 
-    from simulate import simulate
+    from rollers.simulate import simulate
 
     sim_params, engine, options = _split_params(params)
     started = time.perf_counter()
@@ -68,7 +68,7 @@ simulate_and_analyse.validate_params = _validate  # type: ignore[attr-defined]
 
 
 def _split_params(params: Mapping[str, Any]) -> tuple[Any, str, dict[str, Any]]:
-    from simulate import SimParams
+    from rollers.simulate import SimParams
 
     values = dict(params)
     engine = str(values.pop(ENGINE_KEY, "fast"))
@@ -122,7 +122,7 @@ def analyse_table(
         ``n_particles``, ``n_realizations``, ``n_blocks``, ``error_blocks``,
         ``t_last``, ``msd_last``, ``alpha_last`` (mean alpha over the last decade).
     """
-    from analysis import local_exponent, msd_from_origin
+    from rollers.analysis import local_exponent, msd_from_origin
 
     labels, kind = _block_labels(table, n_blocks)
     times, sums, counts = None, [], []

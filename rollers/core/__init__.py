@@ -3,16 +3,16 @@
 Every other package may import this one; it imports none of them. It holds no physics.
 """
 
-from rollers_core.files import atomic_output
-from rollers_core.validate import (
+from rollers import __version__
+from rollers.core.files import atomic_output
+from rollers.core.resources import data_path
+from rollers.core.validate import (
     InputError,
     check_finite,
     check_in_range,
     check_positive,
     check_probability,
 )
-
-__version__ = "0.1.0"
 
 __all__ = [
     "InputError",
@@ -22,4 +22,5 @@ __all__ = [
     "check_in_range",
     "check_positive",
     "check_probability",
+    "data_path",
 ]
