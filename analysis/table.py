@@ -144,7 +144,8 @@ def validate_table(table: pd.DataFrame) -> pd.DataFrame:
         Naming the first column and problem found: a missing column, a non-integer
         ``particle``/``frame``, NaN or infinite positions, duplicate ``(particle, frame)``,
         frames not increasing within a particle, unknown units, a non-positive ``dt``,
-        or a non-uniform table without ``t``.
+        a non-uniform table without ``t``, or a uniform table whose ``t`` is not
+        ``frame * dt`` (e.g. ``t`` in ms with ``dt`` in s).
     """
     if not isinstance(table, pd.DataFrame):
         raise InputError(
@@ -169,6 +170,8 @@ def validate_table(table: pd.DataFrame) -> pd.DataFrame:
     _check_order(table)
     if not table.attrs["uniform"] and "t" not in table:
         raise InputError("a table whose frames are not uniform in time needs a 't' column")
+    if table.attrs["uniform"] and "t" in table:
+        _check_uniform_times(table)
     return table
 
 
@@ -365,6 +368,30 @@ def _check_order(table: pd.DataFrame) -> None:
                 f"column 't' is not increasing with frame within particle {particle[row]} "
                 f"(row {row})"
             )
+
+
+def _check_uniform_times(table: pd.DataFrame) -> None:
+    """Refuse a uniform table whose ``t`` is not ``frame * dt``.
+
+    Some statistics read ``t`` and others ``frame * dt``; if the two disagree (``t`` in ms
+    while ``dt`` is in s, a shifted clock) the results are silently inconsistent. Rounding
+    is allowed: a thousandth of a frame interval, or one part in a million of the time
+    (``t`` stored as float32).
+    """
+    dt = float(table.attrs["dt"])
+    t = table["t"].to_numpy(dtype=np.float64)
+    expected = table["frame"].to_numpy(dtype=np.float64) * dt
+    tolerance = np.maximum(1e-3 * dt, 1e-6 * np.abs(expected))
+    bad = np.abs(t - expected) > tolerance
+    if bad.any():
+        row = int(np.argmax(bad))
+        unit = table.attrs["time_unit"]
+        raise InputError(
+            f"column 't' disagrees with frame * dt at {int(bad.sum())} row(s), first at row "
+            f"{row}: t = {t[row]:.6g} but frame {int(table['frame'].iat[row])} * dt "
+            f"{dt:.6g} {unit} = {expected[row]:.6g}; give t in {unit} with dt = time between "
+            "frames, or make the table with uniform=False"
+        )
 
 
 def _as_int64(series: pd.Series, name: str) -> pd.Series:
