@@ -111,5 +111,5 @@ def __getattr__(name: str):
     if name in ("plots", "theory"):
         import importlib
 
-        return importlib.import_module(f"analysis.{name}")
-    raise AttributeError(f"module 'analysis' has no attribute {name!r}")
+        return importlib.import_module(f"rollers.analysis.{name}")
+    raise AttributeError(f"module 'rollers.analysis' has no attribute {name!r}")

@@ -1,21 +1,28 @@
 """Simulation of rollers among posts (paper eqs. 1-2) and synthetic movies.
 
 ``simulate(SimParams(...))`` returns a trajectory table; ``simulate_trajectories`` runs
-given start states on a given :class:`lattice.Lattice`. Two engines: "fast" (exact free
-flight + adaptive Dormand-Prince with event location at disc boundaries) and "reference"
-(the paper's forward Euler with its adaptive step).
+given start states on a given :class:`rollers.lattice.Lattice`. Two engines: "fast" (exact
+free flight + adaptive Dormand-Prince with event location at disc boundaries) and
+"reference" (the paper's forward Euler with its adaptive step).
+
+The names below are imported on first use, so that ``rollers.simulate.params`` (the
+command line's defaults) does not load numba.
 """
 
-from rollers.simulate.params import SimParams
-from rollers.simulate.run import (
-    ENGINES,
-    Trajectories,
-    initial_states,
-    realization_setup,
-    simulate,
-    simulate_trajectories,
-    to_physical_units,
-)
+from typing import TYPE_CHECKING
+
+from rollers.core.lazy import lazy_exports
+
+if TYPE_CHECKING:
+    from rollers.simulate.params import ENGINES, SimParams
+    from rollers.simulate.run import (
+        Trajectories,
+        initial_states,
+        realization_setup,
+        simulate,
+        simulate_trajectories,
+        to_physical_units,
+    )
 
 __all__ = [
     "ENGINES",
@@ -27,3 +34,17 @@ __all__ = [
     "simulate_trajectories",
     "to_physical_units",
 ]
+
+__getattr__, __dir__ = lazy_exports(
+    __name__,
+    {
+        "ENGINES": "params",
+        "SimParams": "params",
+        "Trajectories": "run",
+        "initial_states": "run",
+        "realization_setup": "run",
+        "simulate": "run",
+        "simulate_trajectories": "run",
+        "to_physical_units": "run",
+    },
+)

@@ -9,15 +9,20 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
-
-import numpy as np
+from typing import TYPE_CHECKING, Any
 
 from rollers.core import InputError, check_positive
 
+if TYPE_CHECKING:
+    import numpy as np
+
 PLACEMENTS = ("outside", "anywhere")
+#: Integrators of :func:`rollers.simulate.simulate`: exact free flight with adaptive
+#: Dormand-Prince steps, or the paper's forward Euler.
+ENGINES = ("fast", "reference")
 
 
 @dataclass(frozen=True)
@@ -117,7 +122,7 @@ class SimParams:
         self._check_sampling()
         if self.placement not in PLACEMENTS:
             raise InputError(f"placement must be one of {list(PLACEMENTS)}, got {self.placement!r}")
-        if not isinstance(self.seed, int | np.integer) or self.seed < 0:
+        if not isinstance(self.seed, numbers.Integral) or self.seed < 0:
             raise InputError(f"seed must be a non-negative integer, got {self.seed!r}")
         check_positive("tol", self.tol)
         check_positive("noise_dt", self.noise_dt)
@@ -161,6 +166,8 @@ class SimParams:
         Uniform: ``k dt_out`` up to ``t_max``. Log: 0 then
         ``log_t_min * 10**(k / points_per_decade)`` up to ``t_max`` (``t_max`` included).
         """
+        import numpy as np  # here, so that the command line's defaults do not load numpy
+
         if self.dt_out is not None:
             n = math.floor(self.t_max / self.dt_out * (1 + 1e-12))
             return np.arange(n + 1) * self.dt_out
@@ -185,12 +192,14 @@ class SimParams:
 
 
 def _check_count(name: str, value: object) -> int:
-    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < 1:
         raise InputError(f"{name} must be a positive integer, got {value!r}")
     return int(value)
 
 
 def _plain(value: Any) -> Any:
+    import numpy as np
+
     if isinstance(value, np.generic):
         return value.item()
     return value

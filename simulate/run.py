@@ -20,13 +20,11 @@ from rollers.analysis.table import make_table
 from rollers.lattice import Lattice, poisson_lattice
 from rollers.lattice.neighbors import build_cells
 from rollers.simulate import _kernels
-from rollers.simulate.params import SimParams
+from rollers.simulate.params import ENGINES, SimParams
 from scipy.spatial import cKDTree
 from tqdm.auto import tqdm
 
 from rollers.core import InputError, __version__
-
-ENGINES = ("fast", "reference")
 
 
 @dataclass

@@ -7,10 +7,12 @@ import json
 import math
 import os
 from pathlib import Path
-
-import numpy as np
+from typing import TYPE_CHECKING
 
 from rollers.core import InputError, check_positive
+
+if TYPE_CHECKING:
+    import numpy as np
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp")
 TIFF_SUFFIXES = (".tif", ".tiff")
@@ -134,6 +136,7 @@ def read_post_image(path: str, background: str = "median", max_frames: int = 51)
 
 def _read_still(name: str) -> np.ndarray:
     import cv2
+    import numpy as np
 
     image = cv2.imread(name, cv2.IMREAD_UNCHANGED | cv2.IMREAD_ANYDEPTH)
     if image is None and name.lower().endswith(TIFF_SUFFIXES):
@@ -211,6 +214,8 @@ def _print_numbers(numbers: dict) -> None:
 
 
 def _plain(value):
+    import numpy as np
+
     if isinstance(value, np.generic):
         return value.item()
     if isinstance(value, float) and math.isnan(value):

@@ -7,7 +7,6 @@ import shlex
 import sys
 
 from rollers.experiment import COMPARE_SOURCES, load_experiment
-from rollers.pipeline.runner import check_out_dir, run_experiment
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -41,6 +40,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run_command(args: argparse.Namespace) -> int:
     """Check everything, run the pipeline and print the report's path."""
+    from rollers.pipeline.runner import check_out_dir, run_experiment
+
     out = check_out_dir(args.out)
     experiment = load_experiment(args.experiment)
     result = run_experiment(

@@ -5,9 +5,8 @@ from __future__ import annotations
 import argparse
 import dataclasses
 
-from rollers.analysis import write_table
 from rollers.core import InputError
-from rollers.simulate import ENGINES, SimParams, simulate, to_physical_units
+from rollers.simulate.params import ENGINES, SimParams
 
 _DEFAULTS = SimParams()
 
@@ -108,6 +107,9 @@ def _main(args: argparse.Namespace) -> int:
         raise InputError(f"{args.output}: the output table must end in .parquet")
     if (args.l_um is None) != (args.v0_um_s is None):
         raise InputError("give both --l-um and --v0-um-s for physical units, or neither")
+    from rollers.analysis import write_table
+    from rollers.simulate import simulate, to_physical_units
+
     params = params_from_args(args)
     table = simulate(
         params, engine=args.engine, progress=not args.no_progress, threads=args.threads

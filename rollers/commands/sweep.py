@@ -6,8 +6,6 @@ import argparse
 import sys
 from pathlib import Path
 
-from rollers.simulate.sweep import expand_tasks, is_finished, load_config, result_path, run_sweep
-
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``sweep`` subcommand."""
@@ -41,6 +39,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _main(args: argparse.Namespace) -> int:
+    from rollers.simulate.sweep import run_sweep
+
     if args.list:
         return _list(args)
     report = run_sweep(
@@ -61,6 +61,8 @@ def _main(args: argparse.Namespace) -> int:
 
 
 def _list(args: argparse.Namespace) -> int:
+    from rollers.simulate.sweep import expand_tasks, is_finished, load_config, result_path
+
     config = load_config(args.config)
     for task in expand_tasks(config):
         done = is_finished(result_path(args.out, task.task_id), task.task_id)

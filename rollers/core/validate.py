@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
-import numpy as np
+if TYPE_CHECKING:
+    import numpy as np
 
 
 class InputError(ValueError):
@@ -57,6 +59,8 @@ def check_probability(name: str, value: object) -> float:
 
 def check_finite(name: str, array: np.ndarray) -> np.ndarray:
     """Raise if ``array`` holds NaN or infinity, saying how many and where the first is."""
+    import numpy as np  # here: the command line imports this module to build its menu
+
     array = np.asarray(array)
     bad = ~np.isfinite(array)
     if bad.any():
