@@ -2,9 +2,9 @@
 
 Renders the synthetic bright-field post pictures of the tests (b = 10 um at 1.15 um/px,
 gradient 0.3, vignetting 0.1, SNR 20) at rho pi b^2 = 0.1, 0.45 and 1.1 and times
-``lattice.segment.segment_posts`` with the given radius, side by side in one run, for
+``lattice.segmentation.segment_posts`` with the given radius, side by side in one run, for
 
-* *after*: the working tree's ``lattice.segment``;
+* *after*: the working tree's ``lattice.segmentation``;
 * *before*: ``lattice/segment.py`` and the private modules of ``lattice/`` as they were
   at ``--reference-commit`` (read with ``git show``, imported as a private package from a
   temporary folder; its numba kernels are compiled once on a small warm-up picture, outside
@@ -83,7 +83,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     args = parser.parse_args(argv)
 
-    from rollers.lattice.segment import segment_posts
+    from rollers.lattice.segmentation import segment_posts
 
     with tempfile.TemporaryDirectory() as folder:
         before = (

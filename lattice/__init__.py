@@ -4,7 +4,6 @@ segmentation of post images and void percolation.
 Bottom of the dependency graph: imports nothing of the toolkit but ``rollers.core``.
 """
 
-from rollers.lattice._segment_hidden import corrected_rho_pi_b2, hidden_fraction
 from rollers.lattice.core import Lattice, load_lattice, save_lattice
 from rollers.lattice.generate import poisson_lattice, poisson_lattice_reduced
 from rollers.lattice.neighbors import CellList
@@ -18,9 +17,11 @@ from rollers.lattice.percolation import (
     wrapping_radii,
     wrapping_radius,
 )
-from rollers.lattice.segment import (
+from rollers.lattice.segmentation import (
     Segmentation,
     background_from_frames,
+    corrected_rho_pi_b2,
+    hidden_fraction,
     plot_overlay,
     segment_posts,
 )

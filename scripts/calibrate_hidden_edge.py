@@ -1,12 +1,12 @@
-"""Calibrate ``lattice._segment_hidden.MIN_VISIBLE_EDGE`` on synthetic post pictures.
+"""Calibrate ``lattice.segmentation.hidden.MIN_VISIBLE_EDGE`` on synthetic post pictures.
 
 The count correction assumes that :func:`lattice.segment_posts` counts as many posts as
-show at least ``MIN_VISIBLE_EDGE`` of their circumference (``lattice._segment_hidden``).
+show at least ``MIN_VISIBLE_EDGE`` of their circumference (``lattice.segmentation.hidden``).
 That depends on the segmentation's rules, so it must be redone when they change. For
 each picture (seeds ``1000 + 100 rho pi b^2 + k``, which the tests do not use) this prints
 the edge fraction ``e*`` at which the count of posts showing more equals the count found,
 and, for each candidate limit, the corrected density against the truth (the hidden
-fraction from a seeded Monte Carlo, as the table in ``lattice._segment_hidden``).
+fraction from a seeded Monte Carlo, as the table in ``lattice.segmentation.hidden``).
 
 Usage::
 
@@ -24,8 +24,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
-from rollers.lattice._segment_hidden import hidden_fraction_monte_carlo, visible_edge_fractions
-from rollers.lattice.segment import segment_posts
+from rollers.lattice.segmentation import segment_posts
+from rollers.lattice.segmentation.hidden import hidden_fraction_monte_carlo, visible_edge_fractions
 from test_segment_truth import B_UM, PIXEL_UM, post_picture
 
 CANDIDATES = (0.005, 0.01, 0.015, 0.02, 0.03)

@@ -9,9 +9,10 @@ For every true post that :func:`lattice.segment_posts` misses (no found centre w
   both with and without it (so that the gain is the new disc's alone).
 
 A miss whose gain at the true centre is below the segmentation's acceptance rule
-(``lattice.segment.EXACT_SPLIT_CHI2`` = 20 variances) is one that no proposal could have
-kept; the summary line gives the recall if every miss with a gain above 15 variances had
-been found too (an optimistic ceiling of this picture at this noise).
+(``ExactRules.split_chi2`` of ``lattice.segmentation.exact_stage``, 20 variances) is one
+that no proposal could have kept; the summary line gives the recall if every miss with a
+gain above 15 variances had been found too (an optimistic ceiling of this picture at this
+noise).
 
 Usage::
 
@@ -29,9 +30,8 @@ from scipy.spatial import cKDTree
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
-from rollers.lattice import _segment_exact as exact_model
-from rollers.lattice._segment_hidden import visible_edge_fractions
-from rollers.lattice.segment import segment_posts
+from rollers.lattice.segmentation import exact_model, segment_posts
+from rollers.lattice.segmentation.hidden import visible_edge_fractions
 from test_segment_truth import B_UM, PIXEL_UM, match, post_picture
 
 EXPOSED_BINS = (0.0, 0.01, 0.03, 0.10, 1.01)

@@ -7,7 +7,7 @@ an uneven illumination and spoiled by Gaussian noise. The area coverage is sub-p
 accurate (8 x 8 or 16 x 16 supersampling of the union inside every pixel that an edge
 crosses), so that centre errors well below a pixel can be measured against the truth.
 
-Pixel convention (shared with :mod:`lattice.segment` and trackpy): pixel ``(row i,
+Pixel convention (shared with :mod:`lattice.segmentation` and trackpy): pixel ``(row i,
 column j)`` is centred on ``x = j * pixel_size_um, y = i * pixel_size_um`` and covers
 ``[j - 1/2, j + 1/2) x [i - 1/2, i + 1/2)`` pixels; the image window is therefore
 ``(-p/2, (W - 1/2) p, -p/2, (H - 1/2) p)`` with ``p = pixel_size_um``.

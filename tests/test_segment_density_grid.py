@@ -10,7 +10,7 @@ Where the issue's target is not met the test keeps the target and is marked stri
 with the measured number. The raw count misses the posts that others hide almost entirely
 (no picture shows them: ~4% of all posts at rho pi b^2 = 0.89, ~8% at 1.1, Poisson
 geometry), so it cannot come within 3% at high density; the count corrected for them
-(``rho_pi_b2_corrected``, lattice._segment_hidden) and -ln(1 - covered) are tested at every
+(``rho_pi_b2_corrected``, lattice.segmentation.hidden) and -ln(1 - covered) are tested at every
 density. At 0.89 the raw count comes out -2.9%, inside the target only because false posts
 offset part of the hidden ones: marked xfail, not strict.
 """
@@ -18,7 +18,7 @@ offset part of the hidden ones: marked xfail, not strict.
 import math
 
 import pytest
-from rollers.lattice.segment import segment_posts
+from rollers.lattice.segmentation import segment_posts
 from test_segment_truth import B_UM, PIXEL_UM, post_picture, score
 
 DENSITIES = (0.1, 0.3, 0.45, 0.75, 0.89, 1.1)

@@ -1,9 +1,10 @@
-"""The exact picture model of the last segmentation rounds (lattice._segment_exact)."""
+"""The exact picture model of the last segmentation rounds (lattice.segmentation.exact_model)."""
 
 import numpy as np
 import pytest
-from rollers.lattice import _segment_exact as exact
-from rollers.lattice.segment import segment_posts
+from rollers.lattice.segmentation import exact_model as exact
+from rollers.lattice.segmentation import exact_stage, segment_posts
+from rollers.lattice.segmentation.exact_stage import ExactRules
 from rollers.simulate.post_image import disc_union_coverage, render_post_image
 from scipy import ndimage
 from scipy.spatial import cKDTree
@@ -31,7 +32,7 @@ def test_model_is_the_blurred_area_coverage_of_the_union(separation):
 def test_fast_product_model_misfits_close_pairs():
     """Why the exact stage exists: blurring each disc before the union is exact for
     crossing edges and wrong for parallel ones (posts 0.3 b apart: > 300 noise variances)."""
-    from rollers.lattice import _disc_model as model
+    from rollers.lattice.segmentation import fast_kernels as model
 
     centres = np.array([[40.3, 40.2], [40.3 + 0.3 * R_PX, 40.2]])
     truth = ndimage.gaussian_filter(disc_union_coverage(centres, R_PX, (80, 100)), 1.0)
@@ -91,7 +92,9 @@ def test_residual_structure_is_a_noise_z_score_that_flags_a_buried_post():
     rng = np.random.default_rng(6)
     grid = np.stack(np.meshgrid(np.arange(20, 400, 38.0), np.arange(20, 400, 38.0)), -1)
     centres = grid.reshape(-1, 2)
-    z_noise = exact.residual_structure(rng.normal(0, noise, (420, 420)), centres, R_PX, noise**2)
+    z_noise = exact_stage.residual_structure(
+        rng.normal(0, noise, (420, 420)), centres, R_PX, noise**2
+    )
     assert abs(z_noise.mean()) < 0.3
     assert 0.8 < z_noise.std() < 1.2
     # a post almost wholly under three others (its sliver is worth ~46 noise variances),
@@ -102,9 +105,9 @@ def test_residual_structure_is_a_noise_z_score_that_flags_a_buried_post():
     sliver = truth - exact.picture_model(posts[:3], R_PX, 1.0, truth.shape)
     assert np.sum(sliver**2) / noise**2 == pytest.approx(46, abs=3)
     without = picture - exact.picture_model(posts[:3], R_PX, 1.0, truth.shape)
-    assert exact.residual_structure(without, posts[:3], R_PX, noise**2).max() > 2.0
+    assert exact_stage.residual_structure(without, posts[:3], R_PX, noise**2).max() > 2.0
     with_it = picture - exact.picture_model(posts, R_PX, 1.0, truth.shape)
-    assert exact.residual_structure(with_it, posts, R_PX, noise**2).max() < 2.0
+    assert exact_stage.residual_structure(with_it, posts, R_PX, noise**2).max() < 2.0
 
 
 def test_a_post_half_under_a_fitted_disc_is_found_by_the_far_partner():
@@ -116,7 +119,8 @@ def test_a_post_half_under_a_fitted_disc_is_found_by_the_far_partner():
     others = np.array([[49.0, 32.1], [48.2, 31.7]])
     truth = disc_union_coverage(np.vstack([a, b, others]), R_PX, (90, 90))
     truth = ndimage.gaussian_filter(truth, 1.0)
-    kept = {0.0: 0, exact.FAR_PARTNER_STEP: 0}
+    far = ExactRules().far_partner_step
+    kept = {0.0: 0, far: 0}
     for seed in range(10):
         picture = truth + np.random.default_rng(seed).normal(0, noise, truth.shape)
         start = np.vstack([a, others])
@@ -128,13 +132,14 @@ def test_a_post_half_under_a_fitted_disc_is_found_by_the_far_partner():
         tree = cKDTree(discs)
         for far_step in kept:
             accept = 20 * noise**2
-            pair = exact._try_split(
-                picture, discs, tree, 0, [1, 2], R_PX, 1.0, accept, 3, 0.05, far_step
+            rules = ExactRules(min_pair_separation=0.05, far_partner_step=far_step)
+            pair = exact_stage._try_split(
+                picture, discs, tree, 0, [1, 2], R_PX, 1.0, accept, 3, rules
             )
             if pair is not None and pair[0] > accept:
                 kept[far_step] += int(np.hypot(*(pair[1] - b).T).min() < 0.2 * R_PX)
     assert kept[0.0] == 0
-    assert kept[exact.FAR_PARTNER_STEP] >= 7
+    assert kept[far] >= 7
 
 
 def test_a_missing_disc_mostly_under_others_is_added_back():
@@ -147,14 +152,15 @@ def test_a_missing_disc_mostly_under_others_is_added_back():
     truth = ndimage.gaussian_filter(disc_union_coverage(centres, R_PX, (90, 90)), 1.0)
     picture = truth + rng.normal(0, noise, truth.shape)
     touched = np.zeros(3, bool)
-    kept, added = exact._try_additions(
-        picture, centres[:3].copy(), touched, R_PX, 1.0, noise**2, 4.0, 30.0, None
+    rules = ExactRules(add_chi2=4.0, split_chi2=30.0)
+    kept, added = exact_stage._try_additions(
+        picture, centres[:3].copy(), touched, R_PX, 1.0, noise**2, rules, None
     )
     assert len(added) == 1
     assert np.hypot(*(added[0] - centres[3])) < 0.1 * R_PX
     assert np.abs(kept - centres[:3]).max() < 0.1 * R_PX
-    _, none_added = exact._try_additions(
-        picture, centres.copy(), np.zeros(4, bool), R_PX, 1.0, noise**2, 4.0, 30.0, None
+    _, none_added = exact_stage._try_additions(
+        picture, centres.copy(), np.zeros(4, bool), R_PX, 1.0, noise**2, rules, None
     )
     assert none_added == []
 

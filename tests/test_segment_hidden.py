@@ -1,10 +1,11 @@
-"""The count correction for posts no picture shows (lattice._segment_hidden)."""
+"""The count correction for posts no picture shows (lattice.segmentation.hidden)."""
 
 import math
 
 import numpy as np
 import pytest
-from rollers.lattice._segment_hidden import (
+from rollers.lattice.segmentation import segment_posts
+from rollers.lattice.segmentation.hidden import (
     MIN_VISIBLE_EDGE,
     TABLE_HIDDEN,
     TABLE_RHO_PI_B2,
@@ -13,7 +14,6 @@ from rollers.lattice._segment_hidden import (
     hidden_fraction_monte_carlo,
     visible_edge_fractions,
 )
-from rollers.lattice.segment import segment_posts
 from test_segment_truth import B_UM, PIXEL_UM, post_picture
 
 

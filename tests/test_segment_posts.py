@@ -7,7 +7,7 @@ import cv2
 import numpy as np
 import pytest
 from rollers.lattice.core import load_lattice
-from rollers.lattice.segment import background_from_frames, flatten_illumination, segment_posts
+from rollers.lattice.segmentation import background_from_frames, flatten_illumination, segment_posts
 from test_segment_truth import B_UM, PIXEL_UM, R_PX, post_picture, score
 
 from rollers.cli import main

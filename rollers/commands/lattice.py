@@ -79,7 +79,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     """Segment, write the lattice and the overlay, print the numbers."""
     from rollers.lattice.core import save_lattice
-    from rollers.lattice.segment import plot_overlay, segment_posts
+    from rollers.lattice.segmentation import plot_overlay, segment_posts
 
     pixel_size = check_positive("--pixel-size", args.pixel_size)
     if args.post_radius_um is not None:
@@ -111,9 +111,9 @@ def read_post_image(path: str, background: str = "median", max_frames: int = 51)
 
     Still pictures (PNG/JPEG/BMP, a single-page TIFF) are read as they are; TIFF stacks,
     videos and folders of frames go through :func:`tracking.open_movie` and
-    :func:`lattice.segment.background_from_frames` (median or minimum over time).
+    :func:`lattice.segmentation.background_from_frames` (median or minimum over time).
     """
-    from rollers.lattice.segment import background_from_frames
+    from rollers.lattice.segmentation import background_from_frames
 
     name = os.fspath(path)
     if not os.path.exists(name):

@@ -114,7 +114,7 @@ def movie_numbers(name: str, summary: Mapping[str, Any], result: Any = None) -> 
             None,
             "",
             "the post count corrected for the Poisson posts no picture shows "
-            f"(hidden fraction {_num(seg.get('hidden_fraction')):.3f}; lattice.segment)",
+            f"(hidden fraction {_num(seg.get('hidden_fraction')):.3f}; lattice.segmentation)",
         ),
         ("n_posts", "posts in the field", float(n_posts), None, "", "segmentation"),
         (

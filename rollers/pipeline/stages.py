@@ -144,7 +144,7 @@ def detection_function() -> Callable[..., Any] | set[str]:
 def segmentation_function() -> Callable[..., Any]:
     """The function whose keywords ``[segmentation]`` overrides (post segmentation)."""
     try:
-        from rollers.lattice.segment import segment_posts
+        from rollers.lattice.segmentation import segment_posts
     except ImportError:
         return _accept_anything
     return segment_posts
@@ -207,7 +207,7 @@ def track_acquisition(acquisition: Any, folder: Path, *, progress: bool = True) 
 
 
 def segment_acquisition(acquisition: Any, folder: Path, *, progress: bool = True) -> dict[str, Any]:
-    """Segment the posts (lattice.segment.segment_posts) from the picture or the movie.
+    """Segment the posts (lattice.segmentation.segment_posts) from the picture or the movie.
 
     Without a post picture, the movie's still background (temporal median, which removes
     the moving rollers) is segmented instead. Writes ``lattice.parquet`` (posts in um),
@@ -215,7 +215,7 @@ def segment_acquisition(acquisition: Any, folder: Path, *, progress: bool = True
     (the image segmented, for the report's trajectory figures).
     """
     from rollers.lattice.core import save_lattice
-    from rollers.lattice.segment import background_from_frames, segment_posts
+    from rollers.lattice.segmentation import background_from_frames, segment_posts
 
     if acquisition.posts is not None:
         image = read_image(acquisition.posts)

@@ -1,0 +1,337 @@
+"""The exact stage: splits into close pairs, new discs and removals decided on the misfit of
+the exact picture model (:mod:`~rollers.lattice.segmentation.exact_model`), with local refits."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from rollers.lattice.segmentation.exact_model import (
+    Crop,
+    _c,
+    fit_psf_sigma,
+    gaussian_kernel,
+    picture_model,
+)
+from scipy import ndimage
+from scipy.spatial import cKDTree
+from skimage.feature import peak_local_max
+
+# a pair whose discs end closer than MIN_PAIR_SEPARATION R is void. The pairs 0.05-0.1 R
+# apart missed on calibration pictures at rho pi b^2 = 0.45 gain 40-230 noise variances and
+# are real (0.03 R let a false pair through on a post cut by the picture's border). With R
+# fitted the limit was 0.1 (a coincident pair mimicked a larger radius); since the radius
+# is refitted on the exact model first, 0.05 gives the same posts there too
+MIN_PAIR_SEPARATION = 0.05
+FAR_PARTNER_SEPARATION = 0.5  # a far-partner pair must end this far apart (times R)
+FAR_PARTNER_ITERATIONS = 10  # Gauss-Newton steps from the far start (5 from the others)
+
+
+@dataclass(frozen=True)
+class ExactRules:
+    """When the exact stage changes the discs: screens in z-scores, thresholds in noise
+    variances, distances in units of the radius ``R``.
+
+    A disc is tried as a pair where its residual holds structure (z-score of
+    :func:`residual_structure` above ``try_z``; three directions above ``all_axes_z``), a
+    pair (or a new disc, proposed where it would gain ``add_chi2``) is kept when it lowers
+    the squared misfit by ``split_chi2``, a disc is removed when it explains less than
+    ``keep_chi2``. The last split trial of a disc with strong structure is a partner
+    ``far_partner_step`` R away (0: never). Split and keep at 20 (were 30), chosen on
+    calibration pictures the tests do not use (seeds 1045-1047 at rho pi b^2 = 0.45,
+    1110-1111 at 1.1): 7 more posts of 5933 at 0.45, +0.25 points of recall at 1.1,
+    precision -0.05 / -0.3 points; 15 found no more posts and cost precision (0.992 at
+    0.45). The z-screen ranks the discs that hide a findable post in the top 19% of the
+    picture (the plain squared residual within R + 2: top 58%); 1.5 / 2 found one more post
+    at 0.45 for +35% time at 1.1; every disc with three directions, 2 more for +100%.
+    """
+
+    try_z: float = 2.0
+    all_axes_z: float = 3.0
+    split_chi2: float = 20.0
+    keep_chi2: float = 20.0
+    add_chi2: float = 4.0
+    min_pair_separation: float = MIN_PAIR_SEPARATION
+    far_partner_step: float = 0.7
+
+
+def exact_polish(
+    coverage: np.ndarray,
+    centres: np.ndarray,
+    radius: float,
+    noise: float,
+    rules: ExactRules = ExactRules(),
+    *,
+    sigma: float | None = None,
+    focus: np.ndarray | None = None,
+) -> tuple[np.ndarray, dict]:
+    """Splits, additions and removals decided on the exact model's misfit, with local refits.
+
+    A disc whose neighbourhood's residual holds structure above the noise (the z-score of
+    :func:`residual_structure` above ``rules.try_z``) is tried as a close pair (refit with
+    its neighbours within ``2 R``) along the major axis of its positive residual, and along
+    two more directions when the z-score is above ``rules.all_axes_z`` (the axis nearly always
+    wins: the others cost time where the residual is weak); the best pair is kept when it
+    lowers the misfit by more than ``rules.split_chi2`` variances and its discs stay
+    ``rules.min_pair_separation`` R apart (a disc whose three directions all fail is last
+    tried with a partner ``rules.far_partner_step`` R away, 0: never). Then new discs are tried
+    at the peaks of the exact model's gain map above ``rules.add_chi2`` variances
+    (:func:`_try_additions`), kept on the same ``split_chi2`` rule. Then every disc whose
+    removal (neighbours refitted) costs less than ``rules.keep_chi2`` is removed. ``sigma``
+    (the PSF) is fitted when None. ``focus`` (positions, e.g. the changes of an earlier round)
+    limits both to the discs within ``3 R`` of them; None tries every disc.
+    ``info["changed"]`` holds the positions of this round's changes.
+    """
+    centres = _c(centres).copy()
+    variance = max(noise, 1e-6) ** 2
+    sigma = fit_psf_sigma(coverage, centres, radius) if sigma is None else sigma
+    info = {"psf_sigma": sigma, "exact_split": 0, "exact_removed": 0, "exact_added": 0}
+    model = picture_model(centres, radius, sigma, coverage.shape)
+    structure = residual_structure(coverage - model, centres, radius, variance)
+    tree = cKDTree(centres)
+    near_focus = _near(centres, focus, 3.0 * radius)
+    order = np.flatnonzero((structure > rules.try_z) & near_focus)
+    order = order[np.argsort(-structure[order])]
+    touched = np.zeros(len(centres), bool)
+    new_rows: list[np.ndarray] = []
+    for k in order:
+        neighbours = [j for j in tree.query_ball_point(centres[k], 2.0 * radius) if j != k]
+        if touched[[k, *neighbours]].any():
+            continue
+        n_axes = 3 if structure[k] > rules.all_axes_z else 1
+        accept = rules.split_chi2 * variance
+        result = _try_split(
+            coverage, centres, tree, k, neighbours, radius, sigma, accept, n_axes, rules
+        )
+        if result is None or result[0] < accept:
+            continue
+        _, pair, refitted = result
+        centres[neighbours] = refitted
+        centres[k] = pair[0]
+        new_rows.append(pair[1])
+        touched[[k, *neighbours]] = True
+        info["exact_split"] += 1
+    if new_rows:
+        centres = np.vstack([centres, np.array(new_rows)])
+        touched = np.concatenate([touched, np.ones(len(new_rows), bool)])
+    n_before = len(centres)
+    centres, added = _try_additions(
+        coverage, centres, touched, radius, sigma, variance, rules, focus
+    )
+    info["exact_added"] = len(added)
+    if added:
+        centres = np.vstack([centres, np.array(added)])
+    new_rows += added
+    changed = [centres[:n_before][touched], np.array(added).reshape(-1, 2)]
+    judged = np.concatenate([near_focus, np.ones(len(new_rows), bool)])
+    kept, removed = _remove_weak_exact(
+        coverage, centres, radius, sigma, rules.keep_chi2 * variance, judged
+    )
+    changed.append(centres[~kept])
+    info["exact_removed"] = int(removed)
+    info["changed"] = np.vstack(changed).reshape(-1, 2)
+    return centres[kept], info
+
+
+def _try_additions(coverage, centres, touched, radius, sigma, variance, rules, focus):
+    """New discs where the exact model's residual asks for one: the peaks (above
+    ``rules.add_chi2`` variances) of the least-squares gain of one more disc with the others
+    held, each kept when, refitted with its neighbours within ``2 R``, it lowers the misfit
+    by more than ``rules.split_chi2`` variances. ``touched`` (updated) marks the discs that
+    moved this round; a proposal beside one waits for the next round."""
+    if not math.isfinite(rules.add_chi2) or len(centres) == 0:
+        return centres, []
+    model = picture_model(centres, radius, sigma, coverage.shape)
+    gain = _addition_gain(coverage, model, radius, sigma)
+    peaks = peak_local_max(
+        gain,
+        min_distance=max(1, int(radius / 4)),
+        threshold_abs=rules.add_chi2 * variance,
+        exclude_border=False,
+    )
+    if len(peaks) == 0:
+        return centres, []
+    peaks = peaks[np.argsort(-gain[tuple(peaks.T)])][:, ::-1].astype(np.float64)
+    peaks = peaks[_near(peaks, focus, 3.0 * radius)]
+    tree = cKDTree(centres)
+    added: list[np.ndarray] = []
+    for q in peaks:
+        if added and np.min(np.hypot(*(np.array(added) - q).T)) < 2.0 * radius:
+            continue
+        neighbours = tree.query_ball_point(q, 2.0 * radius)
+        if touched[neighbours].any():
+            continue
+        crop = Crop(coverage, centres, tree, q[None], radius, sigma)
+        local = crop.centres.copy()
+        before = crop.misfit(local)
+        slots = [int(np.flatnonzero(crop.members == j)[0]) for j in neighbours]
+        trial = np.vstack([local, q])
+        movable = np.array([*slots, len(local)], dtype=np.int64)
+        after = crop.refit(trial, movable)
+        if before - after > rules.split_chi2 * variance:
+            centres[neighbours] = trial[slots]
+            touched[neighbours] = True
+            added.append(trial[-1].copy())
+    return centres, added
+
+
+def _addition_gain(coverage, model, radius, sigma) -> np.ndarray:
+    """Squared-misfit drop of one more disc at each pixel, the others held: a disc ``K``
+    (the exact model of one disc) changes the model by about ``(1 - M) K``, so the gain is
+    ``2 K * [r (1 - M)] - K^2 * (1 - M)^2`` (``*``: convolution, ``K`` symmetric)."""
+    from scipy.signal import fftconvolve
+
+    half = math.ceil(radius + 4.0 * sigma + 1.0)
+    kernel = picture_model(np.zeros((1, 2)), radius, sigma, (2 * half + 1,) * 2, (-half, -half))
+    free = 1.0 - model
+    first = fftconvolve((coverage - model) * free, kernel, mode="same")
+    return 2.0 * first - fftconvolve(free * free, kernel**2, mode="same")
+
+
+def _near(centres: np.ndarray, focus: np.ndarray | None, reach: float) -> np.ndarray:
+    """True for the centres within ``reach`` of any focus point (all when None)."""
+    if focus is None:
+        return np.ones(len(centres), bool)
+    if len(focus) == 0:
+        return np.zeros(len(centres), bool)
+    return cKDTree(focus).query(centres, distance_upper_bound=reach)[0] < np.inf
+
+
+def _try_split(coverage, centres, tree, k, neighbours, radius, sigma, accept, n_axes, rules):
+    """The best pair that disc ``k`` can become (misfit drop, the pair, its neighbours
+    refitted), or None: split symmetrically by 0.25 R along the residual's axis (and two
+    more directions when ``n_axes`` is 3), stopping at the first that gains ``accept``;
+    when all three fail, a partner ``rules.far_partner_step`` R away toward the positive
+    residual (0: not tried), kept only if the pair ends
+    ``FAR_PARTNER_SEPARATION`` R apart (closer pairs are the symmetric trials' business)."""
+    focus = centres[[k, *neighbours]]
+    crop = Crop(coverage, centres, tree, focus, radius, sigma)
+    local = crop.centres.copy()
+    index_k = int(np.flatnonzero(crop.members == k)[0])
+    movable_ids = [index_k] + [int(np.flatnonzero(crop.members == j)[0]) for j in neighbours]
+    movable = np.array([*movable_ids, len(local)])
+    before = crop.misfit(local)
+    weights, dx, dy = _positive_residual(crop, local[index_k], radius)
+    best = None
+
+    def consider(
+        trial: np.ndarray,
+        separation: float = rules.min_pair_separation,
+        iterations: int = 5,
+    ):
+        nonlocal best
+        cost = crop.refit(trial, movable, iterations)
+        if np.hypot(*(trial[index_k] - trial[-1])) < separation * radius:
+            return -math.inf
+        drop = before - cost
+        if best is None or drop > best[0]:
+            best = (drop, np.array([trial[index_k], trial[-1]]), trial[movable_ids[1:]])
+        return drop
+
+    for angle in _split_angles(weights, dx, dy)[:n_axes]:
+        step = 0.25 * radius * np.array([math.cos(angle), math.sin(angle)])
+        trial = np.vstack([local, local[index_k] + step])
+        trial[index_k] -= step
+        if consider(trial) > accept:
+            return best  # the residual's own axis (tried first) nearly always wins
+    towards = np.array([(weights * dx).sum(), (weights * dy).sum()])
+    if n_axes == 3 and rules.far_partner_step > 0 and np.hypot(*towards) > 0:
+        # a post that the disc half covers, 0.5-0.7 b from it: the symmetric start does
+        # not reach it (calibration pictures: 2 more posts of 5933 at 0.45; at 1.1 the
+        # same recall and +0.2 points of precision)
+        far = rules.far_partner_step * radius * towards / np.hypot(*towards)
+        consider(
+            np.vstack([local, local[index_k] + far]), FAR_PARTNER_SEPARATION, FAR_PARTNER_ITERATIONS
+        )
+    return best
+
+
+def _positive_residual(crop, centre, radius):
+    """The squared positive residual within ``R + 3`` of ``centre`` and the offsets of
+    its pixels from it."""
+    model = picture_model(crop.centres, radius, crop.sigma, crop.data.shape, (crop.j0, crop.i0))
+    positive = np.clip(crop.data - model, 0.0, None) ** 2
+    rows, cols = np.mgrid[crop.i0 : crop.i1 + 1, crop.j0 : crop.j1 + 1]
+    dx, dy = cols - centre[0], rows - centre[1]
+    return positive * (np.hypot(dx, dy) < radius + 3.0), dx, dy
+
+
+def _split_angles(weights, dx, dy) -> np.ndarray:
+    """The major axis of the weights (the squared positive residual), then two more."""
+    xy = (weights * dx * dy).sum()
+    angle = 0.5 * math.atan2(2.0 * xy, (weights * (dx * dx - dy * dy)).sum())
+    return angle + np.arange(3) * math.pi / 3
+
+
+def _remove_weak_exact(coverage, centres, radius, sigma, threshold, judged):
+    """Which discs to keep: remove, weakest first, the ``judged`` discs whose removal
+    (neighbours refitted) costs less than ``threshold``. Returns (keep mask, removed)."""
+    removed = 0
+    alive = np.ones(len(centres), bool)
+    model = picture_model(centres, radius, sigma, coverage.shape)
+    squared = (coverage - model) ** 2
+    # screen: the removal cost with the neighbours fixed; the discs below the threshold are
+    # then judged with their neighbours refitted (which can only lower the cost further)
+    screen = np.full(len(centres), np.inf)
+    tree = cKDTree(centres)
+    for k in np.flatnonzero(judged):
+        crop = Crop(coverage, centres, tree, centres[k : k + 1], radius, sigma)
+        local = centres[crop.members]
+        with_k = squared[crop.i0 : crop.i1 + 1, crop.j0 : crop.j1 + 1][crop.inner].sum()
+        screen[k] = crop.misfit(local[crop.members != k]) - with_k
+    for k in np.argsort(screen):
+        if screen[k] >= threshold:
+            break
+        live = np.flatnonzero(alive)
+        tree = cKDTree(centres[live])
+        crop = Crop(coverage, centres[live], tree, centres[k : k + 1], radius, sigma)
+        local = centres[live][crop.members].copy()
+        position = np.flatnonzero(live[crop.members] == k)
+        if len(position) == 0:
+            continue
+        before = crop.misfit(local)
+        rest = np.delete(local, position[0], axis=0)
+        near = np.flatnonzero(np.hypot(*(rest - centres[k]).T) < 2.0 * radius)
+        after = crop.refit(rest, near) if len(near) else crop.misfit(rest)
+        if after - before < threshold:
+            alive[k] = False
+            removed += 1
+    return alive, removed
+
+
+def residual_structure(
+    residual: np.ndarray, centres: np.ndarray, radius: float, variance: float, width: float = 1.0
+) -> np.ndarray:
+    """How much structure the residual holds around each disc, as a z-score against noise.
+
+    The residual smoothed over ``width`` px keeps a buried post's crescent and averages the
+    pixel noise down (the plain squared residual within ``R + 2``, ~360 px, scatters by
+    ~27 noise variances and hid 20-variance posts). Its power above the smoothed noise's
+    (``variance * sum(g^2)``) within ``R + 2`` of each centre is divided by the spread of
+    that sum for pure noise, ``v_s sqrt(4 pi w^2 A)`` (Gaussian smoothing: correlation
+    area ``4 pi w^2`` over a disc of area ``A``): about 0 +- 1 where the model explains the
+    picture.
+    """
+    smoothed = ndimage.gaussian_filter(residual, width, mode="nearest")
+    kernel = gaussian_kernel(width)
+    smoothed_variance = variance * float(kernel @ kernel) ** 2
+    reach = radius + 2.0
+    spread = smoothed_variance * math.sqrt(4.0 * math.pi * width**2 * math.pi * reach**2)
+    return _disc_sums(smoothed**2 - smoothed_variance, centres, reach) / spread
+
+
+def _disc_sums(values: np.ndarray, centres: np.ndarray, reach: float) -> np.ndarray:
+    """Sum of ``values`` within ``reach`` of each centre (FFT convolution, then sampled)."""
+    from scipy import fft
+
+    size = 2 * math.ceil(reach) + 1
+    offsets = np.arange(size) - size // 2
+    kernel = (np.hypot(*np.meshgrid(offsets, offsets)) <= reach).astype(np.float64)
+    half = size // 2
+    shape = [fft.next_fast_len(n + 2 * half, real=True) for n in values.shape]
+    full = fft.irfft2(fft.rfft2(values, shape) * fft.rfft2(kernel, shape), shape)
+    summed = full[half : half + values.shape[0], half : half + values.shape[1]]
+    rows = np.clip(np.round(centres[:, 1]).astype(int), 0, values.shape[0] - 1)
+    cols = np.clip(np.round(centres[:, 0]).astype(int), 0, values.shape[1] - 1)
+    return summed[rows, cols]

@@ -1,0 +1,190 @@
+"""Flattening: a post picture mapped to a coverage map (0 free space, 1 post), its polarity
+chosen, and the test of whether it holds posts at all."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy import ndimage
+from skimage.feature import peak_local_max
+from skimage.filters import threshold_otsu
+from skimage.morphology import disk
+
+TWO_LEVELS_RATIO = 4.0  # a picture holds posts: Otsu levels this many spreads apart
+CUSP_LOSS_PER_EDGE_PX = 0.3  # polarity: opening loss of a free space with cusps (above ~0.16)
+
+
+def flatten_illumination(
+    image: np.ndarray,
+    radius_px: float | None = None,
+    polarity: str = "auto",
+    degree: int = 3,
+    iterations: int = 3,
+) -> tuple[np.ndarray, str, float] | None:
+    """Map a post picture to a coverage map: 0 on the free space, 1 inside the posts.
+
+    Two polynomial surfaces of ``degree`` in x and y are fitted by least squares, one to
+    the free-space pixels and one to the post interiors (pixels at least two pixels from
+    the threshold contour), and ``c = (I - B_free) / (B_post - B_free)``. The classes come
+    from an Otsu threshold, refined ``iterations`` times on ``c``.
+
+    Returns
+    -------
+    (coverage, polarity, noise) or None
+        None when the picture holds no posts (no two well-separated intensity levels).
+        ``noise`` is the robust standard deviation of ``c`` on the free space.
+    """
+    smooth = ndimage.gaussian_filter(image, 1.0)
+    first = smooth / _poly_surface(smooth, np.ones(smooth.shape, bool), degree)
+    if not _has_two_levels(first):
+        return None
+    low = first < threshold_otsu(first)
+    used = _choose_polarity(low, radius_px) if polarity == "auto" else polarity
+    posts = low if used == "dark" else ~low
+    for _ in range(iterations):
+        free_core = ndimage.binary_erosion(~posts, iterations=2, border_value=1)
+        post_core = ndimage.binary_erosion(posts, iterations=2, border_value=1)
+        if free_core.sum() < 50:
+            return None
+        free_level = _poly_surface(image, free_core, degree)
+        post_level = _poly_level(image, post_core, free_core, free_level, degree)
+        step = post_level - free_level
+        if np.any(step == 0) or np.sign(step).min() != np.sign(step).max():
+            return None
+        coverage = (image - free_level) / step
+        posts = ndimage.gaussian_filter(coverage, 1.0) > 0.5
+    noise = _robust_std(coverage[ndimage.binary_erosion(~posts, iterations=3, border_value=1)])
+    if posts.sum() < 20:
+        return None
+    return coverage, used, noise
+
+
+def _poly_terms(height: int, width: int, degree: int, rows, cols) -> np.ndarray:
+    u = 2.0 * cols / max(width - 1, 1) - 1.0
+    v = 2.0 * rows / max(height - 1, 1) - 1.0
+    return np.stack(
+        [u**a * v**b for a in range(degree + 1) for b in range(degree + 1 - a)], axis=-1
+    )
+
+
+def _poly_surface(image: np.ndarray, where: np.ndarray, degree: int) -> np.ndarray:
+    """Least-squares polynomial surface through ``image[where]`` (subsampled for speed)."""
+    height, width = image.shape
+    rows, cols = np.nonzero(where)
+    stride = max(1, rows.size // 40000)
+    rows, cols = rows[::stride], cols[::stride]
+    terms = _poly_terms(height, width, degree, rows.astype(float), cols.astype(float))
+    coef, *_ = np.linalg.lstsq(terms, image[rows, cols], rcond=None)
+    # evaluated as a sum of outer products (the terms are separable): no (H, W, n) stack
+    u = 2.0 * np.arange(width) / max(width - 1, 1) - 1.0
+    v = 2.0 * np.arange(height) / max(height - 1, 1) - 1.0
+    powers = [(a, b) for a in range(degree + 1) for b in range(degree + 1 - a)]
+    surface = np.zeros((height, width))
+    for c, (a, b) in zip(coef, powers, strict=True):
+        surface += c * np.outer(v**b, u**a)
+    return surface
+
+
+def _poly_level(image, post_core, free_core, free_level, degree) -> np.ndarray:
+    """Post-interior surface; with few interior pixels, a constant ratio to the free one."""
+    if post_core.sum() >= 20 * (degree + 1) ** 2:
+        return _poly_surface(image, post_core, degree)
+    if post_core.sum() == 0:
+        post_core = ~free_core
+    ratio = np.median(image[post_core] / free_level[post_core])
+    return free_level * ratio
+
+
+def _has_two_levels(values: np.ndarray) -> bool:
+    """True when an Otsu split gives two levels far apart compared with their spread."""
+    flat = values.ravel()
+    if flat.max() - flat.min() <= 1e-9 * max(abs(flat).max(), 1e-300):
+        return False  # a uniform picture (up to rounding)
+    sample = flat[:: max(1, flat.size // 200000)]
+    cut = threshold_otsu(sample)
+    low, high = sample[sample < cut], sample[sample >= cut]
+    if low.size < 20 or high.size < 20:
+        return False
+    spread = math.sqrt(0.5 * (_robust_std(low) ** 2 + _robust_std(high) ** 2)) + 1e-12
+    # Pure Gaussian noise split by Otsu gives medians ~1.3 sigma apart and halves of
+    # robust std ~0.6 sigma: a ratio ~2 (2.3 with a gradient flattened). A post picture
+    # gives up to the contrast-to-noise ratio, but less where the blurred edges widen both
+    # classes: 4.6-5.7 on dense 256^2 pictures (rho pi b^2 = 1.1-1.6, SNR 20), which a
+    # limit of 6 declared empty.
+    return (np.median(high) - np.median(low)) / spread > TWO_LEVELS_RATIO
+
+
+def _choose_polarity(low: np.ndarray, radius_px: float | None) -> str:
+    """Which class of the thresholded picture the posts are: the minority, unless the
+    lattice is dense (posts cover more than half of it, rho pi b^2 > ln 2).
+
+    Then the free space is the minority and is made of pockets with cusps where posts
+    meet: an opening by a disc of ``0.6 R`` cuts those cusps (0.4-1.7 px per boundary
+    pixel at rho pi b^2 = 0.3-1.6), while from a union of discs of radius ``R`` it removes
+    only the digitisation (~0.1-0.16 px per boundary pixel). ``R`` is the radius the
+    majority's blobs would have as posts when it is not given. Posts smaller than the
+    opening disc vanish whole rather than losing cusps, so a minority that loses 90% of
+    its area is not taken for free space, and neither is a minority whose blobs are mostly
+    single discs (isolated posts; free-space pockets are not discs). Checked on synthetic
+    pictures at rho pi b^2 = 0.02-2.2, both polarities, b given or not.
+    """
+    fraction_low = low.mean()
+    minority, majority = ("dark", "bright") if fraction_low < 0.5 else ("bright", "dark")
+    minority_mask = low if minority == "dark" else ~low
+    single_discs, n_blobs = _disc_like_areas(minority_mask)
+    if single_discs is not None and len(single_discs) > 0.5 * n_blobs:
+        return minority
+    radius = radius_px if radius_px is not None else radius_guess(~minority_mask)
+    if radius is None or radius < 2:
+        return minority
+    footprint = disk(max(1, int(0.6 * radius)))
+    boundary = max(int((low & ~ndimage.binary_erosion(low, border_value=1)).sum()), 1)
+    lost = {}
+    for name, mask in ((minority, minority_mask), (majority, ~minority_mask)):
+        lost[name] = int((mask & ~ndimage.binary_opening(mask, footprint, border_value=1)).sum())
+    cusps = lost[minority] / boundary
+    whole = lost[minority] / max(int(minority_mask.sum()), 1)
+    if cusps > CUSP_LOSS_PER_EDGE_PX and cusps > 2.0 * lost[majority] / boundary and whole < 0.9:
+        return majority
+    return minority
+
+
+def radius_guess(posts: np.ndarray) -> float | None:
+    """First guess of the post radius from blobs that look like single discs.
+
+    A single disc has ``area = pi dmax^2`` with ``dmax`` its largest distance to the free
+    space; without such blobs (dense lattices), the low quantile of the distance-transform
+    maxima, since every post centre sits at least ``R`` from the free space.
+    """
+    areas, _ = _disc_like_areas(posts)
+    if areas is None:
+        return None
+    if len(areas) >= 5:
+        return float(np.median(np.sqrt(areas / np.pi)))
+    distance = ndimage.distance_transform_edt(posts)
+    peaks = peak_local_max(distance, min_distance=2, threshold_abs=2.0, exclude_border=False)
+    if len(peaks) == 0:
+        return None
+    return float(np.quantile(distance[tuple(peaks.T)], 0.2)) - 0.5
+
+
+def _disc_like_areas(mask: np.ndarray) -> tuple[np.ndarray | None, int]:
+    """Areas of the blobs of ``mask`` shaped like one disc (``area ~ pi dmax^2``, ``dmax``
+    the largest distance to the other class; None when ``mask`` is empty), and the number
+    of blobs larger than 12 px."""
+    labels, count = ndimage.label(mask)
+    if count == 0:
+        return None, 0
+    distance = ndimage.distance_transform_edt(mask)
+    index = np.arange(1, count + 1)
+    areas = ndimage.sum_labels(mask, labels, index)
+    dmax = ndimage.maximum(distance, labels, index)
+    ratio = areas / (np.pi * np.maximum(dmax, 0.5) ** 2)
+    return areas[(ratio > 0.8) & (ratio < 1.3) & (areas > 12)], int(np.sum(areas > 12))
+
+
+def _robust_std(values: np.ndarray) -> float:
+    if values.size == 0:
+        return 0.0
+    return float(1.4826 * np.median(np.abs(values - np.median(values))))
