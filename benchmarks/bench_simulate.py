@@ -1,49 +1,93 @@
-"""Speed and accuracy of the fast engine against the paper's Euler scheme (issue 3, "Speed").
+"""Speed and accuracy of the fast engine: against the paper's Euler scheme and against the
+fast engine of commit 14002d7 (the baseline), side by side in one run.
 
 For each set-up (B l/v0 = 100 at rho pi l^2 = 1.17; B l/v0 = 5 with a hard core b = 0.5 l
-at rho pi l^2 = 2.05) both engines run the same lattice and the same starts on one core
-over a short horizon; accuracy is the distance of the final positions (and headings) to a
-converged run (fast engine at tol = 1e-13, itself checked against tol = 1e-12). The
-fast engine runs at tolerances from 1e-9 (default) to 1e-1; the equal-accuracy ratio is the
-one at the loosest tolerance whose median and 90th-percentile position errors are both no
-larger than the reference engine's.
-Throughput is simulated particle-time per CPU second of one core (particles x l/v0 per s).
-Then the wall time of the paper's B l/v0 = 100 study (1000 rollers to t = 1e4 l/v0 at one
-density) on 2 cores is extrapolated from a shorter run (or run for real with --full).
+at rho pi l^2 = 2.05; B l/v0 = 5 at rho pi l^2 = 5.5 and 7.8, rollers started anywhere as
+in paper Fig. 4) every engine runs the same lattice and the same starts on one core over a
+short horizon. Accuracy is the distance of the final positions to a converged run (this
+engine at tol = 1e-13, checked against tol = 1e-12). Each engine runs at tolerances from
+1e-12 to 1e-2 (accuracy front); the baseline runs in a subprocess from the checkout of
+commit 14002d7 (``--base``, default /work/base, pre-rename imports ``simulate._kernels``).
+
+Printed per set-up:
+
+* the front of each engine: CPU time per roller per l/v0, median and 90th-percentile
+  position error, work counters;
+* "at equal accuracy": for each baseline tolerance, the cheapest tolerance of this engine
+  whose median and 90 % errors are both no larger, and the speed ratio;
+* "at the paper's accuracy": the cheapest run of each engine at least as accurate as the
+  paper's forward Euler (median and 90 %), and their ratio.
+
+CPU time of the process (one numba thread in both processes, ``NUMBA_NUM_THREADS=1``),
+best of repeats lasting >= 0.3 s: the machine is shared, and waiting for a core is not work
+done by the engine. Finally the wall time of the paper's B l/v0 = 100 study (1000 rollers
+to t = 1e4 at one density) on 2 cores is extrapolated from a shorter run (``--full``: run).
 
 Usage::
 
-    .venv/bin/python benchmarks/bench_simulate.py [--particles 32] [--horizon 5] [--full]
+    NUMBA_NUM_THREADS=1 .venv/bin/python benchmarks/bench_simulate.py \
+        [--particles 32] [--horizon 5] [--setups dense] [--base /work/base] [--full]
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import os
 import resource
+import subprocess
+import sys
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 from rollers.simulate import SimParams, realization_setup, simulate, simulate_trajectories
 
 SETUPS = {
-    "B=100, rho pi l^2=1.17": {"B": 100.0, "rho_pi_l2": 1.17, "b": None},
-    "B=5, b=0.5, rho pi l^2=2.05": {"B": 5.0, "rho_pi_l2": 2.05, "b": 0.5},
+    "B=100, rho pi l^2=1.17": {"B": 100.0, "rho_pi_l2": 1.17, "b": None, "placement": "outside"},
+    "B=5, b=0.5, rho pi l^2=2.05": {"B": 5.0, "rho_pi_l2": 2.05, "b": 0.5, "placement": "outside"},
+    "B=5, rho pi l^2=5.5": {"B": 5.0, "rho_pi_l2": 5.5, "b": None, "placement": "anywhere"},
+    "B=5, rho pi l^2=7.8": {"B": 5.0, "rho_pi_l2": 7.8, "b": None, "placement": "anywhere"},
 }
+GROUPS = {"all": list(SETUPS), "dense": list(SETUPS)[2:], "paper": list(SETUPS)[:2]}
+TOLERANCES = (1e-12, 1e-9, 1e-7, 1e-6, 1e-5, 1e-4, 1e-3, 1e-2)
 DEFAULT_TOL = 1e-9
-# the fast engine's tolerances tried: the equal-accuracy ratio uses the loosest of them whose
-# median and 90th-percentile errors are both no larger than the reference engine's
-TOLERANCES = (1e-9, 1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1)
+MIN_SECONDS = 0.3
+
+# Runs the baseline engine in its own checkout: reads the inputs from an .npz, writes the
+# final states and best CPU times per tolerance to another.
+_BASE_SCRIPT = """
+import sys, time
+import numpy as np
+sys.path.insert(0, sys.argv[1])
+from lattice import Lattice
+from simulate import simulate_trajectories
+data = np.load(sys.argv[2])
+lattice = Lattice(centers=data["centers"], l=1.0, b=None if data["b"] < 0 else float(data["b"]),
+                  box=tuple(data["box"]))
+kw = dict(B=float(data["B"]), B_hc=float(data["B_hc"]), threads=1)
+xy, th, times = data["xy"], data["theta"], data["times"]
+simulate_trajectories(lattice, xy, th, times, **kw)
+out = {}
+for i, tol in enumerate(data["tols"]):
+    best, spent = np.inf, 0.0
+    while spent < float(data["min_s"]):
+        start = time.process_time()
+        traj = simulate_trajectories(lattice, xy, th, times, tol=float(tol), **kw)
+        elapsed = time.process_time() - start
+        best, spent = min(best, elapsed), spent + elapsed
+    out[f"final{i}"] = np.c_[traj.x[:, -1], traj.y[:, -1]]
+    out[f"seconds{i}"] = best
+    out[f"steps{i}"] = traj.stats["steps"] + traj.stats["rejected"]
+    out[f"events{i}"] = traj.stats["events"]
+np.savez(sys.argv[3], **out)
+"""
 
 
-def _timed(run, min_seconds: float = 0.5):
-    """Result of ``run()`` and its best CPU time over repeats lasting >= min_seconds.
-
-    CPU time of this process (one numba thread), not wall time: the benchmark machine is
-    shared, and waiting for a core is not work done by the engine.
-    """
-    best = np.inf
-    spent = 0.0
-    result = None
+def _timed(run, min_seconds: float = MIN_SECONDS):
+    """Result of ``run()`` and its best CPU time over repeats lasting >= min_seconds."""
+    best, spent, result = np.inf, 0.0, None
     while spent < min_seconds or result is None:
         start = time.process_time()
         result = run()
@@ -53,83 +97,145 @@ def _timed(run, min_seconds: float = 0.5):
     return result, best
 
 
-def _errors(traj, converged):
-    """Median, 90th percentile and max of the final position error; median heading error."""
-    position = np.hypot(traj.x[:, -1] - converged.x[:, -1], traj.y[:, -1] - converged.y[:, -1])
-    heading = np.abs(traj.theta[:, -1] - converged.theta[:, -1])
-    return np.median(position), np.percentile(position, 90), position.max(), np.median(heading)
+def _errors(final: np.ndarray, converged: np.ndarray) -> tuple[float, float]:
+    distance = np.hypot(*(final - converged).T)
+    return float(np.median(distance)), float(np.percentile(distance, 90))
 
 
-def compare(name: str, model: dict, n_particles: int, horizon: float) -> None:
+def _run_base(base: Path, lattice, xy, theta, times, model: dict) -> list[dict] | None:
+    """The baseline engine's front, or None when its checkout is missing."""
+    if not (base / "simulate" / "_kernels.py").is_file():
+        return None
+    with tempfile.TemporaryDirectory() as folder:
+        inputs, outputs = Path(folder) / "in.npz", Path(folder) / "out.npz"
+        np.savez(
+            inputs,
+            centers=lattice.centers,
+            box=np.asarray(lattice.box, float),
+            b=-1.0 if lattice.b is None else lattice.b,
+            B=model["B"],
+            B_hc=100.0,
+            xy=xy,
+            theta=theta,
+            times=times,
+            tols=np.asarray(TOLERANCES),
+            min_s=MIN_SECONDS,
+        )
+        env = {**os.environ, "NUMBA_NUM_THREADS": "1"}
+        subprocess.run(
+            [sys.executable, "-c", _BASE_SCRIPT, str(base), str(inputs), str(outputs)],
+            check=True,
+            env=env,
+        )
+        data = np.load(outputs)
+        return [
+            {
+                "tol": tol,
+                "final": data[f"final{i}"],
+                "seconds": float(data[f"seconds{i}"]),
+                "attempts": int(data[f"steps{i}"]),
+                "events": int(data[f"events{i}"]),
+            }
+            for i, tol in enumerate(TOLERANCES)
+        ]
+
+
+def compare(name: str, model: dict, n_particles: int, horizon: float, base: Path) -> dict:
     params = SimParams(**model, box=50.0, n_particles=n_particles, t_max=horizon, dt_out=horizon)
     lattice, start_xy, start_theta, _ = realization_setup(params, 0)
     times = params.output_times()
+    work = n_particles * horizon
 
-    def run(engine: str, **kwargs):
+    def run(engine: str = "fast", **kwargs):
         return simulate_trajectories(
             lattice, start_xy, start_theta, times, B=params.B, engine=engine, threads=1, **kwargs
         )
 
-    run("fast")  # compile outside the timings
+    def final(traj):
+        return np.c_[traj.x[:, -1], traj.y[:, -1]]
+
+    run()  # compile outside the timings
     run("reference", dt_scale=100.0)
-    converged = run("fast", tol=1e-13)
-    check = run("fast", tol=1e-12)
+    converged = final(run(tol=1e-13))
+    check = _errors(final(run(tol=1e-12)), converged)
     ref, ref_s = _timed(lambda: run("reference"), min_seconds=1.0)
-    rows = [("reference", None, ref, ref_s)]
+    new = []
     for tol in TOLERANCES:
-        traj, seconds = _timed(lambda tol=tol: run("fast", tol=tol))
-        label = f"fast {tol:.0e}" + (" (default)" if tol == DEFAULT_TOL else "")
-        rows.append((label, tol, traj, seconds))
-    work = n_particles * horizon
+        traj, seconds = _timed(lambda tol=tol: run(tol=tol))
+        attempts = traj.stats["steps"] + traj.stats["rejected"]
+        new.append(
+            {
+                "tol": tol,
+                "final": final(traj),
+                "seconds": seconds,
+                "attempts": attempts,
+                "events": traj.stats["events"],
+            }
+        )
+    old = _run_base(base, lattice, start_xy, start_theta, times, model)
     print(f"\n{name}: {n_particles} rollers x {horizon:g} l/v0, box 50 l, one core (CPU time)")
+    print(f"  converged run (tol 1e-13) vs tol 1e-12: median |dr| = {check[0]:.1e} l")
+    ref_err = _errors(final(ref), converged)
     print(
-        f"  converged run (tol 1e-13) vs tol 1e-12: max |dr| = {_errors(check, converged)[2]:.1e} l"
+        f"  paper's Euler: {ref_s / work * 1e6:8.1f} us per roller per l/v0, median |dr| "
+        f"{ref_err[0]:.1e}, 90% {ref_err[1]:.1e}"
     )
-    print(
-        "  engine               particle-l/v0 per s   vs ref   median |dr|   90% |dr|"
-        "   max |dr|   median |dtheta|"
-    )
-    ref_med, ref_p90, _, _ = _errors(ref, converged)
-    matched = None  # loosest tolerance at least as accurate as the reference
-    for label, tol, traj, seconds in rows:
-        med, p90, worst, dth = _errors(traj, converged)
+    print("  engine     tol     us/roller/(l/v0)  median |dr|  90% |dr|  attempts/l  events/l")
+    fronts = {"this": new} if old is None else {"base": old, "this": new}
+    for label, front in fronts.items():
+        for row in front:
+            row["median"], row["p90"] = _errors(row["final"], converged)
+            print(
+                f"  {label:<6} {row['tol']:8.0e}  {row['seconds'] / work * 1e6:14.2f}"
+                f"   {row['median']:10.1e}  {row['p90']:8.1e}  {row['attempts'] / work:9.1f}"
+                f"  {row['events'] / work:8.1f}"
+            )
+    summary = {"setup": name, "paper_euler_us": ref_s / work * 1e6}
+    if old is not None:
+        print("  at equal accuracy (cheapest run of this engine as accurate as the baseline's):")
+        ratios = []
+        for row in old:
+            match = _cheapest(new, row["median"], row["p90"])
+            if match is None:
+                print(f"    base tol {row['tol']:.0e}: no run of this engine is as accurate")
+                continue
+            ratio = row["seconds"] / match["seconds"]
+            ratios.append((row["tol"], ratio))
+            print(
+                f"    base tol {row['tol']:.0e} ({row['seconds'] / work * 1e6:.2f} us): this tol "
+                f"{match['tol']:.0e} ({match['seconds'] / work * 1e6:.2f} us) -> {ratio:.1f}x"
+            )
+        summary["ratios"] = ratios
+    print("  at the paper's accuracy (cheapest run as accurate as its forward Euler):")
+    for label, front in fronts.items():
+        match = _cheapest(front, *ref_err)
+        if match is None:
+            print(f"    {label}: none")
+            continue
+        summary[f"{label}_at_paper_us"] = match["seconds"] / work * 1e6
         print(
-            f"  {label:<19}  {work / seconds:>20.4g}   {ref_s / seconds:>5.0f}x   {med:>11.1e}"
-            f"   {p90:>8.1e}   {worst:>8.1e}   {dth:>14.1e}"
+            f"    {label}: tol {match['tol']:.0e}, {match['seconds'] / work * 1e6:.2f} us "
+            f"({ref_s / match['seconds']:.0f}x the Euler scheme)"
         )
-        if tol is not None and med <= ref_med and p90 <= ref_p90:
-            if matched is None or tol > matched[0]:
-                matched = (tol, seconds, med, p90)
-    default_s = next(seconds for _, tol, _, seconds in rows if tol == DEFAULT_TOL)
-    print(
-        f"  speed ratio fast (tol {DEFAULT_TOL:.0e}, default) / reference = "
-        f"{ref_s / default_s:.0f}x"
-    )
-    if matched is None:
-        print("  EQUAL ACCURACY: no tolerance tried is as accurate as the reference")
-    else:
-        tol, seconds, med, p90 = matched
+    if old is not None and "base_at_paper_us" in summary and "this_at_paper_us" in summary:
+        ratio = summary["base_at_paper_us"] / summary["this_at_paper_us"]
+        summary["ratio_at_paper"] = ratio
+        print(f"  SPEED-UP over the baseline at the paper's accuracy: {ratio:.1f}x")
+    default = {row["tol"]: row for row in new}[DEFAULT_TOL]
+    if old is not None:
+        base_default = {row["tol"]: row for row in old}[DEFAULT_TOL]
+        ratio = base_default["seconds"] / default["seconds"]
+        summary["ratio_at_default_tol"] = ratio
         print(
-            f"  EQUAL ACCURACY: fast / reference = {ref_s / seconds:.0f}x at tol {tol:.0e}, the "
-            f"loosest with median {med:.1e} <= {ref_med:.1e} l and 90% {p90:.1e} <= {ref_p90:.1e} l"
+            f"  at the default tol {DEFAULT_TOL:.0e}: baseline / this = {ratio:.1f}x (errors: "
+            f"base {base_default['median']:.1e}, this {default['median']:.1e})"
         )
-    # fixed cost of one call (cell lists, seeds, dispatch: paid once per call, not per l/v0)
-    _, setup_s = _timed(
-        lambda: simulate_trajectories(
-            lattice, start_xy, start_theta, np.array([0.0, 1e-9]), B=params.B, threads=1
-        )
-    )
-    print(
-        f"  fixed cost per call (t_max -> 0): {setup_s * 1e3:.2f} ms, included in every fast "
-        f"time above (reference {ref_s * 1e3:.0f} ms)"
-    )
-    fast = rows[[tol for _, tol, _, _ in rows].index(DEFAULT_TOL)][2]
-    print(
-        f"  work at the default tol: "
-        f"fast {fast.stats['steps']} RK steps ({fast.stats['rejected']} rejected), "
-        f"{fast.stats['events']} events, {fast.stats['flights']} exact flights; "
-        f"reference {ref.stats['steps']} Euler steps"
-    )
+    return summary
+
+
+def _cheapest(front: list[dict], median: float, p90: float) -> dict | None:
+    good = [row for row in front if row["median"] <= median and row["p90"] <= p90]
+    return min(good, key=lambda row: row["seconds"]) if good else None
 
 
 def paper_study(full: bool, n_particles: int = 100, t_max: float = 1000.0) -> None:
@@ -165,11 +271,20 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--particles", type=int, default=32)
     parser.add_argument("--horizon", type=float, default=5.0)
+    parser.add_argument("--setups", choices=sorted(GROUPS), default="all")
+    parser.add_argument("--base", type=Path, default=Path("/work/base"))
+    parser.add_argument("--json", type=Path, default=None, help="write the summary here")
+    parser.add_argument("--no-study", action="store_true", help="skip the 2-core study")
     parser.add_argument("--full", action="store_true", help="run the paper study for real")
     args = parser.parse_args()
-    for name, model in SETUPS.items():
-        compare(name, model, args.particles, args.horizon)
-    paper_study(args.full)
+    summaries = [
+        compare(name, SETUPS[name], args.particles, args.horizon, args.base)
+        for name in GROUPS[args.setups]
+    ]
+    if args.json:
+        args.json.write_text(json.dumps(summaries, indent=1))
+    if not args.no_study:
+        paper_study(args.full)
 
 
 if __name__ == "__main__":

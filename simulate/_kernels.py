@@ -21,11 +21,20 @@ with ``sin(theta - phi_j) = (sin(theta) dx_j - cos(theta) dy_j) / d_j`` and
   integration restarts there with the new active set and a step rescaled by the jump of
   the total torque strength. With noise, the heading receives exact Gaussian increments
   of variance ``2 D noise_dt`` at multiples of ``noise_dt``.
+
+Arguments travel in small named tuples (numba passes them as structs): the periodic cell
+list (:class:`Obstacles`), the torque model (:class:`Model`), the start states
+(:class:`Starts`), the engine's controls (:class:`FastControl`,
+:class:`ReferenceControl`), the output buffers (:class:`Output`) and, inside a particle,
+its Verlet-list work arrays (:class:`Verlet`). Each driver is written once with
+``numba.prange`` and compiled twice (:func:`_serial_and_parallel`).
 """
 
 from __future__ import annotations
 
 import math
+import types
+from typing import NamedTuple
 
 import numba
 import numpy as np
@@ -53,6 +62,101 @@ E5, E6, E7 = -17253.0 / 339200.0, 22.0 / 525.0, -1.0 / 40.0
 D1, D3 = -12715105075.0 / 11282082432.0, 87487479700.0 / 32700410799.0
 D4, D5 = -10690763975.0 / 1880347072.0, 701980252875.0 / 199316789632.0
 D6, D7 = -1453857185.0 / 822651844.0, 69997945.0 / 29380423.0
+
+
+class Obstacles(NamedTuple):
+    """Periodic cell list of the obstacle centres, in reduced units (l = 1)."""
+
+    centers: np.ndarray  # (n, 2), folded into the box
+    lx: float
+    ly: float
+    nx: int
+    ny: int
+    cstart: np.ndarray  # cell c holds cobst[cstart[c]:cstart[c + 1]]
+    cobst: np.ndarray
+
+
+class Model(NamedTuple):
+    """Torque strengths ``B l/v0``, ``B_hc l/v0``, hard-core radius (0: none), ``D l/v0``."""
+
+    bl: float
+    bb: float
+    b: float
+    D: float
+
+
+class Starts(NamedTuple):
+    """Start states and per-particle random streams (shape (n, 1), uint64)."""
+
+    x: np.ndarray
+    y: np.ndarray
+    theta: np.ndarray
+    rng: np.ndarray
+
+
+class Output(NamedTuple):
+    """Output times and buffers: ``states[p, k] = (x, y, theta)`` at ``times[k]``,
+    ``written[p]`` output points done (progress), ``stats[p]`` = (steps, rejected,
+    events, flights)."""
+
+    times: np.ndarray
+    states: np.ndarray
+    written: np.ndarray
+    stats: np.ndarray
+
+
+class FastControl(NamedTuple):
+    """Fast engine: local error tolerance, noise grid, capacity of the Verlet list."""
+
+    tol: float
+    noise_dt: float
+    cap: int
+
+
+class ReferenceControl(NamedTuple):
+    """Reference engine: multiplier of the paper's step, capacity of the neighbour list."""
+
+    dt_scale: float
+    cap: int
+
+
+class Verlet(NamedTuple):
+    """Work arrays of one particle's Verlet list (candidates within 1 + SKIN).
+
+    ``cid``, ``ccx``, ``ccy``: obstacle id and unwrapped centre of candidate k; ``in_l``,
+    ``in_b``: whether the roller is inside its disc and its core; ``act``: indices of the
+    candidates whose disc holds the roller; ``oid``, ``oin_l``, ``oin_b``: the previous
+    list's flags, carried over by id; ``qidx``, ``qdisp``: neighbour-query buffers.
+    """
+
+    qidx: np.ndarray
+    qdisp: np.ndarray
+    cid: np.ndarray
+    ccx: np.ndarray
+    ccy: np.ndarray
+    in_l: np.ndarray
+    in_b: np.ndarray
+    act: np.ndarray
+    oid: np.ndarray
+    oin_l: np.ndarray
+    oin_b: np.ndarray
+
+
+@numba.njit(cache=True, nogil=True)
+def _new_verlet(cap):
+    return Verlet(
+        np.empty(cap, dtype=np.int64),
+        np.empty((cap, 2)),
+        np.empty(cap, dtype=np.int64),
+        np.empty(cap),
+        np.empty(cap),
+        np.zeros(cap, dtype=np.bool_),
+        np.zeros(cap, dtype=np.bool_),
+        np.zeros(cap, dtype=np.int64),
+        np.empty(cap, dtype=np.int64),
+        np.zeros(cap, dtype=np.bool_),
+        np.zeros(cap, dtype=np.bool_),
+    )
 
 
 @numba.njit(cache=True, nogil=True)
@@ -298,63 +402,44 @@ def _earliest_event(x0, y0, x1, y1, h, kappa, dense, ccx, ccy, in_l, in_b, n, b)
 
 
 @numba.njit(cache=True, nogil=True)
-def _build_list(
-    x,
-    y,
-    carry,
-    n_old,
-    centers,
-    lx,
-    ly,
-    nx,
-    ny,
-    cstart,
-    cobst,
-    b2,
-    qidx,
-    qdisp,
-    cid,
-    ccx,
-    ccy,
-    in_l,
-    in_b,
-    oid,
-    oin_l,
-    oin_b,
-):
+def _build_list(x, y, carry, n_old, obstacles, b2, v):
     """Verlet list of obstacles within 1 + SKIN of (x, y); flags carried over by id."""
     if carry:
         for o in range(n_old):
-            oid[o] = cid[o]
-            oin_l[o] = in_l[o]
-            oin_b[o] = in_b[o]
-    m = neighbors_within(x, y, 1.0 + SKIN, centers, lx, ly, nx, ny, cstart, cobst, qidx, qdisp)
+            v.oid[o] = v.cid[o]
+            v.oin_l[o] = v.in_l[o]
+            v.oin_b[o] = v.in_b[o]
+    o = obstacles
+    m = neighbors_within(
+        x, y, 1.0 + SKIN, o.centers, o.lx, o.ly, o.nx, o.ny, o.cstart, o.cobst, v.qidx, v.qdisp
+    )
     for q in range(m):
-        cid[q] = qidx[q]
-        ccx[q] = x + qdisp[q, 0]
-        ccy[q] = y + qdisp[q, 1]
+        v.cid[q] = v.qidx[q]
+        v.ccx[q] = x + v.qdisp[q, 0]
+        v.ccy[q] = y + v.qdisp[q, 1]
         found = False
         if carry:
             for o in range(n_old):
-                if oid[o] == cid[q]:
-                    in_l[q] = oin_l[o]
-                    in_b[q] = oin_b[o]
+                if v.oid[o] == v.cid[q]:
+                    v.in_l[q] = v.oin_l[o]
+                    v.in_b[q] = v.oin_b[o]
                     found = True
                     break
         if not found:
-            d2 = qdisp[q, 0] ** 2 + qdisp[q, 1] ** 2
-            in_l[q] = d2 < 1.0
-            in_b[q] = b2 > 0.0 and d2 < b2
+            d2 = v.qdisp[q, 0] ** 2 + v.qdisp[q, 1] ** 2
+            v.in_l[q] = d2 < 1.0
+            v.in_b[q] = b2 > 0.0 and d2 < b2
     return m
 
 
 @numba.njit(cache=True, nogil=True)
-def _first_entry(x, y, c, s, s_max, centers, lx, ly, nx, ny, cstart, cobst, qidx, qdisp):
+def _first_entry(x, y, c, s, s_max, obstacles, qidx, qdisp):
     """Exact straight-flight distance to the first interaction disc entered, within s_max.
 
     The ray is cut in chunks of one cell side; obstacles whose disc meets a chunk have
     their centre within half a chunk + 1 of its middle. Returns ``(s, j)`` or (inf, -1).
     """
+    centers, lx, ly, nx, ny, cstart, cobst = obstacles
     if centers.shape[0] == 0:
         return math.inf, -1
     chunk = min(lx / nx, ly / ny)
@@ -421,43 +506,15 @@ def _kappa(in_l, in_b, n, bl, bb):
 
 
 @numba.njit(cache=True, nogil=True)
-def fast_particle(
-    p,
-    x,
-    y,
-    th,
-    centers,
-    lx,
-    ly,
-    nx,
-    ny,
-    cstart,
-    cobst,
-    bl,
-    bb,
-    b,
-    D,
-    noise_dt,
-    tol,
-    times,
-    rng,
-    out,
-    progress,
-    stats,
-    cap,
-):
-    """Fast engine for one particle; writes ``out[p, k] = (x, y, theta)`` at ``times[k]``."""
-    qidx = np.empty(cap, dtype=np.int64)
-    qdisp = np.empty((cap, 2))
-    cid = np.empty(cap, dtype=np.int64)
-    oid = np.empty(cap, dtype=np.int64)
-    ccx = np.empty(cap)
-    ccy = np.empty(cap)
-    in_l = np.zeros(cap, dtype=np.bool_)
-    in_b = np.zeros(cap, dtype=np.bool_)
-    act = np.zeros(cap, dtype=np.int64)
-    oin_l = np.zeros(cap, dtype=np.bool_)
-    oin_b = np.zeros(cap, dtype=np.bool_)
+def fast_particle(p, starts, obstacles, model, control, output):
+    """Fast engine for one particle; writes ``output.states[p, k]`` at ``output.times[k]``."""
+    x, y, th = starts.x[p], starts.y[p], starts.theta[p]
+    rng = starts.rng[p]
+    bl, bb, b, D = model.bl, model.bb, model.b, model.D
+    tol, noise_dt = control.tol, control.noise_dt
+    times, out, progress, stats = output.times, output.states, output.written, output.stats
+    v = _new_verlet(control.cap)
+    in_l, in_b, act, ccx, ccy = v.in_l, v.in_b, v.act, v.ccx, v.ccy
     dense = np.empty((3, 5))
     b2 = b * b if b > 0.0 else 0.0
     n_out = times.shape[0]
@@ -466,30 +523,7 @@ def fast_particle(
     next_kick = noise_dt if D > 0.0 else math.inf
     t = 0.0
     io = 0
-    n = _build_list(
-        x,
-        y,
-        False,
-        0,
-        centers,
-        lx,
-        ly,
-        nx,
-        ny,
-        cstart,
-        cobst,
-        b2,
-        qidx,
-        qdisp,
-        cid,
-        ccx,
-        ccy,
-        in_l,
-        in_b,
-        oid,
-        oin_l,
-        oin_b,
-    )
+    n = _build_list(x, y, False, 0, obstacles, b2, v)
     list_x, list_y = x, y
     n_active = _fill_active(in_l, n, act)
     h = min(H_MAX, 0.1 / (bl + bb))
@@ -514,9 +548,7 @@ def fast_particle(
         if n_active == 0:
             c, s = math.cos(th), math.sin(th)
             s_max = t_stop - t
-            s_hit, j = _first_entry(
-                x, y, c, s, s_max, centers, lx, ly, nx, ny, cstart, cobst, qidx, qdisp
-            )
+            s_hit, j = _first_entry(x, y, c, s, s_max, obstacles, v.qidx, v.qdisp)
             stats[p, 3] += 1
             if j < 0:
                 x += s_max * c
@@ -526,63 +558,17 @@ def fast_particle(
             x += s_hit * c
             y += s_hit * s
             t = t_stop if s_hit >= s_max else t + s_hit
-            n = _build_list(
-                x,
-                y,
-                False,
-                0,
-                centers,
-                lx,
-                ly,
-                nx,
-                ny,
-                cstart,
-                cobst,
-                b2,
-                qidx,
-                qdisp,
-                cid,
-                ccx,
-                ccy,
-                in_l,
-                in_b,
-                oid,
-                oin_l,
-                oin_b,
-            )
+            n = _build_list(x, y, False, 0, obstacles, b2, v)
             list_x, list_y = x, y
             for k in range(n):
-                if cid[k] == j:
+                if v.cid[k] == j:
                     in_l[k] = True
             n_active = _fill_active(in_l, n, act)
             w1_valid = False
             stats[p, 2] += 1
             continue
         if (x - list_x) ** 2 + (y - list_y) ** 2 > (0.5 * SKIN) ** 2:
-            n = _build_list(
-                x,
-                y,
-                True,
-                n,
-                centers,
-                lx,
-                ly,
-                nx,
-                ny,
-                cstart,
-                cobst,
-                b2,
-                qidx,
-                qdisp,
-                cid,
-                ccx,
-                ccy,
-                in_l,
-                in_b,
-                oid,
-                oin_l,
-                oin_b,
-            )
+            n = _build_list(x, y, True, n, obstacles, b2, v)
             list_x, list_y = x, y
             n_active = _fill_active(in_l, n, act)  # candidate indices changed
         if not w1_valid:
@@ -635,35 +621,17 @@ def fast_particle(
 
 
 @numba.njit(cache=True, nogil=True)
-def reference_particle(
-    p,
-    x,
-    y,
-    th,
-    centers,
-    lx,
-    ly,
-    nx,
-    ny,
-    cstart,
-    cobst,
-    bl,
-    bb,
-    b,
-    D,
-    dt_scale,
-    times,
-    rng,
-    out,
-    progress,
-    stats,
-    cap,
-):
+def reference_particle(p, starts, obstacles, model, control, output):
     """The paper's forward Euler (appendix "Simulations") for one particle."""
-    qidx = np.empty(cap, dtype=np.int64)
-    qdisp = np.empty((cap, 2))
+    x, y, th = starts.x[p], starts.y[p], starts.theta[p]
+    rng = starts.rng[p]
+    bl, bb, b, D = model.bl, model.bb, model.b, model.D
+    times, out, progress, stats = output.times, output.states, output.written, output.stats
+    centers, lx, ly, nx, ny, cstart, cobst = obstacles
+    qidx = np.empty(control.cap, dtype=np.int64)
+    qdisp = np.empty((control.cap, 2))
     b2 = b * b if b > 0.0 else 0.0
-    base = 1e-3 / bl * dt_scale
+    base = 1e-3 / bl * control.dt_scale
     n_out = times.shape[0]
     t = 0.0
     io = 0
@@ -702,213 +670,33 @@ def reference_particle(
         stats[p, 0] += 1
 
 
-@numba.njit(cache=True, nogil=True, parallel=True)
-def run_fast(
-    x0,
-    y0,
-    th0,
-    rng_states,
-    centers,
-    lx,
-    ly,
-    nx,
-    ny,
-    cstart,
-    cobst,
-    bl,
-    bb,
-    b,
-    D,
-    noise_dt,
-    tol,
-    times,
-    out,
-    progress,
-    stats,
-    cap,
-):
-    """Fast engine over all particles in parallel (``numba.prange``)."""
-    for p in numba.prange(x0.shape[0]):
-        fast_particle(
-            p,
-            x0[p],
-            y0[p],
-            th0[p],
-            centers,
-            lx,
-            ly,
-            nx,
-            ny,
-            cstart,
-            cobst,
-            bl,
-            bb,
-            b,
-            D,
-            noise_dt,
-            tol,
-            times,
-            rng_states[p],
-            out,
-            progress,
-            stats,
-            cap,
-        )
+def _serial_and_parallel(driver):
+    """Compile one driver twice: over the thread pool (``parallel=True``, where
+    ``numba.prange`` splits the particles) and on the calling thread (where ``prange`` is
+    a plain ``range``: one core, no thread pool and no spin-waits).
+
+    The serial twin is a copy of the function under its own name, so that numba's
+    on-disk cache keeps the two compilations apart.
+    """
+    name = driver.__name__
+    serial = types.FunctionType(driver.__code__, driver.__globals__, f"{name}_serial")
+    serial.__qualname__ = f"{name}_serial"
+    serial.__doc__ = driver.__doc__
+    options = {"cache": True, "nogil": True}
+    return numba.njit(parallel=True, **options)(driver), numba.njit(**options)(serial)
 
 
-@numba.njit(cache=True, nogil=True, parallel=True)
-def run_reference(
-    x0,
-    y0,
-    th0,
-    rng_states,
-    centers,
-    lx,
-    ly,
-    nx,
-    ny,
-    cstart,
-    cobst,
-    bl,
-    bb,
-    b,
-    D,
-    dt_scale,
-    times,
-    out,
-    progress,
-    stats,
-    cap,
-):
-    """Reference engine over all particles in parallel (``numba.prange``)."""
-    for p in numba.prange(x0.shape[0]):
-        reference_particle(
-            p,
-            x0[p],
-            y0[p],
-            th0[p],
-            centers,
-            lx,
-            ly,
-            nx,
-            ny,
-            cstart,
-            cobst,
-            bl,
-            bb,
-            b,
-            D,
-            dt_scale,
-            times,
-            rng_states[p],
-            out,
-            progress,
-            stats,
-            cap,
-        )
+def _run_fast(starts, obstacles, model, control, output):
+    """Fast engine over all particles (``numba.prange``)."""
+    for p in numba.prange(starts.x.shape[0]):
+        fast_particle(p, starts, obstacles, model, control, output)
 
 
-@numba.njit(cache=True, nogil=True)
-def run_fast_serial(
-    x0,
-    y0,
-    th0,
-    rng_states,
-    centers,
-    lx,
-    ly,
-    nx,
-    ny,
-    cstart,
-    cobst,
-    bl,
-    bb,
-    b,
-    D,
-    noise_dt,
-    tol,
-    times,
-    out,
-    progress,
-    stats,
-    cap,
-):
-    """Fast engine over all particles on the calling thread (one core, no thread pool)."""
-    for p in range(x0.shape[0]):
-        fast_particle(
-            p,
-            x0[p],
-            y0[p],
-            th0[p],
-            centers,
-            lx,
-            ly,
-            nx,
-            ny,
-            cstart,
-            cobst,
-            bl,
-            bb,
-            b,
-            D,
-            noise_dt,
-            tol,
-            times,
-            rng_states[p],
-            out,
-            progress,
-            stats,
-            cap,
-        )
+def _run_reference(starts, obstacles, model, control, output):
+    """Reference engine over all particles (``numba.prange``)."""
+    for p in numba.prange(starts.x.shape[0]):
+        reference_particle(p, starts, obstacles, model, control, output)
 
 
-@numba.njit(cache=True, nogil=True)
-def run_reference_serial(
-    x0,
-    y0,
-    th0,
-    rng_states,
-    centers,
-    lx,
-    ly,
-    nx,
-    ny,
-    cstart,
-    cobst,
-    bl,
-    bb,
-    b,
-    D,
-    dt_scale,
-    times,
-    out,
-    progress,
-    stats,
-    cap,
-):
-    """Reference engine over all particles on the calling thread (one core)."""
-    for p in range(x0.shape[0]):
-        reference_particle(
-            p,
-            x0[p],
-            y0[p],
-            th0[p],
-            centers,
-            lx,
-            ly,
-            nx,
-            ny,
-            cstart,
-            cobst,
-            bl,
-            bb,
-            b,
-            D,
-            dt_scale,
-            times,
-            rng_states[p],
-            out,
-            progress,
-            stats,
-            cap,
-        )
+run_fast, run_fast_serial = _serial_and_parallel(_run_fast)
+run_reference, run_reference_serial = _serial_and_parallel(_run_reference)

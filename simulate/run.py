@@ -124,27 +124,33 @@ def simulate_trajectories(
     occupancy = int(np.diff(cstart).max()) if centers.shape[0] else 0
     cap = max(8, min(centers.shape[0], occupancy * 25) + 8)
     n_p = start.shape[0]
-    rng_states = _rng_states(seed, n_p)
-    out = np.zeros((n_p, times.shape[0], 3))
-    written = np.zeros(n_p, dtype=np.int64)
-    counters = np.zeros((n_p, 4), dtype=np.int64)
-    common = (centers, lx, ly, nx, ny, cstart, cobst, float(B), float(B_hc), b, float(D))
+    starts = _kernels.Starts(
+        start[:, 0].copy(), start[:, 1].copy(), heading, _rng_states(seed, n_p)
+    )
+    obstacles = _kernels.Obstacles(centers, lx, ly, nx, ny, cstart, cobst)
+    model = _kernels.Model(float(B), float(B_hc), b, float(D))
+    output = _kernels.Output(
+        times,
+        np.zeros((n_p, times.shape[0], 3)),
+        np.zeros(n_p, dtype=np.int64),
+        np.zeros((n_p, 4), dtype=np.int64),
+    )
     serial = threads == 1  # one core: skip the thread pool (and its spin-waits) entirely
     if engine == "fast":
         kernel = _kernels.run_fast_serial if serial else _kernels.run_fast
-        extra = (float(noise_dt), float(tol))
+        control = _kernels.FastControl(float(tol), float(noise_dt), cap)
     else:
         kernel = _kernels.run_reference_serial if serial else _kernels.run_reference
-        extra = (float(dt_scale),)
-    args = (start[:, 0].copy(), start[:, 1].copy(), heading, rng_states, *common, *extra, times)
+        control = _kernels.ReferenceControl(float(dt_scale), cap)
     seconds = _run_with_progress(
         kernel,
-        (*args, out, written, counters, cap),
-        written,
+        (starts, obstacles, model, control, output),
+        output.written,
         n_p * times.shape[0],
         progress,
         threads,
     )
+    counters, out = output.stats, output.states
     stats = {
         "steps": int(counters[:, 0].sum()),
         "rejected": int(counters[:, 1].sum()),
