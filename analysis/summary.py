@@ -13,6 +13,7 @@ listed under ``"assumed"`` in the summary.
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -27,7 +28,7 @@ from rollers.analysis.noise import localization_error
 from rollers.analysis.table import validate_table
 from tqdm.auto import tqdm
 
-from rollers.core import InputError, __version__
+from rollers.core import InputError, __version__, check_positive
 
 # Reference experiment (DESIGN.md section 2), in um.
 ROLLER_RADIUS_UM = 2.4
@@ -95,6 +96,13 @@ def analyze_table(
     Analysis
     """
     validate_table(table)
+    obstacles = _as_obstacles(obstacles, table)
+    n_bootstrap = _count("n_bootstrap", n_bootstrap, 0)
+    seed = _count("seed", seed, 0)
+    lag_frames = _count("lag_frames", lag_frames, 1)
+    for name, value in (("radius", radius), ("b", b)):
+        if value is not None:
+            check_positive(name, value)
     if not table.attrs["uniform"]:
         raise InputError(
             "rollers analyze needs uniformly spaced frames; this table is log-sampled "
@@ -145,6 +153,11 @@ def analyze_table(
     clusters = None
     if a is not None:
         window = table.attrs.get("window") or getattr(obstacles, "window", None)
+        if window is None:
+            assumed.append(
+                "L: no observation window in the table or the lattice; L is the width of "
+                "the positions' bounding box"
+            )
         clusters = cluster_extent(table, a, window=window)
     step("clusters", "radial density" if obstacles is not None else None)
     radial = None
@@ -241,6 +254,52 @@ def jsonable(value: Any) -> Any:
     if isinstance(value, float) and not math.isfinite(value):
         return None
     return value
+
+
+def _count(name: str, value: object, low: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int | np.integer):
+        raise InputError(f"{name} must be an integer >= {low}, got {value!r}")
+    if value < low:
+        raise InputError(f"{name} must be an integer >= {low}, got {value}")
+    return int(value)
+
+
+def _as_obstacles(obstacles, table: pd.DataFrame):
+    """A Lattice or an (n, 2) array of centres; a path is read as a lattice file."""
+    if obstacles is None:
+        return None
+    if isinstance(obstacles, str | os.PathLike):
+        from rollers.lattice import load_lattice
+
+        name = os.fspath(obstacles)
+        try:
+            obstacles = load_lattice(name)
+        except InputError:
+            raise
+        except (KeyError, ValueError, TypeError) as error:
+            raise InputError(f"obstacles {name}: not a lattice file ({error})") from None
+        if obstacles.length_unit != table.attrs["length_unit"]:
+            raise InputError(
+                f"obstacles {name}: lattice is in {obstacles.length_unit!r}, the table in "
+                f"{table.attrs['length_unit']!r}"
+            )
+    if hasattr(obstacles, "centers"):
+        centers = obstacles.centers
+    else:
+        try:
+            centers = np.asarray(obstacles, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise InputError(
+                "obstacles must be a Lattice, an (n, 2) array of post centres or the path "
+                f"of a lattice file, got {type(obstacles).__name__}"
+            ) from None
+        if centers.ndim != 2 or centers.shape[1] != 2:
+            raise InputError(
+                f"obstacles must be an (n, 2) array of post centres, got shape {centers.shape}"
+            )
+    if len(centers) == 0:
+        raise InputError("obstacles: the lattice holds no posts (0 centres)")
+    return obstacles
 
 
 def _localization_error(table: pd.DataFrame) -> float:

@@ -100,6 +100,7 @@ class SimParams:
     dt_scale: float = 1.0
 
     def __post_init__(self) -> None:
+        self._check_types()
         check_positive("B (B l/v0)", self.B)
         check_positive("obstacle density rho_pi_l2", self.rho_pi_l2, allow_zero=True)
         if self.b is not None:
@@ -132,6 +133,40 @@ class SimParams:
                 f"placement 'outside': the free area fraction {self._free_fraction():.2g} "
                 "is too small to place rollers; use placement='anywhere'"
             )
+
+    def _check_types(self) -> None:
+        # check_positive would read "10" as 10 and keep the string: refuse it here.
+        optional = ("b", "dt_out", "points_per_decade")
+        for item in dataclasses.fields(self):
+            value = getattr(self, item.name)
+            if value is None and item.name in optional:
+                continue
+            if item.name == "placement":
+                expected, ok = "a string", isinstance(value, str)
+            elif item.name in ("n_particles", "n_realizations", "points_per_decade", "seed"):
+                expected = "an integer"
+                ok = isinstance(value, int | np.integer) and not isinstance(value, bool)
+            else:
+                expected = "a number"
+                ok = isinstance(value, int | float | np.integer | np.floating) and not isinstance(
+                    value, bool
+                )
+            if not ok:
+                raise InputError(
+                    f"SimParams.{item.name} must be {'None or ' if item.name in optional else ''}"
+                    f"{expected}, got {type(value).__name__} {value!r}"
+                )
+
+    def n_output_times(self) -> int:
+        """Number of output times (without building them: a typo must not allocate 8 TB)."""
+        if self.dt_out is not None:
+            return math.floor(self.t_max / self.dt_out * (1 + 1e-12)) + 1
+        decades = math.log10(self.t_max / self.log_t_min)
+        return math.floor(decades * int(self.points_per_decade) * (1 + 1e-12)) + 3
+
+    def n_obstacles(self) -> float:
+        """Expected number of obstacles of one realisation, ``rho box^2``."""
+        return self.rho_pi_l2 / math.pi * self.box**2
 
     def _check_sampling(self) -> None:
         if (self.dt_out is None) == (self.points_per_decade is None):

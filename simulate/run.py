@@ -8,6 +8,7 @@ used for controlled set-ups (single obstacle, channels, tilings, benchmarks).
 from __future__ import annotations
 
 import math
+import os
 import threading
 import time
 from dataclasses import dataclass, field
@@ -197,6 +198,7 @@ def simulate(
         raise InputError(f"params must be a SimParams, got {type(params).__name__}")
     if engine not in ENGINES:
         raise InputError(f"engine must be one of {list(ENGINES)}, got {engine!r}")
+    check_memory(params)
     times = params.output_times()
     frames = []
     bar = tqdm(
@@ -236,6 +238,50 @@ def simulate(
         source="simulate",
         params={**params.to_dict(), "engine": engine, "version": __version__},
     )
+
+
+# Bytes per output row (particle, frame, x, y, t, theta, realization and the copies made
+# while the table is assembled) and per obstacle (centres, cell lists).
+_BYTES_PER_ROW = 120
+_BYTES_PER_OBSTACLE = 64
+
+
+def check_memory(params: SimParams, memory_bytes: int | None = None) -> None:
+    """Refuse, before any work, a run whose table or obstacles cannot fit in memory.
+
+    Parameters
+    ----------
+    params : SimParams
+    memory_bytes : int, optional
+        Memory available (default: this machine's physical memory); half of it may be used.
+
+    Raises
+    ------
+    InputError
+        Naming the sizes and what to lower.
+    """
+    if memory_bytes is None:
+        try:
+            memory_bytes = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+        except (ValueError, OSError, AttributeError):
+            return
+    budget = memory_bytes / 2
+    rows = params.n_particles * params.n_realizations * params.n_output_times()
+    if rows * _BYTES_PER_ROW > budget:
+        raise InputError(
+            f"the table would hold {rows:.3g} rows ({params.n_particles} particles x "
+            f"{params.n_realizations} realisation(s) x {params.n_output_times():.3g} times, "
+            f"~{rows * _BYTES_PER_ROW / 2**30:.3g} GiB) and this machine has "
+            f"{memory_bytes / 2**30:.3g} GiB: lower n_particles or t_max, raise dt_out, or "
+            "use points_per_decade"
+        )
+    obstacles = params.n_obstacles()
+    if obstacles * _BYTES_PER_OBSTACLE > budget:
+        raise InputError(
+            f"box {params.box:g} l at rho pi l^2 = {params.rho_pi_l2:g} holds {obstacles:.3g} "
+            f"obstacles (~{obstacles * _BYTES_PER_OBSTACLE / 2**30:.3g} GiB) and this machine "
+            f"has {memory_bytes / 2**30:.3g} GiB: use a smaller box"
+        )
 
 
 def realization_setup(

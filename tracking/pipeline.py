@@ -87,8 +87,20 @@ def track_movie(
     DataFrame
         Trajectory table in um and s with every parameter in ``attrs["params"]``.
     """
+    _check_movie_argument(path)
     pixel_size_um = check_positive("pixel_size_um", pixel_size_um)
     fps = check_positive("fps", fps)
+    check_positive("roller_diameter_um", roller_diameter_um)
+    check_positive("v0_um_s", v0_um_s)
+    if search_range_px is not None:
+        check_positive("search_range_px", search_range_px)
+    for name, value, low in (
+        ("processes", processes, 1),
+        ("chunk_size", chunk_size, 1),
+        ("memory", memory, 0),
+        ("min_length", min_length, 1),
+    ):
+        _check_int(name, value, low)
     # Features go to a Parquet file chunk by chunk and are linked back from it frame by
     # frame: peak memory does not grow with the movie length (only the result does).
     with tempfile.TemporaryDirectory(prefix="rollers_track_") as workdir:
@@ -97,6 +109,7 @@ def track_movie(
             params = _resolve_params(
                 movie, pixel_size_um, roller_diameter_um, diameter, minmass, engine, detect_options
             )
+            _check_search_range(movie, search_range_px, v0_um_s, pixel_size_um, fps)
             chunks = iter_locate_frames(
                 movie,
                 frames=frames,
@@ -147,6 +160,7 @@ def _resolve_params(
         pixel_size_um=pixel_size_um,
         **detect_options,
     )
+    _check_against_frame(movie, params, diameter is None)
     if isinstance(minmass, str):
         if minmass != "auto":
             raise InputError(f"minmass must be a number or 'auto', got {minmass!r}")
@@ -154,6 +168,60 @@ def _resolve_params(
     else:
         params["minmass"] = minmass
     return params
+
+
+def _check_movie_argument(path: object) -> None:
+    if not isinstance(path, str | os.PathLike | np.ndarray | Movie):
+        raise InputError(
+            "path must be a movie file or folder (str or path-like) or an array "
+            f"(n_frames, height, width), got {type(path).__name__}"
+        )
+
+
+def _check_int(name: str, value: object, low: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int | np.integer):
+        raise InputError(f"{name} must be an integer >= {low}, got {value!r}")
+    if value < low:
+        raise InputError(f"{name} must be an integer >= {low}, got {value}")
+    return int(value)
+
+
+def _check_against_frame(movie: Movie, params: dict[str, Any], derived: bool) -> None:
+    """Sizes in px must fit in a frame: a 99999 px feature would run for minutes first."""
+    height, width = movie.shape[:2]
+    side = min(height, width)
+    diameter = params["diameter"]
+    if diameter >= side:
+        origin = " (from the roller diameter and the pixel size)" if derived else ""
+        raise InputError(
+            f"feature diameter {diameter} px{origin} does not fit in the frames "
+            f"({width} x {height} px); a roller is a few px across (7 px for 4.8 um at "
+            "1.15 um/px)"
+        )
+    for name in ("separation", "smoothing_size", "noise_size", "maxsize"):
+        value = params.get(name)
+        if value is None:
+            continue
+        values = np.atleast_1d(np.asarray(value, dtype=np.float64))
+        if not np.isfinite(values).all() or (values < 0).any():
+            raise InputError(f"{name} must be a finite number >= 0 (px), got {value!r}")
+        if (values >= side).any():
+            raise InputError(
+                f"{name} = {value!r} px does not fit in the frames ({width} x {height} px)"
+            )
+
+
+def _check_search_range(movie: Movie, search_range_px, v0_um_s, pixel_size_um, fps) -> None:
+    height, width = movie.shape[:2]
+    side = min(height, width)
+    given = search_range_px is not None
+    step_px = search_range_px if given else v0_um_s / fps / pixel_size_um
+    if step_px >= side:
+        what = "search_range_px" if given else "the search range from v0_um_s / fps"
+        raise InputError(
+            f"{what} = {step_px:.4g} px is as large as the frames ({width} x {height} px); "
+            "linking would compare every roller with every other"
+        )
 
 
 def auto_minmass(movie: Movie, *, n_sample: int = 5, engine: str = "fast", **params: Any) -> float:

@@ -37,6 +37,7 @@ Pixel convention: pixel ``(row i, column j)`` is centred on ``(x, y) = (j, i)`` 
 from __future__ import annotations
 
 import math
+import os
 from typing import Any
 
 import numpy as np
@@ -128,6 +129,8 @@ def segment_posts(
                 f"post radius {post_radius_um:g} um = {radius_px:.1f} px is larger than the "
                 f"image ({width} x {height} px) can hold"
             )
+    if interaction_range_um is not None:
+        interaction_range_um = check_positive("interaction range (um)", interaction_range_um)
     if polarity not in ("auto", "dark", "bright"):
         raise InputError(f"polarity must be 'auto', 'dark' or 'bright', got {polarity!r}")
     if int(exact_rounds) < 0:
@@ -135,7 +138,10 @@ def segment_posts(
     if not 0 <= int(background_degree) <= 5:
         raise InputError(f"background_degree must be 0-5, got {background_degree}")
 
-    flat = flatten_illumination(frame, radius_px, polarity, int(background_degree))
+    # A uniform picture (all black: flattening would divide 0 by 0) has no posts.
+    uniform = frame.max() == frame.min()
+    degree = int(background_degree)
+    flat = None if uniform else flatten_illumination(frame, radius_px, polarity, degree)
     if flat is None:
         return empty_result(frame, pixel_size_um, post_radius_um, interaction_range_um)
     coverage, used_polarity, noise = flat
@@ -156,7 +162,17 @@ def segment_posts(
 
 
 def _check_image(image: np.ndarray) -> np.ndarray:
-    array = np.asarray(image)
+    if isinstance(image, str | os.PathLike):
+        raise InputError(
+            f"the post image must be a 2-D array, got the path {os.fspath(image)!r}; read it "
+            "first (rollers.commands.lattice.read_post_image, tifffile or skimage.io.imread)"
+        )
+    try:
+        array = np.asarray(image, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise InputError(
+            f"the post image must be a 2-D array of numbers, got {type(image).__name__}"
+        ) from None
     if array.ndim == 3 and array.shape[-1] in (3, 4):
         array = array[..., :3].mean(axis=-1)  # colour camera: grey level
     if array.ndim != 2:

@@ -8,7 +8,7 @@ import os
 import sys
 from pathlib import Path
 
-from rollers.core import InputError, atomic_output
+from rollers.core import InputError, atomic_folder, check_output_path, check_positive
 
 HELP = "statistics and figures of one trajectory table (speed, VACF, D, MSD, alpha, l_c/L)"
 
@@ -32,6 +32,10 @@ never guessed. Defaults from the reference experiment (a = 2.4 um, b = 10 um, co
 to the table's unit) apply when the table's params or the lattice do not say; every such
 default is listed in summary.json under "assumed". Nothing is written unless everything
 succeeded; bad input gives a one-line error and exit status 2.
+
+DIR is written whole: the outputs go to a temporary folder renamed onto DIR at the end,
+so DIR holds the files of exactly one run. An existing DIR is replaced if it is empty or
+holds only an earlier analysis (summary.json and fig*.png); any other folder is refused.
 """
 
 
@@ -99,8 +103,14 @@ def run(args: argparse.Namespace) -> int:
     from rollers.analysis import read_table
     from rollers.analysis.summary import analyze_table
 
-    if args.bootstrap < 0:
-        raise InputError(f"--bootstrap must be >= 0, got {args.bootstrap}")
+    _check_numbers(args)
+    out = Path(args.out) if args.out else Path("out") / Path(args.table).stem
+    check_output_path(out, folder=True, what="--out")
+    if out.is_dir() and not _replaceable(out):
+        raise InputError(
+            f"--out {out}: folder holds files that rollers analyze did not write; give a "
+            "new folder, an empty one, or the folder of an earlier analysis (replaced whole)"
+        )
     table = read_table(args.table)
     obstacles = None
     if args.obstacles:
@@ -112,12 +122,16 @@ def run(args: argparse.Namespace) -> int:
             raise
         except (KeyError, ValueError, TypeError) as error:
             raise InputError(f"{args.obstacles}: not a lattice file ({error})") from None
+        if obstacles.n == 0:
+            raise InputError(
+                f"{args.obstacles}: the lattice holds no posts; segment a picture where "
+                "posts are found, or leave out --obstacles"
+            )
         if obstacles.length_unit != table.attrs["length_unit"]:
             raise InputError(
                 f"{args.obstacles}: lattice is in {obstacles.length_unit!r}, the table in "
                 f"{table.attrs['length_unit']!r}"
             )
-    out = Path(args.out) if args.out else Path("out") / Path(args.table).stem
     progress = True if len(table) > 200_000 and sys.stderr.isatty() else None
     try:
         result = analyze_table(
@@ -146,11 +160,35 @@ def run(args: argparse.Namespace) -> int:
 
         for name, fig in analysis_figures(result).items():
             files[f"{name}.png"] = png_bytes(fig)
-    for name, payload in files.items():
-        with atomic_output(out / name) as tmp:
-            tmp.write_bytes(payload)
+    # One folder swapped in whole: no figure of an earlier run survives beside the new
+    # summary, and a failure leaves the earlier folder as it was.
+    with atomic_folder(out, replace=_replaceable) as tmp:
+        for name, payload in files.items():
+            (tmp / name).write_bytes(payload)
     print(_report(summary, out, sorted(files)))
     return 0
+
+
+def _check_numbers(args: argparse.Namespace) -> None:
+    for flag, value, low in (
+        ("--bootstrap", args.bootstrap, 0),
+        ("--seed", args.seed, 0),
+        ("--lag-frames", args.lag_frames, 1),
+    ):
+        if value < low:
+            raise InputError(f"{flag} must be >= {low}, got {value}")
+    for flag, value in (("--radius", args.radius), ("--post-radius", args.post_radius)):
+        if value is not None:
+            check_positive(flag, value)
+
+
+def _replaceable(folder: Path) -> bool:
+    """An empty folder, or one holding only what an earlier ``rollers analyze`` wrote."""
+    names = [p.name for p in folder.iterdir()]
+    if not names:
+        return True
+    ours = all(n == "summary.json" or (n.endswith(".png") and n.startswith("fig")) for n in names)
+    return ours and "summary.json" in names
 
 
 def _report(summary: dict, out: Path, names: list[str]) -> str:

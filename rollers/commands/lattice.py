@@ -3,13 +3,15 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import logging
 import math
 import os
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from rollers.core import InputError, check_positive
+from rollers.core import InputError, atomic_outputs, check_output_path, check_positive
 
 if TYPE_CHECKING:
     import numpy as np
@@ -82,11 +84,24 @@ def run(args: argparse.Namespace) -> int:
     from rollers.lattice.segmentation import plot_overlay, segment_posts
 
     pixel_size = check_positive("--pixel-size", args.pixel_size)
-    if args.post_radius_um is not None:
-        check_positive("--post-radius-um", args.post_radius_um)
+    for flag, value in (
+        ("--post-radius-um", args.post_radius_um),
+        ("--interaction-range-um", args.interaction_range_um),
+    ):
+        if value is not None:
+            check_positive(flag, value)
+    if args.max_frames < 1:
+        raise InputError(f"--max-frames must be >= 1, got {args.max_frames}")
     output = Path(args.output)
     if output.suffix.lower() not in (".parquet", ".json"):
         raise InputError(f"{output}: the lattice file must end in .parquet or .json")
+    overlay = Path(args.overlay) if args.overlay else output.with_name(output.stem + "_overlay.png")
+    if overlay.suffix.lower() != ".png":
+        raise InputError(f"--overlay {overlay}: the overlay is written as .png")
+    if overlay.resolve() == output.resolve():
+        raise InputError(f"--overlay {overlay}: the same path as the lattice file")
+    check_output_path(output, what="-o")
+    check_output_path(overlay, what="--overlay")
     image = read_post_image(args.image, args.background, args.max_frames)
     result = segment_posts(
         image,
@@ -95,9 +110,15 @@ def run(args: argparse.Namespace) -> int:
         polarity=args.polarity,
         interaction_range_um=args.interaction_range_um,
     )
-    overlay = Path(args.overlay) if args.overlay else output.with_name(output.stem + "_overlay.png")
-    save_lattice(result.lattice, output)
-    plot_overlay(image, result, overlay)
+    if image.max() == image.min():  # segment_posts answers "no posts"; here it is an error
+        raise InputError(
+            f"{args.image}: the picture is uniform (every pixel is {image.flat[0]:g}), no "
+            "posts to find; is it the right file, or an all-black frame?"
+        )
+    # The lattice and its overlay appear together or not at all.
+    with atomic_outputs(output, overlay) as (lattice_tmp, overlay_tmp):
+        save_lattice(result.lattice, lattice_tmp)
+        plot_overlay(image, result, overlay_tmp)
     numbers = {**result.summary(), "lattice": str(output), "overlay": str(overlay)}
     if args.json:
         print(json.dumps(numbers, default=_plain))
@@ -113,11 +134,27 @@ def read_post_image(path: str, background: str = "median", max_frames: int = 51)
     videos and folders of frames go through :func:`tracking.open_movie` and
     :func:`lattice.segmentation.background_from_frames` (median or minimum over time).
     """
-    from rollers.lattice.segmentation import background_from_frames
+    import numpy as np
 
     name = os.fspath(path)
     if not os.path.exists(name):
         raise InputError(f"{name}: no such file or folder")
+    if os.path.isfile(name) and os.path.getsize(name) == 0:
+        raise InputError(f"{name}: empty file")
+    try:
+        with _quiet_tifffile():
+            image = _read_post_image(name, background, max_frames)
+    except InputError:
+        raise
+    except (OSError, ValueError, IndexError, KeyError) as error:
+        # tifffile and OpenCV raise these on truncated or damaged files
+        raise InputError(f"{name}: truncated or damaged file ({error})") from None
+    return np.asarray(image, dtype=np.float64)
+
+
+def _read_post_image(name: str, background: str, max_frames: int) -> np.ndarray:
+    from rollers.lattice.segmentation import background_from_frames
+
     suffix = Path(name).suffix.lower()
     if os.path.isfile(name) and suffix in IMAGE_SUFFIXES:
         return _read_still(name)
@@ -132,6 +169,18 @@ def read_post_image(path: str, background: str = "median", max_frames: int = 51)
         raise InputError(f"{name}: cannot read movies without the tracking package") from error
     movie = open_movie(name)
     return background_from_frames(movie, background, max_frames)
+
+
+@contextlib.contextmanager
+def _quiet_tifffile():
+    """Hold back tifffile's log lines on a damaged file: the error says it in one line."""
+    logger = logging.getLogger("tifffile")
+    level = logger.level
+    logger.setLevel(logging.CRITICAL)
+    try:
+        yield
+    finally:
+        logger.setLevel(level)
 
 
 def _read_still(name: str) -> np.ndarray:

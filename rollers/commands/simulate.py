@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 
-from rollers.core import InputError
+from rollers.core import InputError, check_output_path, check_positive
 from rollers.simulate.params import ENGINES, SimParams
 
 _DEFAULTS = SimParams()
@@ -107,6 +107,10 @@ def _main(args: argparse.Namespace) -> int:
         raise InputError(f"{args.output}: the output table must end in .parquet")
     if (args.l_um is None) != (args.v0_um_s is None):
         raise InputError("give both --l-um and --v0-um-s for physical units, or neither")
+    if args.l_um is not None:
+        check_positive("--l-um", args.l_um)
+        check_positive("--v0-um-s", args.v0_um_s)
+    check_output_path(args.output, what="-o")
     from rollers.analysis import write_table
     from rollers.simulate import simulate, to_physical_units
 

@@ -3,9 +3,20 @@
 from __future__ import annotations
 
 import argparse
+import os
+import shutil
 from pathlib import Path
 
-from rollers.core import InputError
+from rollers.core import (
+    InputError,
+    atomic_outputs,
+    check_in_range,
+    check_output_path,
+    check_positive,
+)
+
+# Bytes per pixel held while a frame is rendered (signal, expected counts, noise, ADU).
+_RENDER_BYTES_PER_PX = 40
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -62,6 +73,7 @@ def run(args: argparse.Namespace) -> int:
     from rollers.lattice import load_lattice
     from rollers.simulate.movie import movie_lattice, render_movie, roller_motion
 
+    _check_sizes(args)
     height, width = args.shape
     field = (width * args.pixel_size, height * args.pixel_size)
     if args.lattice:
@@ -88,22 +100,94 @@ def run(args: argparse.Namespace) -> int:
             lattice=posts,
             seed=args.seed,
         )
-    truth = render_movie(
-        table,
-        posts,
-        args.output,
-        pixel_size_um=args.pixel_size,
-        fps=args.fps,
-        shape=(height, width),
-        bit_depth=args.bit_depth,
-        roller_radius_um=args.roller_radius,
-        snr=args.snr,
-        exposure=args.exposure,
-        seed=args.seed + 1,
-        progress=not args.no_progress,
-    )
     truth_path = args.truth or str(Path(args.output).with_suffix("")) + ".truth.parquet"
-    write_table(truth, truth_path)
+    # The movie and its truth appear together or not at all.
+    with atomic_outputs(args.output, truth_path) as (movie_tmp, truth_tmp):
+        truth = render_movie(
+            table,
+            posts,
+            movie_tmp,
+            pixel_size_um=args.pixel_size,
+            fps=args.fps,
+            shape=(height, width),
+            bit_depth=args.bit_depth,
+            roller_radius_um=args.roller_radius,
+            snr=args.snr,
+            exposure=args.exposure,
+            seed=args.seed + 1,
+            progress=not args.no_progress,
+        )
+        truth.attrs["source"] = str(args.output)
+        write_table(truth, truth_tmp)
     n_frames = truth.attrs["params"]["n_frames"]
     print(f"{n_frames} frames {height}x{width} -> {args.output}; truth -> {truth_path}")
     return 0
+
+
+def _check_sizes(args: argparse.Namespace) -> None:
+    """Check every number against the frame and the machine before rendering anything."""
+    pixel_size = check_positive("--pixel-size", args.pixel_size)
+    check_positive("--fps", args.fps)
+    check_positive("--v0", args.v0, allow_zero=True)
+    check_positive("--D", args.D_rot, allow_zero=True)
+    check_positive("--rho-pi-b2", args.rho_pi_b2, allow_zero=True)
+    check_positive("--snr", args.snr)
+    check_in_range("--exposure", args.exposure, 0.0, 1.0)
+    if args.seed < 0:
+        raise InputError(f"--seed must be >= 0, got {args.seed}")
+    height, width = args.shape
+    if height < 8 or width < 8:
+        raise InputError(f"--shape must be at least 8 x 8 px, got {height} x {width}")
+    side_um = min(height, width) * pixel_size
+    for flag, radius in (
+        ("--roller-radius", args.roller_radius),
+        ("--post-radius", args.post_radius),
+    ):
+        check_positive(flag, radius)
+        if 2 * radius > side_um:
+            raise InputError(
+                f"{flag} {radius:g} um: a disc {2 * radius:g} um across does not fit in the "
+                f"frames ({width} x {height} px of {pixel_size:g} um = {side_um:g} um)"
+            )
+    memory = _physical_memory()
+    needed = _RENDER_BYTES_PER_PX * height * width
+    if memory and needed > memory / 2:
+        raise InputError(
+            f"--shape {height} {width}: rendering one frame needs ~{needed / 2**30:.3g} GiB, "
+            f"more than half of this machine's {memory / 2**30:.3g} GiB"
+        )
+    if not args.table:
+        field_um2 = height * width * pixel_size**2
+        fits = int(field_um2 / (3.14159 * args.roller_radius**2))
+        if args.rollers > max(fits // 2, 1):
+            raise InputError(
+                f"--rollers {args.rollers}: the field ({field_um2:.4g} um^2) holds at most "
+                f"~{fits // 2} rollers of radius {args.roller_radius:g} um"
+            )
+    from rollers.simulate.movie import MOVIE_SUFFIXES
+
+    if Path(args.output).suffix.lower() not in MOVIE_SUFFIXES:
+        raise InputError(f"-o {args.output}: the movie must end in one of {list(MOVIE_SUFFIXES)}")
+    if args.truth and not args.truth.lower().endswith(".parquet"):
+        raise InputError(f"--truth {args.truth}: the truth table is written as .parquet")
+    check_output_path(args.output, what="-o")
+    if args.truth:
+        check_output_path(args.truth, what="--truth")
+    frames = args.frames if not args.table else 0
+    bytes_out = frames * height * width * (1 if args.bit_depth == 8 else 2)
+    folder = Path(args.output).resolve().parent
+    while not folder.exists():
+        folder = folder.parent
+    free = shutil.disk_usage(folder).free
+    if bytes_out > free:
+        raise InputError(
+            f"--frames {frames} of {height} x {width} px: the movie needs "
+            f"{bytes_out / 2**30:.3g} GiB, {folder} has {free / 2**30:.3g} GiB free"
+        )
+
+
+def _physical_memory() -> int | None:
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):
+        return None

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from rollers.core import InputError
+from rollers.core import InputError, check_output_path
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -114,6 +114,7 @@ def run(args: argparse.Namespace) -> int:
         "refine": args.refine,
     }
     options = {k: v for k, v in options.items() if v is not None}
+    check_output_path(args.output, what="-o")  # before the work, not after an hour of it
     if args.preview is not None:
         features, _ = annotate_frame(
             args.movie,

@@ -4,7 +4,13 @@ Every other package may import this one; it imports none of them. It holds no ph
 """
 
 from rollers import __version__
-from rollers.core.files import atomic_output
+from rollers.core.files import (
+    atomic_folder,
+    atomic_output,
+    atomic_outputs,
+    check_output_path,
+    folder_lock,
+)
 from rollers.core.resources import data_path
 from rollers.core.validate import (
     InputError,
@@ -17,10 +23,14 @@ from rollers.core.validate import (
 __all__ = [
     "InputError",
     "__version__",
+    "atomic_folder",
     "atomic_output",
+    "atomic_outputs",
     "check_finite",
     "check_in_range",
+    "check_output_path",
     "check_positive",
     "check_probability",
     "data_path",
+    "folder_lock",
 ]
