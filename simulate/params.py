@@ -145,12 +145,10 @@ class SimParams:
                 expected, ok = "a string", isinstance(value, str)
             elif item.name in ("n_particles", "n_realizations", "points_per_decade", "seed"):
                 expected = "an integer"
-                ok = isinstance(value, int | np.integer) and not isinstance(value, bool)
+                ok = isinstance(value, numbers.Integral) and not isinstance(value, bool)
             else:
                 expected = "a number"
-                ok = isinstance(value, int | float | np.integer | np.floating) and not isinstance(
-                    value, bool
-                )
+                ok = isinstance(value, numbers.Real) and not isinstance(value, bool)
             if not ok:
                 raise InputError(
                     f"SimParams.{item.name} must be {'None or ' if item.name in optional else ''}"
