@@ -30,6 +30,7 @@ from matplotlib.colors import ListedColormap
 from matplotlib.figure import Figure
 from rollers.analysis.exponent import local_exponent
 from rollers.analysis.kinematics import speed_pdf
+from rollers.analysis.summary import unit_ratio
 
 _SIZE = (4.8, 3.6)
 
@@ -72,7 +73,7 @@ def fig2a(curves, v0: float | None = None, bins: int = 80, unit: str = "") -> Fi
     for label, data in items:
         if isinstance(data, pd.DataFrame):
             length, time = _units(data)
-            unit = f"{length}/{time}" if length else unit
+            unit = unit_ratio(length, time) if length else unit
             centers, density = speed_pdf(data, bins=bins)
         else:
             centers, density = _xy(data, "", "")

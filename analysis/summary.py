@@ -176,8 +176,8 @@ def analyze_table(
         "units": {
             "length": unit,
             "time": tunit,
-            "speed": f"{unit}/{tunit}",
-            "D": f"1/{tunit}",
+            "speed": unit_ratio(unit, tunit),
+            "D": unit_ratio("1", tunit),
             "msd": f"{unit}^2",
         },
         "dt": float(table.attrs["dt"]),
@@ -239,6 +239,11 @@ def summarize(table: pd.DataFrame, obstacles=None, **kwargs) -> dict[str, Any]:
     the defaults taken. NaN becomes null.
     """
     return analyze_table(table, obstacles, **kwargs).summary
+
+
+def unit_ratio(numerator: str, denominator: str) -> str:
+    """``"um/s"``, but ``"l/(l/v0)"`` where the denominator is itself a ratio (not l/l/v0)."""
+    return f"{numerator}/({denominator})" if "/" in denominator else f"{numerator}/{denominator}"
 
 
 def jsonable(value: Any) -> Any:

@@ -43,6 +43,8 @@ import math
 import os
 import re
 import tomllib
+import types
+import typing
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -91,6 +93,7 @@ _RESERVED = {
     "progress",
     "self",
 }
+_UNIONS = (typing.Union, types.UnionType)
 _QUANTITY = re.compile(r"^\s*([-+0-9.eE]+)\s*(\S.*?)?\s*$")
 
 
@@ -320,7 +323,7 @@ def _read_one(
     sample = _table(file, raw, "sample", _SAMPLE_KEYS)
     detection = _overrides(file, raw, "detection", detection_fn)
     segmentation = _overrides(file, raw, "segmentation", segmentation_fn)
-    analysis = _table(file, raw, "analysis", _ANALYSIS_KEYS)
+    analysis = _analysis(file, raw)
     compare = _compare(file, raw)
     movies = raw.get("movie")
     if not isinstance(movies, list) or not movies:
@@ -487,6 +490,7 @@ def _overrides(
     allowed = _keyword_names(function)
     if allowed is not None:
         _reject_unknown(file, f"{prefix}{name}", table, allowed)
+    _check_override_types(file, f"{prefix}{name}", table, function)
     return table
 
 
@@ -506,6 +510,78 @@ def _keyword_names(function: Callable[..., Any] | set[str]) -> set[str] | None:
         if p.kind in (inspect.Parameter.KEYWORD_ONLY, inspect.Parameter.POSITIONAL_OR_KEYWORD)
         and p.name not in _RESERVED
     }
+
+
+def _analysis(file: Path, raw: Mapping[str, Any]) -> dict[str, Any]:
+    """``[analysis]``: every value's type and range checked here, not after tracking."""
+    analysis = _table(file, raw, "analysis", _ANALYSIS_KEYS)
+    for key, low in (("n_bootstrap", 0), ("seed", 0), ("lag_frames", 1)):
+        value = analysis.get(key)
+        if value is None:
+            continue
+        if not isinstance(value, int) or isinstance(value, bool) or value < low:
+            raise InputError(f"{file}: analysis.{key} must be an integer >= {low}, got {value!r}")
+    value = analysis.get("correct_localization_error")
+    if value is not None and not isinstance(value, bool):
+        raise InputError(
+            f"{file}: analysis.correct_localization_error must be true or false, got {value!r}"
+        )
+    return analysis
+
+
+def _check_override_types(
+    file: Path, where: str, table: Mapping[str, Any], function: Callable[..., Any] | set[str]
+) -> None:
+    """Each override must have the type the function declares (or its default has)."""
+    sources = getattr(function, "typed", None) or ([] if isinstance(function, set) else [function])
+    for source in sources:
+        try:
+            hints = typing.get_type_hints(source)
+        except Exception:  # unresolvable annotations: fall back on the defaults' types
+            hints = {}
+        try:
+            parameters = inspect.signature(source).parameters
+        except (TypeError, ValueError):
+            continue
+        for key, value in table.items():
+            if key not in parameters:
+                continue
+            expected = _accepted_types(hints.get(key), parameters[key])
+            if expected and not _is_instance(value, expected):
+                names = " or ".join(sorted({_type_name(t) for t in expected}))
+                raise InputError(
+                    f"{file}: {where}.{key} must be {names}, got {type(value).__name__} {value!r}"
+                )
+
+
+def _type_name(kind: type) -> str:
+    return {float: "a number", int: "an integer", str: "a string", bool: "true or false"}.get(
+        kind, kind.__name__
+    )
+
+
+def _accepted_types(hint: Any, parameter: inspect.Parameter | None) -> tuple[type, ...]:
+    if hint is not None:
+        options = typing.get_args(hint) if typing.get_origin(hint) in _UNIONS else (hint,)
+        plain = tuple(typing.get_origin(t) or t for t in options if t is not type(None))
+        if all(isinstance(t, type) for t in plain) and object not in plain:
+            return plain
+        return ()
+    default = parameter.default if parameter is not None else None
+    if default is None or default is inspect.Parameter.empty:
+        return ()
+    if isinstance(default, bool):
+        return (bool,)
+    return (float,) if isinstance(default, int | float) else (type(default),)
+
+
+def _is_instance(value: Any, expected: tuple[type, ...]) -> bool:
+    if isinstance(value, bool):
+        return bool in expected
+    if isinstance(value, int) and float in expected:
+        return True
+    accepted = tuple(list if t in (tuple, range) else t for t in expected)
+    return isinstance(value, accepted)
 
 
 def _compare(file: Path, raw: Mapping[str, Any]) -> dict[str, Any]:

@@ -24,7 +24,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-from rollers.core import __version__, atomic_output
+from rollers.core import __version__, atomic_outputs
 
 #: Packages whose versions the report lists.
 SOFTWARE = (
@@ -139,12 +139,12 @@ def write_report(content: ReportContent, out_dir: str | os.PathLike[str]) -> tup
     generated = time.strftime("%Y-%m-%d %H:%M:%S %Z")
     html_path = out / "report.html"
     json_path = out / "summary.json"
-    with atomic_output(json_path) as tmp:
-        tmp.write_text(
+    # The page and its JSON twin appear together: never a new summary beside an old page.
+    with atomic_outputs(json_path, html_path) as (json_tmp, html_tmp):
+        json_tmp.write_text(
             json.dumps(summary_dict(content, versions, generated), indent=1, default=_json_default)
         )
-    with atomic_output(html_path) as tmp:
-        tmp.write_text(render_html(content, versions, generated), encoding="utf-8")
+        html_tmp.write_text(render_html(content, versions, generated), encoding="utf-8")
     return html_path, json_path
 
 

@@ -98,14 +98,14 @@ def local_sweep(tmp_path_factory, tests_on_path):
     )
     try:
         deadline = time.monotonic() + 120
-        while len(list(out.glob("*.parquet"))) < 3 and time.monotonic() < deadline:
+        while len(list(out.glob("[!.]*.parquet"))) < 3 and time.monotonic() < deadline:
             assert process.poll() is None, "the sweep ended before it could be killed"
             time.sleep(0.05)
     finally:
         # SIGKILL the sweep and its local-cluster workers (its own process group).
         os.killpg(process.pid, signal.SIGKILL)
         process.wait()
-    finished_first = {p.name: p.read_bytes() for p in out.glob("*.parquet")}
+    finished_first = {p.name: p.read_bytes() for p in out.glob("[!.]*.parquet")}
     assert 3 <= len(finished_first) < N_TASKS
     lines_first = len(_log_lines(log))
     # A result damaged after the fact and a leftover temporary file must not survive.

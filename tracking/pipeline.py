@@ -73,8 +73,11 @@ def track_movie(
         :func:`tracking.detect.locate`); None keeps trackpy's positions.
     processes, chunk_size : int
         Worker processes for detection and frames per task.
-    frames : sequence of int, optional
-        Frames to track (default all).
+    frames : (start, stop) tuple, range, slice or list of int, optional
+        Frames to track (default all). A tuple ``(start, stop)`` means
+        ``start <= k < stop``, as ``--frames START:STOP`` on the command line and
+        ``frames = [start, stop]`` in an experiment TOML; a list (or array) names the
+        frames one by one (e.g. to skip a damaged stretch).
     v0_um_s, search_range_px, memory, predict, min_length, adaptive_stop
         Linking (see :func:`tracking.link.link_features`).
     progress : bool
@@ -88,6 +91,7 @@ def track_movie(
         Trajectory table in um and s with every parameter in ``attrs["params"]``.
     """
     _check_movie_argument(path)
+    frames = frame_range(frames)
     pixel_size_um = check_positive("pixel_size_um", pixel_size_um)
     fps = check_positive("fps", fps)
     check_positive("roller_diameter_um", roller_diameter_um)
@@ -176,6 +180,43 @@ def _check_movie_argument(path: object) -> None:
             "path must be a movie file or folder (str or path-like) or an array "
             f"(n_frames, height, width), got {type(path).__name__}"
         )
+
+
+def frame_range(
+    frames: tuple[int, int] | range | slice | Sequence[int] | None,
+) -> range | list[int] | None:
+    """The frames to track: a tuple ``(start, stop)`` is ``range(start, stop)``, as on the
+    command line (``--frames 0:12`` and ``frames=(0, 12)`` both mean twelve frames); a
+    list or array names frames one by one."""
+    if frames is None or isinstance(frames, range):
+        return frames
+    if isinstance(frames, slice):
+        if frames.stop is None:
+            raise InputError("frames: a slice needs a stop, e.g. slice(0, 100)")
+        return range(frames.start or 0, frames.stop, frames.step or 1)
+    if isinstance(frames, str | bytes) or not isinstance(frames, Sequence | np.ndarray):
+        raise InputError(
+            f"frames must be (start, stop), a range, a slice or a list of frame numbers, "
+            f"got {type(frames).__name__} {frames!r}"
+        )
+    values = list(frames)
+    if not all(isinstance(v, int | np.integer) and not isinstance(v, bool) for v in values):
+        raise InputError(f"frames must hold integers, got {frames!r}")
+    if isinstance(frames, tuple):
+        if len(values) != 2:
+            raise InputError(
+                f"frames as a tuple is (start, stop), got {len(values)} values; give a list "
+                "to name frames one by one"
+            )
+        start, stop = (int(v) for v in values)
+        if not 0 <= start < stop:
+            raise InputError(f"frames ({start}, {stop}): need 0 <= start < stop")
+        return range(start, stop)
+    if not values:
+        raise InputError("frames is an empty list: nothing to track")
+    if min(values) < 0:
+        raise InputError(f"frames must be >= 0, got {min(values)}")
+    return [int(v) for v in values]
 
 
 def _check_int(name: str, value: object, low: int) -> int:

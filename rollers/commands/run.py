@@ -19,7 +19,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "of them): tracking -> post segmentation -> analysis -> comparison with the "
             "model -> report. Each stage is cached in DIR/cache; a rerun recomputes only "
             "what a change affects, and an interrupted run resumes where it stopped. "
-            "Ends by printing the path of the report."
+            "Ends by printing the path of the report. One run at a time per DIR: a "
+            "second one on the same DIR stops at once (DIR/.run.lock names the holder)."
         ),
     )
     parser.add_argument("experiment", help="experiment TOML file, or a folder of TOML files")

@@ -177,10 +177,12 @@ def atomic_folder(
 
 
 @contextlib.contextmanager
-def folder_lock(folder: str | os.PathLike[str], *, what: str = "command") -> Iterator[Path]:
+def folder_lock(
+    folder: str | os.PathLike[str], *, what: str = "command", name: str = LOCK_NAME
+) -> Iterator[Path]:
     """Hold an exclusive lock on an output folder for the duration of the block.
 
-    The lock is a file ``.rollers.lock`` holding ``"<host> <pid>"``, created with
+    The lock is a file ``name`` (``.rollers.lock``) holding ``"<host> <pid>"``, created with
     ``O_EXCL``. A lock whose process is gone (killed with SIGKILL) is stale and taken
     over; a live one makes the second writer fail at once with a one-line message
     instead of both computing everything and the last writer winning.
@@ -192,7 +194,7 @@ def folder_lock(folder: str | os.PathLike[str], *, what: str = "command") -> Ite
     """
     root = Path(folder)
     root.mkdir(parents=True, exist_ok=True)
-    lock = root / LOCK_NAME
+    lock = root / name
     owner = f"{socket.gethostname()} {os.getpid()}"
     fd = None
     for _ in range(2):
@@ -205,9 +207,10 @@ def folder_lock(folder: str | os.PathLike[str], *, what: str = "command") -> Ite
             with contextlib.suppress(FileNotFoundError):
                 lock.unlink()
     if fd is None:
-        holder = lock.read_text(encoding="utf-8", errors="replace").strip() or "unknown"
+        holder = lock.read_text(encoding="utf-8", errors="replace").split()
+        who = f"process {holder[1]} on {holder[0]}" if len(holder) == 2 else "unknown process"
         raise InputError(
-            f"{root}: another {what} is writing here (process {holder}); wait for it, or "
+            f"{root}: another {what} is writing here ({who}); wait for it, or "
             f"delete {lock} if it is dead"
         )
     with os.fdopen(fd, "w") as handle:

@@ -16,6 +16,7 @@ from typing import Any
 
 import pandas as pd
 
+from rollers.analysis.summary import unit_ratio
 from rollers.core import InputError, atomic_output
 from rollers.report import Number
 
@@ -44,15 +45,19 @@ def analyze_to_folder(
     unknown = sorted(set(settings) - set(ANALYSIS_KEYS))
     if unknown:
         raise InputError(f"unknown [analysis] key '{unknown[0]}'; allowed: {list(ANALYSIS_KEYS)}")
+    # A movie without posts (rho = 0) has no radial density; analysis needs centres.
+    obstacles = lattice if lattice.n > 0 else None
     result = analyze_table(
         table,
-        lattice,
+        obstacles,
         radius=acquisition.roller_radius_um,
         b=acquisition.post_radius_um,
         progress=progress,
         **dict(settings),
     )
     summary = {**result.summary, "segmentation": segmentation}
+    if obstacles is None:
+        summary["assumed"] = [*summary.get("assumed", []), "no posts found: no radial density"]
     _write_json(folder / "summary.json", summary)
     numbers = movie_numbers(acquisition.name, summary, result)
     _write_json(folder / "numbers.json", [n.__dict__ for n in numbers])
@@ -130,7 +135,7 @@ def movie_numbers(name: str, summary: Mapping[str, Any], result: Any = None) -> 
             "typical speed v0",
             _num(summary.get("v0")),
             None,
-            f"{length}/{time}",
+            unit_ratio(length, time),
             "peak of the speed PDF (Fig. 2a)",
         ),
         (
@@ -138,7 +143,7 @@ def movie_numbers(name: str, summary: Mapping[str, Any], result: Any = None) -> 
             "angular diffusivity D = 1/t_half",
             _num(summary.get("D_half")),
             _num(summary.get("D_half_sd")),
-            f"1/{time}",
+            unit_ratio("1", time),
             "inverse half-decorrelation time of the VACF (Fig. 2b); error: bootstrap 1 sd",
         ),
         (
@@ -146,7 +151,7 @@ def movie_numbers(name: str, summary: Mapping[str, Any], result: Any = None) -> 
             "angular diffusivity (exponential fit)",
             _num(summary.get("D_fit")),
             _num(summary.get("D_fit_sd")),
-            f"1/{time}",
+            unit_ratio("1", time),
             "fit of exp(-D t) to the early VACF",
         ),
         ("t_half", "VACF half-decorrelation time", _num(summary.get("t_half")), None, time, ""),

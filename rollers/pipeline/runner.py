@@ -15,10 +15,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from rollers.core import InputError
+from rollers.core import InputError, check_output_path, folder_lock
 from rollers.experiment import Acquisition, Experiment
 from rollers.pipeline import stages as stage_functions
 from rollers.pipeline.cache import StageCache, StageResult, StageSpec, fingerprint
+
+#: Lock file of an output folder while a run (or compare) writes into it.
+LOCK_NAME = ".run.lock"
 
 
 @dataclass(frozen=True)
@@ -87,10 +90,33 @@ def run_experiment(
     Returns
     -------
     RunResult
+
+    Raises
+    ------
+    InputError
+        If ``out_dir`` cannot be written, or another run (or compare) holds its lock
+        (``out_dir/.run.lock``, taken over when its process is gone).
     """
-    stages = stages or Stages()
-    out = Path(out_dir)
+    out = check_out_dir(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    # Two runs on one folder would both compute everything and the last writer would win.
+    with folder_lock(out, what="rollers run", name=LOCK_NAME):
+        return _run_locked(
+            experiment, out, compare_source, skip_compare, progress, log, stages, command
+        )
+
+
+def _run_locked(
+    experiment: Experiment,
+    out: Path,
+    compare_source: str | None,
+    skip_compare: bool,
+    progress: bool,
+    log: Callable[[str], None] | None,
+    stages: Stages | None,
+    command: str,
+) -> RunResult:
+    stages = stages or Stages()
     logger = _Logger(out / "run.log", log)
     logger(f"run of {experiment.name} ({len(experiment.acquisitions)} movie(s)) in {out}")
     compare_settings = dict(experiment.compare)
@@ -131,6 +157,7 @@ def _run_acquisition(
 ) -> dict[str, StageResult]:
     """Track, segment, analyse and compare one movie; each step cached."""
     done: dict[str, StageResult] = {}
+    cache = _NamingCache(cache, acquisition.name)
     movie_id = fingerprint(acquisition.movie)
     track_spec = StageSpec(
         "track",
@@ -210,6 +237,20 @@ def _run_acquisition(
     return done
 
 
+class _NamingCache:
+    """A StageCache whose errors name the movie and the stage they come from."""
+
+    def __init__(self, cache: StageCache, movie: str):
+        self.cache = cache
+        self.movie = movie
+
+    def run(self, spec: StageSpec, compute: Callable[[Path], Any]) -> StageResult:
+        try:
+            return self.cache.run(spec, compute)
+        except InputError as error:
+            raise InputError(f"movie '{self.movie}', {spec.stage}: {error}") from None
+
+
 class _Logger:
     """Print stage events and append them to ``run.log`` (kept across reruns)."""
 
@@ -225,8 +266,5 @@ class _Logger:
 
 
 def check_out_dir(out_dir: str | os.PathLike[str]) -> Path:
-    """Check that ``out_dir`` can be used as an output folder (not a file)."""
-    out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise InputError(f"--out {out}: exists and is not a folder")
-    return out
+    """Check that ``out_dir`` can be used as an output folder (a writable folder, not a file)."""
+    return check_output_path(out_dir, folder=True, what="--out")

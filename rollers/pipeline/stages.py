@@ -64,7 +64,7 @@ def _source_hash(packages: tuple[str, ...]) -> str:
 
     digest = hashlib.sha256()
     for name in packages:
-        root = Path(importlib.import_module(name).__file__).parent
+        root = Path(importlib.import_module(f"rollers.{name}").__file__).parent
         for path in sorted(root.rglob("*.py")):
             digest.update(path.relative_to(root).as_posix().encode())
             digest.update(path.read_bytes())
@@ -131,14 +131,24 @@ def detection_function() -> Callable[..., Any] | set[str]:
         from rollers.tracking import track_movie
     except ImportError:
         return _accept_anything
-    names = _keywords(track_movie)
+    names = _Keywords(_keywords(track_movie))
+    names.typed.append(track_movie)
     try:
         import trackpy
 
         names |= _keywords(trackpy.locate)
+        names.typed.append(trackpy.locate)
     except ImportError:  # pragma: no cover - trackpy is a dependency
         pass
     return names
+
+
+class _Keywords(set):
+    """Allowed keyword names, with the functions whose signatures give their types."""
+
+    def __init__(self, names=()):
+        super().__init__(names)
+        self.typed: list[Callable[..., Any]] = []
 
 
 def segmentation_function() -> Callable[..., Any]:
@@ -198,6 +208,11 @@ def track_acquisition(acquisition: Any, folder: Path, *, progress: bool = True) 
         fps=acquisition.fps,
         **options,
     )
+    if len(table) == 0:
+        raise InputError(
+            f"{acquisition.movie}: no trajectory tracked; look at a frame with "
+            "'rollers track --preview' and set [detection] (diameter, minmass)"
+        )
     write_table(table, folder / "tracks.parquet")
     return {
         "n_rows": len(table),

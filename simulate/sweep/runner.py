@@ -13,7 +13,6 @@ from __future__ import annotations
 import contextlib
 import json
 import os
-import socket
 import time
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
@@ -32,7 +31,7 @@ from rollers.simulate.sweep.config import (
 from rollers.simulate.sweep.results import is_finished, result_path, write_result
 from tqdm.auto import tqdm
 
-from rollers.core import InputError, atomic_output
+from rollers.core import InputError, atomic_output, check_output_path, folder_lock
 
 LOCK_NAME = ".sweep.lock"
 JOURNAL_NAME = "journal.log"
@@ -124,10 +123,12 @@ def run_sweep(
     function = resolve_task(task if task is not None else cfg.task)
     tasks = expand_tasks(cfg)
     _validate_params(function, tasks)
-    folder = Path(out_dir)
+    if scheduler is None and (isinstance(n_workers, bool) or int(n_workers) < 1):
+        raise InputError(f"n_workers must be >= 1, got {n_workers}")
+    folder = check_output_path(out_dir, folder=True, what="--out")
     folder.mkdir(parents=True, exist_ok=True)
     report = SweepReport(cfg.name, folder, [t.task_id for t in tasks])
-    with _folder_lock(folder):
+    with folder_lock(folder, what="sweep", name=LOCK_NAME):
         _remove_partial_files(folder)
         _write_manifest(folder, cfg, tasks)
         pending = _pending_tasks(folder, tasks)
@@ -304,52 +305,6 @@ def _write_manifest(folder: Path, cfg: SweepConfig, tasks: list[SweepTask]) -> N
     }
     with atomic_output(folder / f"sweep-{cfg.name}.json") as tmp:
         tmp.write_text(json.dumps(manifest, indent=1), encoding="utf-8")
-
-
-@contextlib.contextmanager
-def _folder_lock(folder: Path) -> Iterator[None]:
-    lock = folder / LOCK_NAME
-    owner = f"{socket.gethostname()} {os.getpid()}"
-    fd = None
-    for _ in range(2):
-        try:
-            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
-            break
-        except FileExistsError:
-            if not _lock_is_stale(lock):
-                break
-            with contextlib.suppress(FileNotFoundError):
-                lock.unlink()
-    if fd is None:
-        holder = lock.read_text(encoding="utf-8", errors="replace").strip()
-        raise InputError(
-            f"{folder}: another sweep is writing here ({holder}); wait for it or "
-            f"delete {lock} if it is dead"
-        )
-    with os.fdopen(fd, "w") as handle:
-        handle.write(owner)
-    try:
-        yield
-    finally:
-        with contextlib.suppress(FileNotFoundError):
-            lock.unlink()
-
-
-def _lock_is_stale(lock: Path) -> bool:
-    try:
-        host, pid_text = lock.read_text(encoding="utf-8").split()
-        pid = int(pid_text)
-    except (OSError, ValueError):
-        return True  # unreadable or half-written by a process killed while taking it
-    if host != socket.gethostname():
-        return False  # cannot check a process on another machine
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return True
-    except PermissionError:
-        return False
-    return False
 
 
 def _task_name(task: str | TaskFunction) -> str:

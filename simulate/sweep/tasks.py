@@ -69,15 +69,21 @@ simulate_and_analyse.validate_params = _validate  # type: ignore[attr-defined]
 
 def _split_params(params: Mapping[str, Any]) -> tuple[Any, str, dict[str, Any]]:
     from rollers.simulate import SimParams
+    from rollers.simulate.params import ENGINES
 
     values = dict(params)
-    engine = str(values.pop(ENGINE_KEY, "fast"))
+    engine = values.pop(ENGINE_KEY, "fast")
+    if engine not in ENGINES:
+        raise InputError(f"{ENGINE_KEY} must be one of {list(ENGINES)}, got {engine!r}")
     options = values.pop(ANALYSIS_KEY, {})
     if not isinstance(options, Mapping):
         raise InputError(f"params.{ANALYSIS_KEY} must be a table, got {options!r}")
     unknown_options = sorted(set(options) - {"n_blocks"})
     if unknown_options:
         raise InputError(f"unknown analysis option(s) {unknown_options}; expected ['n_blocks']")
+    n_blocks = options.get("n_blocks", DEFAULT_BLOCKS)
+    if isinstance(n_blocks, bool) or not isinstance(n_blocks, int) or n_blocks < 1:
+        raise InputError(f"{ANALYSIS_KEY}.n_blocks must be an integer >= 1, got {n_blocks!r}")
     if "points_per_decade" in values and "dt_out" not in values:
         values["dt_out"] = None  # TOML has no null: log sampling implies no uniform step
     fields = {f.name for f in dataclasses.fields(SimParams)}
