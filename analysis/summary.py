@@ -29,6 +29,7 @@ from rollers.analysis.table import validate_table
 from tqdm.auto import tqdm
 
 from rollers.core import InputError, __version__, check_positive
+from rollers.core.jsonio import to_jsonable
 
 # Reference experiment (DESIGN.md section 2), in um.
 ROLLER_RADIUS_UM = 2.4
@@ -213,7 +214,7 @@ def analyze_table(
         summary["radial_range_l"] = l_range
         summary["radial_isolated_obstacles"] = used
     return Analysis(
-        summary=jsonable(summary),
+        summary=to_jsonable(summary),
         speed_pdf=pdf,
         msd=msd_frame,
         vacf=vacf_frame,
@@ -244,21 +245,6 @@ def summarize(table: pd.DataFrame, obstacles=None, **kwargs) -> dict[str, Any]:
 def unit_ratio(numerator: str, denominator: str) -> str:
     """``"um/s"``, but ``"l/(l/v0)"`` where the denominator is itself a ratio (not l/l/v0)."""
     return f"{numerator}/({denominator})" if "/" in denominator else f"{numerator}/{denominator}"
-
-
-def jsonable(value: Any) -> Any:
-    """Plain JSON types: NaN/inf -> None, numpy scalars and arrays -> Python."""
-    if isinstance(value, dict):
-        return {str(k): jsonable(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [jsonable(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return jsonable(value.tolist())
-    if isinstance(value, np.generic):
-        value = value.item()
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
 
 
 def _count(name: str, value: object, low: int) -> int:

@@ -22,17 +22,15 @@ metadata lives in ``df.attrs`` (see :data:`META_KEYS`) and survives a Parquet ro
 
 from __future__ import annotations
 
-import json
 import os
 from collections.abc import Iterable, Mapping
 from typing import Any
 
 import numpy as np
 import pandas as pd
-import pyarrow as pa
-import pyarrow.parquet as pq
 
-from rollers.core import InputError, __version__, atomic_output
+from rollers.core import InputError, __version__
+from rollers.core.parquet import read_parquet, write_parquet
 
 REQUIRED_COLUMNS = ("particle", "frame", "x", "y")
 LENGTH_UNITS = ("um", "px", "l")
@@ -191,12 +189,7 @@ def frame_times(table: pd.DataFrame) -> np.ndarray:
 def write_table(table: pd.DataFrame, path: str | os.PathLike[str]) -> None:
     """Write ``table`` to Parquet with its metadata; atomic (no half-written file on error)."""
     validate_table(table)
-    arrow = pa.Table.from_pandas(table, preserve_index=False)
-    meta = dict(arrow.schema.metadata or {})
-    meta[_PARQUET_META_KEY] = json.dumps(_jsonable(table.attrs)).encode()
-    arrow = arrow.replace_schema_metadata(meta)
-    with atomic_output(path) as tmp:
-        pq.write_table(arrow, tmp)
+    write_parquet(table, path, _PARQUET_META_KEY, table.attrs)
 
 
 def read_table(path: str | os.PathLike[str]) -> pd.DataFrame:
@@ -205,20 +198,13 @@ def read_table(path: str | os.PathLike[str]) -> pd.DataFrame:
     A Parquet file without our metadata (e.g. written by trackpy or by hand) is an error,
     since its units cannot be guessed: wrap it with :func:`make_table` instead.
     """
-    try:
-        arrow = pq.read_table(path)
-    except FileNotFoundError:
-        raise InputError(f"{os.fspath(path)}: no such file") from None
-    except (pa.ArrowInvalid, OSError) as error:
-        raise InputError(f"{os.fspath(path)}: not a readable Parquet file ({error})") from None
-    raw = (arrow.schema.metadata or {}).get(_PARQUET_META_KEY)
-    if raw is None:
-        raise InputError(
-            f"{os.fspath(path)}: Parquet file has no trajectory-table metadata (units unknown); "
-            "build the table with analysis.make_table(df, length_unit=..., time_unit=..., dt=...)"
-        )
-    table = arrow.to_pandas()
-    table.attrs = json.loads(raw.decode())
+    table, table.attrs = read_parquet(
+        path,
+        _PARQUET_META_KEY,
+        "trajectory-table",
+        hint="(units unknown); build the table with "
+        "analysis.make_table(df, length_unit=..., time_unit=..., dt=...)",
+    )
     try:
         return validate_table(table)
     except InputError as error:
@@ -404,15 +390,3 @@ def _as_int64(series: pd.Series, name: str) -> pd.Series:
     if not np.array_equal(as_float, np.round(as_float)):
         raise InputError(f"column '{name}' holds non-integer values; expected integers")
     return pd.Series(as_float.astype(np.int64), index=series.index, name=name)
-
-
-def _jsonable(value: Any) -> Any:
-    if isinstance(value, Mapping):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    return value

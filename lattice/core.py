@@ -6,14 +6,15 @@ import json
 import math
 import os
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pandas as pd
-import pyarrow as pa
-import pyarrow.parquet as pq
 
 from rollers.core import InputError, __version__, atomic_output, check_finite, check_positive
+from rollers.core.jsonio import dumps_json
+from rollers.core.parquet import read_parquet, write_parquet
 
 _PARQUET_META_KEY = b"rollers_lattice"
 
@@ -183,16 +184,11 @@ def save_lattice(lattice: Lattice, path: str | os.PathLike[str]) -> None:
         if lattice.edge is not None:
             payload["edge"] = lattice.edge.tolist()
         with atomic_output(path) as tmp:
-            tmp.write_text(json.dumps(payload, default=_json_default))
+            tmp.write_text(dumps_json(payload))
         return
     if suffix != "parquet":
         raise InputError(f"{os.fspath(path)}: lattice files must end in .parquet or .json")
-    arrow = pa.Table.from_pandas(lattice.to_frame(), preserve_index=False)
-    schema_meta = dict(arrow.schema.metadata or {})
-    schema_meta[_PARQUET_META_KEY] = json.dumps(meta, default=_json_default).encode()
-    arrow = arrow.replace_schema_metadata(schema_meta)
-    with atomic_output(path) as tmp:
-        pq.write_table(arrow, tmp)
+    write_parquet(lattice.to_frame(), path, _PARQUET_META_KEY, meta)
 
 
 def load_lattice(path: str | os.PathLike[str]) -> Lattice:
@@ -202,21 +198,13 @@ def load_lattice(path: str | os.PathLike[str]) -> Lattice:
         raise InputError(f"{name}: no such file")
     if name.lower().endswith(".json"):
         try:
-            payload = json.loads(open(name).read())
+            payload = json.loads(Path(name).read_text())
         except json.JSONDecodeError as error:
             raise InputError(f"{name}: not valid JSON ({error})") from None
         centers = np.asarray(payload.pop("centers"), dtype=np.float64).reshape(-1, 2)
         edge = payload.pop("edge", None)
     else:
-        try:
-            arrow = pq.read_table(name)
-        except (pa.ArrowInvalid, OSError) as error:
-            raise InputError(f"{name}: not a readable Parquet file ({error})") from None
-        raw = (arrow.schema.metadata or {}).get(_PARQUET_META_KEY)
-        if raw is None:
-            raise InputError(f"{name}: Parquet file has no lattice metadata")
-        payload = json.loads(raw.decode())
-        frame = arrow.to_pandas()
+        frame, payload = read_parquet(name, _PARQUET_META_KEY, "lattice")
         centers = frame[["x", "y"]].to_numpy(dtype=np.float64)
         edge = frame["edge"].to_numpy() if "edge" in frame else None
     payload.pop("version", None)
@@ -230,11 +218,3 @@ def load_lattice(path: str | os.PathLike[str]) -> Lattice:
         edge=edge,
         meta=payload.get("meta", {}),
     )
-
-
-def _json_default(value: Any) -> Any:
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    raise TypeError(f"not JSON-serialisable: {type(value).__name__}")

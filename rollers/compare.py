@@ -21,10 +21,10 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import pandas as pd
 
-from rollers.core import InputError, atomic_output
+from rollers.core import InputError
+from rollers.core.jsonio import to_jsonable, write_json
 from rollers.report import Number
 
 #: The paper's model of the experiment (Fig. 5): B l/v0 = 5 plus a hard core.
@@ -152,7 +152,7 @@ def reference_model_curves(match: ModelMatch) -> tuple[dict[str, pd.DataFrame], 
     info = {
         "source": "reference",
         "study": study,
-        "point": {c: _plain(point[c].iloc[0]) for c in by if c in point},
+        "point": {c: to_jsonable(point[c].iloc[0]) for c in by if c in point},
         "hard_core_rho_pi_b2_used": used,
         "warnings": [],
     }
@@ -295,11 +295,9 @@ def compare_to_folder(
         "alpha_model": alpha_model,
         "warnings": warnings,
     }
-    with atomic_output(folder / "compare.json") as tmp:
-        tmp.write_text(json.dumps(record, indent=1, default=_plain))
+    write_json(folder / "compare.json", record)
     numbers = _numbers(name, match, alpha_model, info)
-    with atomic_output(folder / "numbers.json") as tmp:
-        tmp.write_text(json.dumps([n.__dict__ for n in numbers], indent=1, default=_plain))
+    write_json(folder / "numbers.json", [n.__dict__ for n in numbers])
     figure = overlay_figure(experiment, model, match, title=name)
     from rollers.report import figure_png
 
@@ -411,7 +409,7 @@ def _model_alpha(msd: pd.DataFrame, summary: Mapping[str, Any], match: ModelMatc
     fit = windowed_exponent(
         msd["t"].to_numpy(), msd["msd"].to_numpy(), match.v0, match.b, width=width, start=start
     )
-    return {"alpha": _plain(fit.alpha), "alpha_sd": _plain(fit.alpha_sd)}
+    return {"alpha": to_jsonable(fit.alpha), "alpha_sd": to_jsonable(fit.alpha_sd)}
 
 
 def _numbers(name: str, match: ModelMatch, alpha: Mapping[str, Any], info: Mapping) -> list:
@@ -464,15 +462,3 @@ def _finite(value: Any) -> float:
 def _finite_or_none(value: Any) -> float | None:
     number = _finite(value)
     return number if math.isfinite(number) else None
-
-
-def _plain(value: Any) -> Any:
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, int | float | str | bool) or value is None:
-        return value
-    return str(value)

@@ -297,10 +297,15 @@ def check_frame_sizes(acquisition: Acquisition) -> None:
     """Raise if the movie's frames and the post image differ in size (rows, columns)."""
     if acquisition.posts is None:
         return
-    from rollers.pipeline.stages import image_shape, movie_frame_shape
+    from rollers.tracking.io import open_movie
+    from rollers.tracking.picture import picture_shape
 
-    movie_shape = movie_frame_shape(acquisition.movie)
-    posts_shape = image_shape(acquisition.posts)
+    movie = open_movie(acquisition.movie)
+    try:
+        movie_shape = tuple(int(v) for v in movie.shape[:2])
+    finally:
+        movie.close()
+    posts_shape = picture_shape(acquisition.posts, what="post image")
     if tuple(movie_shape[:2]) != tuple(posts_shape[:2]):
         raise InputError(
             f"{acquisition.movie}: frames are {movie_shape[1]}x{movie_shape[0]} px but the post "

@@ -13,18 +13,18 @@ import base64
 import html
 import importlib.metadata
 import io
-import json
 import math
 import os
 import platform
 import sys
 import time
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from rollers.core import __version__, atomic_outputs
+from rollers.core.jsonio import dumps_json
 
 #: Packages whose versions the report lists.
 SOFTWARE = (
@@ -141,9 +141,7 @@ def write_report(content: ReportContent, out_dir: str | os.PathLike[str]) -> tup
     json_path = out / "summary.json"
     # The page and its JSON twin appear together: never a new summary beside an old page.
     with atomic_outputs(json_path, html_path) as (json_tmp, html_tmp):
-        json_tmp.write_text(
-            json.dumps(summary_dict(content, versions, generated), indent=1, default=_json_default)
-        )
+        json_tmp.write_text(dumps_json(summary_dict(content, versions, generated), indent=1) + "\n")
         html_tmp.write_text(render_html(content, versions, generated), encoding="utf-8")
     return html_path, json_path
 
@@ -263,7 +261,7 @@ def _figures(figures: Sequence[ReportFigure]) -> str:
 
 
 def _parameters(parameters: Mapping[str, Any]) -> str:
-    text = json.dumps(parameters, indent=1, default=_json_default)
+    text = dumps_json(parameters, indent=1)
     return (
         '<section id="parameters"><h2>Parameters</h2>'
         "<p>The experiment description as read and resolved (paths, units converted to "
@@ -328,18 +326,6 @@ def _slug(text: str) -> str:
 
 def _e(text: Any) -> str:
     return html.escape(str(text), quote=True)
-
-
-def _json_default(value: Any) -> Any:
-    if isinstance(value, Path):
-        return str(value)
-    if hasattr(value, "item"):
-        return value.item()
-    if hasattr(value, "tolist"):
-        return value.tolist()
-    if hasattr(value, "__dataclass_fields__"):
-        return asdict(value)
-    return str(value)
 
 
 _PAGE = """<!DOCTYPE html>

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 from rollers.core import InputError, check_positive
+from rollers.core.jsonio import to_jsonable
 
 if TYPE_CHECKING:
     import numpy as np
@@ -214,7 +215,7 @@ class SimParams:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-friendly dict of every field (the table's ``attrs["params"]``)."""
-        return {f.name: _plain(getattr(self, f.name)) for f in dataclasses.fields(self)}
+        return {f.name: to_jsonable(getattr(self, f.name)) for f in dataclasses.fields(self)}
 
     @classmethod
     def from_dict(cls, values: Mapping[str, Any]) -> SimParams:
@@ -228,11 +229,3 @@ def _check_count(name: str, value: object) -> int:
     if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < 1:
         raise InputError(f"{name} must be a positive integer, got {value!r}")
     return int(value)
-
-
-def _plain(value: Any) -> Any:
-    import numpy as np
-
-    if isinstance(value, np.generic):
-        return value.item()
-    return value

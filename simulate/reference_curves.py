@@ -11,20 +11,18 @@ over them with no further unit juggling.
 
 from __future__ import annotations
 
-import json
 import math
 import os
 from pathlib import Path
 from typing import Any
 
 import pandas as pd
-import pyarrow as pa
-import pyarrow.parquet as pq
 from rollers.simulate.sweep.config import SweepConfig, expand_tasks, load_config
 from rollers.simulate.sweep.results import collect_results
 from rollers.simulate.sweep.studies import point_columns, pool_curves
 
-from rollers.core import InputError, __version__, atomic_output, check_positive, data_path
+from rollers.core import InputError, __version__, check_positive, data_path
+from rollers.core.parquet import read_parquet, write_parquet
 
 REFERENCE_DIR = data_path("reference")
 _META_KEY = b"rollers_reference"
@@ -69,13 +67,8 @@ def write_reference(
         "time_unit": "l/v0",
         "version": __version__,
     }
-    arrow = pa.Table.from_pandas(pooled, preserve_index=False)
-    schema_meta = dict(arrow.schema.metadata or {})
-    schema_meta[_META_KEY] = json.dumps(meta).encode()
-    arrow = arrow.replace_schema_metadata(schema_meta)
     path = Path(dest) if dest is not None else REFERENCE_DIR / f"{cfg.name}.parquet"
-    with atomic_output(path) as tmp:
-        pq.write_table(arrow, tmp, compression="zstd")
+    write_parquet(pooled, path, _META_KEY, meta, compression="zstd")
     return path
 
 
@@ -93,15 +86,7 @@ def read_reference(study: str, folder: str | os.PathLike[str] | None = None) -> 
         raise InputError(
             f"no reference curves {study!r} in {folder}; available: {list_references(folder)}"
         )
-    try:
-        arrow = pq.read_table(path)
-    except (pa.ArrowInvalid, OSError) as error:
-        raise InputError(f"{path}: not a readable Parquet file ({error})") from None
-    raw = (arrow.schema.metadata or {}).get(_META_KEY)
-    if raw is None:
-        raise InputError(f"{path}: not a reference-curve file (no metadata)")
-    curves = arrow.to_pandas()
-    curves.attrs = json.loads(raw.decode())
+    curves, curves.attrs = read_parquet(path, _META_KEY, "reference-curve")
     return curves
 
 

@@ -64,14 +64,21 @@ def test_demo_report_has_every_figure(demo_run):
     for expected in ("Fig. 2a", "Fig. 2b", "Fig. 2c", "Fig. 2d", "Fig. 1e"):
         assert any(expected in t for t in titles), expected
     assert sum("beside the model" in t for t in titles) == 3
-    from test_report_browser import CHROMIUM, render_check
 
-    if CHROMIUM is None:
-        pytest.skip("chromium is not installed (apt-get install -y chromium)")
-    check = render_check(out / "report.html")
-    assert check["figures"] == check["decoded"] == len(titles)
+
+def test_demo_report_renders_in_a_browser(demo_run, chromium):
+    out, _ = demo_run
+    summary = json.loads((out / "summary.json").read_text())
+    check = chromium.render_check(out / "report.html")
+    assert check["figures"] == check["decoded"] == len(summary["figures"])
     n_numbers = sum(len(v) for v in summary["results"].values())
     assert check["numbers"] == n_numbers
+
+
+def test_demo_outputs_are_strict_json(demo_run, strict_json_files):
+    """summary.json, the stage manifests and results, the tables' metadata: no NaN token."""
+    out, _ = demo_run
+    assert strict_json_files(out) >= 10
 
 
 def test_demo_rerun_takes_everything_from_the_cache(demo_run):

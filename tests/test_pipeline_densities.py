@@ -8,35 +8,21 @@ of alpha that matches the simulation at the same parameters (the movies' own sim
 trajectories, and the matched model of ``rollers compare``).
 """
 
-import importlib.util
 import json
 import math
-import sys
-from pathlib import Path
 
 import pytest
+from rollers.simulate.demo import SyntheticSettings, simulate_movie_tracks, write_experiment
 
 from rollers.experiment import load_experiment
 from rollers.pipeline.runner import run_experiment
 
-ROOT = Path(__file__).resolve().parents[1]
 DENSITIES = (0.3, 0.73, 1.1)
-
-
-def _generator():
-    spec = importlib.util.spec_from_file_location(
-        "make_demo_experiment", ROOT / "scripts" / "make_demo_experiment.py"
-    )
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # dataclasses look their module up there
-    spec.loader.exec_module(module)
-    return module
 
 
 @pytest.fixture(scope="module")
 def three_densities(tmp_path_factory):
-    generator = _generator()
-    settings = generator.SyntheticSettings(
+    settings = SyntheticSettings(
         densities=DENSITIES,
         size_px=384,
         n_frames=2800,
@@ -46,29 +32,29 @@ def three_densities(tmp_path_factory):
         seed=7,
     )
     folder = tmp_path_factory.mktemp("densities")
-    toml = generator.write_experiment(settings, folder, quiet=True)
+    toml = write_experiment(settings, folder, quiet=True)
     experiment = load_experiment(toml)
     result = run_experiment(
         experiment, folder / "out", compare_source="simulate", progress=False, log=lambda line: None
     )
     truth = json.loads((folder / "truth.json").read_text())
     measured = json.loads(result.summary.read_text())["results"]
-    return settings, truth, measured, generator
+    return settings, truth, measured
 
 
-def _truth_alpha(generator, settings, rho, seed):
+def _truth_alpha(settings, rho, seed):
     """alpha (and its sd) of the movie's own simulated trajectories, fitted as the
     pipeline fits it (same table the camera saw: cut where rollers wrap around)."""
     from rollers.analysis import analyze_table
 
-    table, _ = generator.simulate_movie_tracks(settings, rho, seed)
+    table, _ = simulate_movie_tracks(settings, rho, seed)
     result = analyze_table(table, None, radius=settings.roller_radius_um, b=settings.post_radius_um)
     return result.summary["alpha"], result.summary["alpha_sd"]
 
 
 @pytest.mark.slow
 def test_density_within_3_percent(three_densities):
-    _, truth, measured, _ = three_densities
+    _, truth, measured = three_densities
     for movie in truth["movies"]:
         got = measured[movie["name"]]["rho_pi_b2"]["value"]
         assert got == pytest.approx(movie["rho_pi_b2"], rel=0.03), movie["name"]
@@ -76,21 +62,18 @@ def test_density_within_3_percent(three_densities):
 
 @pytest.mark.slow
 def test_speed_within_2_percent(three_densities):
-    _, truth, measured, _ = three_densities
+    _, truth, measured = three_densities
     for movie in truth["movies"]:
         assert measured[movie["name"]]["v0"]["value"] == pytest.approx(movie["v0_um_s"], rel=0.02)
 
 
 @pytest.mark.slow
 def test_alpha_ordering_matches_the_simulation(three_densities):
-    settings, truth, measured, generator = three_densities
+    settings, truth, measured = three_densities
     names = [m["name"] for m in truth["movies"]]
     alpha = [measured[n]["alpha"]["value"] for n in names]
     model = [measured[n]["alpha_model"]["value"] for n in names]
-    fits = [
-        _truth_alpha(generator, settings, m["rho_pi_b2_nominal"], m["seed"])
-        for m in truth["movies"]
-    ]
+    fits = [_truth_alpha(settings, m["rho_pi_b2_nominal"], m["seed"]) for m in truth["movies"]]
     simulated = [a for a, _ in fits]
     simulated_sd = [sd for _, sd in fits]
     assert all(math.isfinite(a) for a in alpha + model + simulated)

@@ -2,10 +2,10 @@
 
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 import tifffile
-from PIL import Image
 
 from rollers.core import InputError
 from rollers.experiment import (
@@ -23,7 +23,7 @@ def _movie(path: Path, shape=(40, 50), n=3) -> Path:
 
 
 def _posts(path: Path, shape=(40, 50)) -> Path:
-    Image.fromarray(np.zeros(shape, np.uint8)).save(path)
+    assert cv2.imwrite(str(path), np.zeros(shape, np.uint8))
     return path
 
 

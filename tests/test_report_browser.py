@@ -3,58 +3,12 @@
 import base64
 import json
 import re
-import shutil
-import subprocess
-import tempfile
 
+import cv2
 import numpy as np
-import pytest
 from matplotlib.figure import Figure
 
 from rollers.report import Number, ReportContent, ReportFigure, figure_png, write_report
-
-CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
-needs_chromium = pytest.mark.skipif(
-    CHROMIUM is None,
-    reason="chromium is not installed (Debian: apt-get install -y chromium); "
-    "scripts/test.sh installs it when run as root",
-)
-
-
-def chromium(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:
-    """Run headless Chromium with the flags that work in containers and CI."""
-    profile = tempfile.mkdtemp(prefix="chromium-profile-")
-    try:
-        return subprocess.run(
-            [
-                CHROMIUM,
-                "--headless",
-                "--no-sandbox",
-                "--disable-gpu",
-                "--disable-quic",
-                "--no-first-run",
-                "--disable-background-networking",
-                "--disable-component-update",
-                "--disable-sync",
-                f"--user-data-dir={profile}",
-                *args,
-            ],
-            capture_output=True,
-            text=True,
-            timeout=timeout,
-            check=False,
-        )
-    finally:
-        shutil.rmtree(profile, ignore_errors=True)
-
-
-def render_check(html_path) -> dict[str, int]:
-    """What the browser decoded: figures present, figures decoded, numbers-table rows."""
-    result = chromium("--dump-dom", html_path.resolve().as_uri())
-    match = re.search(r'<div id="render-check"[^>]*>', result.stdout)
-    assert match, f"no render-check in the DOM: {result.stderr[-500:]}"
-    found = dict(re.findall(r'data-(\w+)="(\d+)"', match.group(0)))
-    return {k: int(v) for k, v in found.items()}
 
 
 def _content(n_figures: int = 3) -> ReportContent:
@@ -108,16 +62,13 @@ def test_report_is_self_contained_with_json_twin(tmp_path):
     assert "&plusmn; 0.07" in html
 
 
-@needs_chromium
-def test_report_renders_in_headless_chromium(tmp_path):
+def test_report_renders_in_headless_chromium(tmp_path, chromium):
     html_path, _ = write_report(_content(4), tmp_path)
-    check = render_check(html_path)
+    check = chromium.render_check(html_path)
     assert check == {"figures": 4, "decoded": 4, "numbers": 3}
     shot = tmp_path / "shot.png"
-    result = chromium("--window-size=1100,1400", f"--screenshot={shot}", html_path.as_uri())
+    result = chromium.run("--window-size=1100,1400", f"--screenshot={shot}", html_path.as_uri())
     assert shot.is_file(), result.stderr[-500:]
-    from PIL import Image
-
-    pixels = np.asarray(Image.open(shot).convert("L"), dtype=float)
+    pixels = cv2.imread(str(shot), cv2.IMREAD_GRAYSCALE).astype(float)
     assert pixels.shape == (1400, 1100)
     assert pixels.std() > 10  # text, tables and plots, not a blank page

@@ -202,6 +202,14 @@ class TiffMovie(Movie):
             series = self._tiff.series[0]
         except Exception as error:  # tifffile raises many types on corrupt files
             raise InputError(f"{path}: not a readable TIFF file ({error})") from None
+        try:
+            self._read_layout(series)
+        except BaseException:
+            self._tiff.close()  # a refused file is not left open
+            raise
+
+    def _read_layout(self, series: Any) -> None:
+        path = self.path
         axes = series.axes
         shape = series.shape
         colour = axes.endswith("S") and shape[-1] in (3, 4)
@@ -300,23 +308,11 @@ class FolderMovie(Movie):
         self.dtype = _check_dtype(self.files[0], first.dtype)
 
     def _load(self, index: int) -> np.ndarray:
+        from rollers.tracking.picture import decode_picture
+
         name = self.files[index]
-        try:
-            if name.lower().endswith((".tif", ".tiff")):
-                import tifffile
-
-                frame = tifffile.imread(name)
-            else:
-                import cv2
-
-                frame = cv2.imread(name, cv2.IMREAD_UNCHANGED)
-                if frame is not None and frame.ndim == 3:
-                    frame = frame[..., ::-1]  # OpenCV gives BGR(A); luma weights want RGB
-        except Exception as error:
-            raise InputError(f"{name} (frame {index}): cannot read the image ({error})") from None
-        if frame is None:
-            raise InputError(f"{name} (frame {index}): cannot read the image (corrupt?)")
-        return to_grey(np.asarray(frame), name=f"{name} (frame {index})")
+        frame = decode_picture(name, what="image", label=f"{name} (frame {index})")
+        return to_grey(frame, name=f"{name} (frame {index})")
 
     def _read(self, index: int) -> np.ndarray:
         frame = self._load(index)

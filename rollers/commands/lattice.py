@@ -3,21 +3,10 @@
 from __future__ import annotations
 
 import argparse
-import contextlib
-import json
-import logging
-import math
-import os
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 from rollers.core import InputError, atomic_outputs, check_output_path, check_positive
-
-if TYPE_CHECKING:
-    import numpy as np
-
-IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp")
-TIFF_SUFFIXES = (".tif", ".tiff")
+from rollers.core.jsonio import dumps_json
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -82,6 +71,7 @@ def run(args: argparse.Namespace) -> int:
     """Segment, write the lattice and the overlay, print the numbers."""
     from rollers.lattice.core import save_lattice
     from rollers.lattice.segmentation import plot_overlay, segment_posts
+    from rollers.pipeline.stages import read_post_image
 
     pixel_size = check_positive("--pixel-size", args.pixel_size)
     for flag, value in (
@@ -102,7 +92,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--overlay {overlay}: the same path as the lattice file")
     check_output_path(output, what="-o")
     check_output_path(overlay, what="--overlay")
-    image = read_post_image(args.image, args.background, args.max_frames)
+    image = read_post_image(args.image, background=args.background, max_frames=args.max_frames)
     result = segment_posts(
         image,
         pixel_size,
@@ -121,125 +111,10 @@ def run(args: argparse.Namespace) -> int:
         plot_overlay(image, result, overlay_tmp)
     numbers = {**result.summary(), "lattice": str(output), "overlay": str(overlay)}
     if args.json:
-        print(json.dumps(numbers, default=_plain))
+        print(dumps_json(numbers))
     else:
         _print_numbers(numbers)
     return 0
-
-
-def read_post_image(path: str, background: str = "median", max_frames: int = 51) -> np.ndarray:
-    """A 2-D picture of the posts from an image file, or the background of a movie.
-
-    Still pictures (PNG/JPEG/BMP, a single-page TIFF) are read as they are; TIFF stacks,
-    videos and folders of frames go through :func:`tracking.open_movie` and
-    :func:`lattice.segmentation.background_from_frames` (median or minimum over time).
-    """
-    import numpy as np
-
-    name = os.fspath(path)
-    if not os.path.exists(name):
-        raise InputError(f"{name}: no such file or folder")
-    if os.path.isfile(name) and os.path.getsize(name) == 0:
-        raise InputError(f"{name}: empty file")
-    try:
-        with _quiet_tifffile():
-            image = _read_post_image(name, background, max_frames)
-    except InputError:
-        raise
-    except (OSError, ValueError, IndexError, KeyError) as error:
-        # tifffile and OpenCV raise these on truncated or damaged files
-        raise InputError(f"{name}: truncated or damaged file ({error})") from None
-    return np.asarray(image, dtype=np.float64)
-
-
-def _read_post_image(name: str, background: str, max_frames: int) -> np.ndarray:
-    from rollers.lattice.segmentation import background_from_frames
-
-    suffix = Path(name).suffix.lower()
-    if os.path.isfile(name) and suffix in IMAGE_SUFFIXES:
-        return _read_still(name)
-    if os.path.isfile(name) and suffix in TIFF_SUFFIXES:
-        stack = _tiff_frames(name)
-        if stack is None:
-            return _read_still(name)
-        return background_from_frames(stack, background, max_frames)
-    try:
-        from rollers.tracking import open_movie
-    except ImportError as error:  # tracking is optional for this command
-        raise InputError(f"{name}: cannot read movies without the tracking package") from error
-    movie = open_movie(name)
-    return background_from_frames(movie, background, max_frames)
-
-
-@contextlib.contextmanager
-def _quiet_tifffile():
-    """Hold back tifffile's log lines on a damaged file: the error says it in one line."""
-    logger = logging.getLogger("tifffile")
-    level = logger.level
-    logger.setLevel(logging.CRITICAL)
-    try:
-        yield
-    finally:
-        logger.setLevel(level)
-
-
-def _read_still(name: str) -> np.ndarray:
-    import cv2
-    import numpy as np
-
-    image = cv2.imread(name, cv2.IMREAD_UNCHANGED | cv2.IMREAD_ANYDEPTH)
-    if image is None and name.lower().endswith(TIFF_SUFFIXES):
-        image = _read_tiff_page(name)
-    if image is None:
-        raise InputError(f"{name}: not a readable image")
-    if image.ndim == 3:
-        image = cv2.cvtColor(image[..., :3], cv2.COLOR_BGR2GRAY)
-    return np.asarray(image, dtype=np.float64)
-
-
-def _read_tiff_page(name: str) -> np.ndarray | None:
-    import tifffile
-
-    try:
-        return tifffile.imread(name, key=0)
-    except Exception:  # any decoding failure is an unreadable file
-        return None
-
-
-class _TiffPages:
-    """Pages of a TIFF stack read one at a time (a sequence for background_from_frames)."""
-
-    def __init__(self, name: str, count: int) -> None:
-        self.name = name
-        self.count = count
-
-    def __len__(self) -> int:
-        return self.count
-
-    def __getitem__(self, index: int) -> np.ndarray:
-        import tifffile
-
-        return tifffile.imread(self.name, key=int(index))
-
-
-def _tiff_frames(name: str):
-    """None for a single picture, else a lazily read sequence of frames."""
-    import tifffile
-
-    try:
-        with tifffile.TiffFile(name) as tif:
-            series = tif.series[0]
-            shape = series.shape
-            n_pages = len(series.pages) if hasattr(series, "pages") else len(tif.pages)
-    except Exception as error:  # tifffile raises many kinds on a damaged file
-        raise InputError(f"{name}: not a readable TIFF ({error})") from None
-    grey_shape = shape[:-1] if shape[-1] in (3, 4) and len(shape) >= 3 else shape
-    if len(grey_shape) <= 2:
-        return None
-    if n_pages >= 2:
-        return _TiffPages(name, n_pages)
-    with tifffile.TiffFile(name) as tif:  # one page holding a stack: small enough to read
-        return list(tif.asarray().reshape(-1, *grey_shape[-2:]))
 
 
 def _print_numbers(numbers: dict) -> None:
@@ -260,13 +135,3 @@ def _print_numbers(numbers: dict) -> None:
     )
     print(f"lattice:          {numbers['lattice']}")
     print(f"overlay:          {numbers['overlay']}")
-
-
-def _plain(value):
-    import numpy as np
-
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, float) and math.isnan(value):
-        return None
-    raise TypeError(type(value).__name__)

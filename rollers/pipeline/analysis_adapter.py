@@ -17,7 +17,8 @@ from typing import Any
 import pandas as pd
 
 from rollers.analysis.summary import unit_ratio
-from rollers.core import InputError, atomic_output
+from rollers.core import InputError
+from rollers.core.jsonio import write_json
 from rollers.report import Number
 
 CURVES = ("speed_pdf", "msd", "vacf", "alpha_t", "radial")
@@ -249,13 +250,4 @@ def _num(value: Any) -> float:
 
 
 def _write_json(path: Path, payload: Any) -> None:
-    with atomic_output(path) as tmp:
-        tmp.write_text(json.dumps(payload, indent=1, default=_plain))
-
-
-def _plain(value: Any) -> Any:
-    if hasattr(value, "tolist"):
-        return value.tolist()
-    if hasattr(value, "item"):
-        return value.item()
-    return str(value)
+    write_json(path, payload)

@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from rollers.core import InputError, __version__
+from rollers.core.jsonio import dumps_json, to_jsonable
 
 MANIFEST = "manifest.json"
 _SAMPLE_BYTES = 1 << 20  # head and tail bytes hashed per file: cheap on a 10 GB movie
@@ -68,7 +69,7 @@ class StageSpec:
             "version": self.version,
             "toolkit": __version__,
         }
-        text = json.dumps(payload, sort_keys=True, default=_json_default, separators=(",", ":"))
+        text = json.dumps(to_jsonable(payload), sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(text.encode()).hexdigest()
 
     @property
@@ -205,7 +206,7 @@ class StageCache:
                 "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
                 "facts": facts,
             }
-            (tmp / MANIFEST).write_text(json.dumps(manifest, indent=1, default=_json_default))
+            (tmp / MANIFEST).write_text(dumps_json(manifest, indent=1))
             final = self.root / spec.folder_name
             if final.exists():  # an older incomplete folder of the same key (pre-manifest)
                 shutil.rmtree(final)
@@ -250,13 +251,3 @@ def _alive(pid: int) -> bool:
     except PermissionError:
         return True
     return True
-
-
-def _json_default(value: Any) -> Any:
-    if isinstance(value, Path):
-        return str(value)
-    if hasattr(value, "item"):
-        return value.item()
-    if hasattr(value, "tolist"):
-        return value.tolist()
-    raise TypeError(f"not JSON-serialisable: {type(value).__name__}")

@@ -15,17 +15,20 @@ Files per stage folder:
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import inspect
 import json
+import logging
 import os
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from rollers.core import InputError
+from rollers.core.jsonio import write_json
 
 #: Versions of the stage outputs; bump one to invalidate its cached outputs.
 VERSIONS = {"track": "1", "segment": "1", "analyze": "2", "compare": "3"}
@@ -74,54 +77,57 @@ def _source_hash(packages: tuple[str, ...]) -> str:
 # --------------------------------------------------------------------------- probing
 
 
-def movie_frame_shape(path: str | os.PathLike[str]) -> tuple[int, int]:
-    """Frame shape ``(rows, columns)`` of a movie, read from its header."""
+def read_post_image(
+    path: str | os.PathLike[str],
+    *,
+    background: str = "median",
+    max_frames: int = 51,
+    frames: tuple[int, int] | None = None,
+) -> np.ndarray:
+    """The picture of the posts, as ``rollers lattice`` and ``rollers run`` both read it.
+
+    A still picture (PNG, JPEG, BMP, a one-frame TIFF) is decoded by
+    :func:`rollers.tracking.picture.read_picture`; a movie (TIFF stack, video, folder of
+    frames) gives its still background, the temporal median or minimum of up to
+    ``max_frames`` frames (:func:`rollers.lattice.segmentation.background_from_frames`), which
+    removes the moving rollers. ``frames=(start, stop)`` restricts the movie's frames.
+    Returns a 2-D float64 array.
+    """
+    from rollers.lattice.segmentation import background_from_frames
     from rollers.tracking.io import open_movie
+    from rollers.tracking.picture import is_still_picture, read_picture
 
-    movie = open_movie(path)
+    name = os.fspath(path)
+    if not os.path.exists(name):
+        raise InputError(f"{name}: no such file or folder")
+    if os.path.isfile(name) and os.path.getsize(name) == 0:
+        raise InputError(f"{name}: empty file")
     try:
-        return tuple(int(v) for v in movie.shape[:2])  # type: ignore[return-value]
+        with _quiet_tifffile():
+            if is_still_picture(name):
+                return read_picture(name, what="post image")
+            movie = open_movie(name)
+            try:
+                return background_from_frames(_FrameRange(movie, frames), background, max_frames)
+            finally:
+                movie.close()
+    except InputError:
+        raise
+    except (OSError, ValueError, IndexError, KeyError) as error:
+        # tifffile and OpenCV raise these on truncated or damaged files
+        raise InputError(f"{name}: truncated or damaged file ({error})") from None
+
+
+@contextlib.contextmanager
+def _quiet_tifffile() -> Iterator[None]:
+    """Hold back tifffile's log lines on a damaged file: the error says it in one line."""
+    logger = logging.getLogger("tifffile")
+    level = logger.level
+    logger.setLevel(logging.CRITICAL)
+    try:
+        yield
     finally:
-        movie.close()
-
-
-def image_shape(path: str | os.PathLike[str]) -> tuple[int, int]:
-    """Shape ``(rows, columns)`` of a still picture (TIFF, PNG, JPEG...), header only."""
-    name = os.fspath(path)
-    try:
-        if name.lower().endswith((".tif", ".tiff")):
-            import tifffile
-
-            with tifffile.TiffFile(name) as tif:
-                shape = tif.pages[0].shape
-        else:
-            from PIL import Image
-
-            with Image.open(name) as picture:
-                shape = (picture.height, picture.width)
-    except (OSError, ValueError) as error:
-        raise InputError(f"{name}: cannot read the post image ({error})") from None
-    return int(shape[0]), int(shape[1])
-
-
-def read_image(path: str | os.PathLike[str]) -> np.ndarray:
-    """A still picture as a 2-D float array (colour converted to grey)."""
-    from rollers.tracking.io import to_grey
-
-    name = os.fspath(path)
-    try:
-        if name.lower().endswith((".tif", ".tiff")):
-            import tifffile
-
-            image = tifffile.imread(name, key=0)
-        else:
-            from PIL import Image
-
-            with Image.open(name) as picture:
-                image = np.asarray(picture)
-    except (OSError, ValueError) as error:
-        raise InputError(f"{name}: cannot read the post image ({error})") from None
-    return np.asarray(to_grey(image, name=name), dtype=np.float64)
+        logger.setLevel(level)
 
 
 def detection_function() -> Callable[..., Any] | set[str]:
@@ -230,19 +236,12 @@ def segment_acquisition(acquisition: Any, folder: Path, *, progress: bool = True
     (the image segmented, for the report's trajectory figures).
     """
     from rollers.lattice.core import save_lattice
-    from rollers.lattice.segmentation import background_from_frames, segment_posts
+    from rollers.lattice.segmentation import segment_posts
 
     if acquisition.posts is not None:
-        image = read_image(acquisition.posts)
+        image = read_post_image(acquisition.posts)
     else:
-        from rollers.tracking.io import open_movie
-
-        movie = open_movie(acquisition.movie)
-        try:
-            frames = _FrameRange(movie, acquisition.frames)
-            image = background_from_frames(frames, method="median")
-        finally:
-            movie.close()
+        image = read_post_image(acquisition.movie, frames=acquisition.frames)
     np.save(folder / "background.npy", np.asarray(image, dtype=np.float32))
     segmentation = call_with_supported(
         segment_posts,
@@ -254,7 +253,7 @@ def segment_acquisition(acquisition: Any, folder: Path, *, progress: bool = True
     )
     save_lattice(segmentation.lattice, folder / "lattice.parquet")
     summary = {**segmentation.summary(), "info": segmentation.info}
-    (folder / "segmentation.json").write_text(json.dumps(summary, indent=1, default=_plain))
+    write_json(folder / "segmentation.json", summary)
     return {"n_posts": segmentation.lattice.n, "rho_pi_b2": _finite(segmentation.rho_pi_b2)}
 
 
@@ -328,14 +327,6 @@ def build_report(
 def read_json(path: Path) -> dict[str, Any]:
     """Read a JSON file written by a stage."""
     return json.loads(Path(path).read_text())
-
-
-def _plain(value: Any) -> Any:
-    if hasattr(value, "tolist"):
-        return value.tolist()
-    if hasattr(value, "item"):
-        return value.item()
-    return str(value)
 
 
 def _finite(value: float) -> float | None:

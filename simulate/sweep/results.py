@@ -9,18 +9,15 @@ interrupted sweep never leaves a half-written result that a later run would trus
 
 from __future__ import annotations
 
-import json
 import os
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import pandas as pd
-import pyarrow as pa
-import pyarrow.parquet as pq
 
-from rollers.core import InputError, __version__, atomic_output
+from rollers.core import InputError, __version__
+from rollers.core.parquet import read_parquet, read_parquet_meta, write_parquet
 
 RESULT_SUFFIX = ".parquet"
 _META_KEY = b"rollers_sweep"
@@ -59,20 +56,15 @@ def write_result(
         Time the task took on its worker.
     """
     _check_curves(curves, str(path))
-    arrow = pa.Table.from_pandas(curves.reset_index(drop=True), preserve_index=False)
     meta = {
         "task_id": task_id,
         "task": task,
-        "params": _jsonable(params),
-        "summary": _jsonable(summary),
+        "params": params,
+        "summary": summary,
         "wall_time_s": float(wall_time_s),
         "version": __version__,
     }
-    schema_meta = dict(arrow.schema.metadata or {})
-    schema_meta[_META_KEY] = json.dumps(meta).encode()
-    arrow = arrow.replace_schema_metadata(schema_meta)
-    with atomic_output(path) as tmp:
-        pq.write_table(arrow, tmp)
+    write_parquet(curves, path, _META_KEY, meta)
 
 
 def read_result(path: str | os.PathLike[str]) -> pd.DataFrame:
@@ -89,26 +81,13 @@ def read_result(path: str | os.PathLike[str]) -> pd.DataFrame:
     InputError
         Naming the file if it is missing, not Parquet, or not a sweep result.
     """
-    try:
-        arrow = pq.read_table(path)
-    except FileNotFoundError:
-        raise InputError(f"{os.fspath(path)}: no such result file") from None
-    except (pa.ArrowInvalid, OSError) as error:
-        raise InputError(f"{os.fspath(path)}: not a readable Parquet file ({error})") from None
-    curves = arrow.to_pandas()
-    curves.attrs = _meta_from_schema(arrow.schema, path)
+    curves, curves.attrs = read_parquet(path, _META_KEY, "sweep-result")
     return curves
 
 
 def read_result_meta(path: str | os.PathLike[str]) -> dict[str, Any]:
     """Read only the metadata of a result file (cheap: the footer, not the data)."""
-    try:
-        schema = pq.read_schema(path)
-    except FileNotFoundError:
-        raise InputError(f"{os.fspath(path)}: no such result file") from None
-    except (pa.ArrowInvalid, OSError) as error:
-        raise InputError(f"{os.fspath(path)}: not a readable Parquet file ({error})") from None
-    return _meta_from_schema(schema, path)
+    return read_parquet_meta(path, _META_KEY, "sweep-result")
 
 
 def is_finished(path: str | os.PathLike[str], task_id: str) -> bool:
@@ -124,16 +103,6 @@ def is_finished(path: str | os.PathLike[str], task_id: str) -> bool:
     except InputError:
         return False
     return curves.attrs.get("task_id") == task_id and "t" in curves
-
-
-def _meta_from_schema(schema: pa.Schema, path: str | os.PathLike[str]) -> dict[str, Any]:
-    raw = (schema.metadata or {}).get(_META_KEY)
-    if raw is None:
-        raise InputError(f"{os.fspath(path)}: Parquet file is not a sweep result (no metadata)")
-    try:
-        return json.loads(raw.decode())
-    except (UnicodeDecodeError, json.JSONDecodeError) as error:
-        raise InputError(f"{os.fspath(path)}: damaged sweep-result metadata ({error})") from None
 
 
 def collect_results(
@@ -196,17 +165,3 @@ def _check_curves(curves: Any, where: str) -> None:
     for column in curves.columns:
         if not pd.api.types.is_numeric_dtype(curves[column]):
             raise InputError(f"{where}: task curve column {column!r} must be numeric")
-
-
-def _jsonable(value: Any) -> Any:
-    if isinstance(value, Mapping):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, float) and not np.isfinite(value):
-        return None  # JSON has no NaN; a missing summary value reads back as None
-    return value

@@ -251,7 +251,9 @@ def _dask_client(scheduler: str | None, n_workers: int) -> Iterator[Any]:
             threads_per_worker=1,
             processes=True,
             host="127.0.0.1",
-            dashboard_address=None,
+            # Any free port: None still asks for 8787, and another cluster on the
+            # machine holding it made distributed warn and leak a socket.
+            dashboard_address=":0",
         ) as cluster,
         Client(cluster) as client,
     ):
