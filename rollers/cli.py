@@ -23,6 +23,10 @@ model of Morin et al. and compute the paper's statistics.
 Units: lengths in micrometres (um) or pixels (px) for experiments and in the interaction
 range l for simulations; times in seconds (s), frames, or l/v0. Every table written says
 its units in its metadata.
+
+Exit status: 0 on success; 2 on bad input, with one line naming what was wrong, checked
+before any work where it can be; 1 when the machine fails (disk full, out of memory);
+130 when interrupted. Outputs are written atomically: nothing half-written is left.
 """
 
 
@@ -46,7 +50,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the command line; return the exit code (2 on bad input, with a one-line message)."""
+    """Run the command line; return the exit code.
+
+    0 on success, 2 on bad input (a one-line message naming it), 1 when the machine fails
+    (disk full, out of memory: one line too), 130 when interrupted (Ctrl-C).
+    """
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
@@ -57,6 +65,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"rollers {args.command}: interrupted", file=sys.stderr)
         return 130
+    except MemoryError:
+        print(f"rollers {args.command}: error: out of memory", file=sys.stderr)
+        return 1
+    except OSError as error:
+        # The machine's fault, not the input's (disk full, file vanished, device error):
+        # one line and exit 1; outputs are atomic, so nothing half-written is left.
+        print(f"rollers {args.command}: error: {_os_message(error)}", file=sys.stderr)
+        return 1
+
+
+def _os_message(error: OSError) -> str:
+    if error.strerror and error.filename:
+        return f"{error.filename}: {error.strerror}"
+    return error.strerror or str(error) or type(error).__name__
 
 
 if __name__ == "__main__":

@@ -198,6 +198,8 @@ def simulate(
         raise InputError(f"params must be a SimParams, got {type(params).__name__}")
     if engine not in ENGINES:
         raise InputError(f"engine must be one of {list(ENGINES)}, got {engine!r}")
+    if threads is not None and (not isinstance(threads, int) or threads < 1):
+        raise InputError(f"threads must be a positive integer, got {threads!r}")
     check_memory(params)
     times = params.output_times()
     frames = []

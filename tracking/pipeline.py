@@ -110,10 +110,10 @@ def track_movie(
     with tempfile.TemporaryDirectory(prefix="rollers_track_") as workdir:
         feature_path = Path(workdir) / "features.parquet"
         with open_movie(path) as movie, FeatureFile(feature_path) as features:
+            _check_search_range(movie, search_range_px, v0_um_s, pixel_size_um, fps)
             params = _resolve_params(
                 movie, pixel_size_um, roller_diameter_um, diameter, minmass, engine, detect_options
             )
-            _check_search_range(movie, search_range_px, v0_um_s, pixel_size_um, fps)
             chunks = iter_locate_frames(
                 movie,
                 frames=frames,
@@ -188,12 +188,18 @@ def frame_range(
     """The frames to track: a tuple ``(start, stop)`` is ``range(start, stop)``, as on the
     command line (``--frames 0:12`` and ``frames=(0, 12)`` both mean twelve frames); a
     list or array names frames one by one."""
-    if frames is None or isinstance(frames, range):
-        return frames
     if isinstance(frames, slice):
         if frames.stop is None:
             raise InputError("frames: a slice needs a stop, e.g. slice(0, 100)")
-        return range(frames.start or 0, frames.stop, frames.step or 1)
+        frames = range(frames.start or 0, frames.stop, frames.step or 1)
+    if frames is None:
+        return None
+    if isinstance(frames, range):
+        if len(frames) == 0 or frames.start < 0:
+            raise InputError(
+                f"frames {frames.start}:{frames.stop} selects no frame; need 0 <= start < stop"
+            )
+        return frames
     if isinstance(frames, str | bytes) or not isinstance(frames, Sequence | np.ndarray):
         raise InputError(
             f"frames must be (start, stop), a range, a slice or a list of frame numbers, "

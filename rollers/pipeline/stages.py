@@ -206,6 +206,7 @@ def track_acquisition(acquisition: Any, folder: Path, *, progress: bool = True) 
     }
     if acquisition.frames is not None:
         extras["frames"] = range(*acquisition.frames)
+    _check_not_blank(acquisition.movie)
     options = {**extras, **acquisition.detection}
     table = call_with_supported(
         track_movie,
@@ -255,6 +256,25 @@ def segment_acquisition(acquisition: Any, folder: Path, *, progress: bool = True
     summary = {**segmentation.summary(), "info": segmentation.info}
     write_json(folder / "segmentation.json", summary)
     return {"n_posts": segmentation.lattice.n, "rho_pi_b2": _finite(segmentation.rho_pi_b2)}
+
+
+def _check_not_blank(path: Path, n_sample: int = 5) -> None:
+    """Refuse a movie whose sampled frames are uniform (all black): nothing to track."""
+    from rollers.tracking.io import open_movie
+
+    with open_movie(path) as movie:
+        picks = np.unique(np.linspace(0, movie.n_frames - 1, n_sample).round().astype(int))
+        levels = set()
+        for k in picks:
+            frame = np.asarray(movie[int(k)])
+            if frame.max() != frame.min():
+                return
+            levels.add(float(frame.flat[0]))
+    shown = ", ".join(f"{v:g}" for v in sorted(levels))
+    raise InputError(
+        f"{path}: frames {', '.join(str(int(k)) for k in picks)} are uniform (every pixel "
+        f"{shown}): nothing to track; is it the right movie?"
+    )
 
 
 class _FrameRange:

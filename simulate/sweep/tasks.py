@@ -61,7 +61,11 @@ def simulate_and_analyse(params: Mapping[str, Any]) -> tuple[pd.DataFrame, dict[
 
 
 def _validate(params: Mapping[str, Any]) -> None:
-    _split_params(params)
+    from rollers.simulate.run import check_memory
+
+    sim_params, _, _ = _split_params(params)
+    # The machine of the sweep's client: the local cluster's, and usually the workers' too.
+    check_memory(sim_params)
 
 
 simulate_and_analyse.validate_params = _validate  # type: ignore[attr-defined]
