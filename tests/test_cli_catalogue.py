@@ -471,6 +471,12 @@ ITEM_6 = [
         forbid=NO_ANALYSIS,
     ),
     Case(
+        "analyze --out . (the current folder)",
+        ("analyze", "{table}", "--out", "."),
+        message="give a subfolder",
+        forbid=NO_ANALYSIS,
+    ),
+    Case(
         "analyze --out unwritable",
         ("analyze", "{table}", "--out", "{unwritable}/a"),
         message="cannot write",
@@ -755,6 +761,13 @@ ITEM_9_OUTPUTS = [
         forbid=NO_TRACK,
     ),
     Case(
+        "compare --out unwritable",
+        ("compare", "{work}/exp.toml", "--out", "{unwritable}/o", "--quiet"),
+        build=_toml(""),
+        message="cannot write",
+        forbid=NO_TRACK,
+    ),
+    Case(
         "compare --out is a file",
         COMPARE,
         build=_both(_toml(""), _touch("o")),
@@ -776,6 +789,16 @@ ITEM_9_OUTPUTS = [
         forbid=NO_CLUSTER,
     ),
 ]
+
+
+def _truncated_png(inputs: Inputs) -> None:
+    import cv2
+
+    picture = np.random.default_rng(0).integers(0, 255, (128, 128), np.uint8)
+    ok, encoded = cv2.imencode(".png", picture)
+    assert ok
+    (inputs.work / "cut.png").write_bytes(encoded.tobytes()[: encoded.size // 2])
+
 
 ITEM_9_PICTURES = [
     Case(
@@ -801,6 +824,12 @@ ITEM_9_PICTURES = [
     Case(
         "lattice on a text file named .png",
         ("lattice", "{text_png}", "--pixel-size", "1.15", "-o", "{work}/l.parquet"),
+        message="not a readable image",
+    ),
+    Case(
+        "lattice on a truncated PNG",
+        ("lattice", "{work}/cut.png", "--pixel-size", "1.15", "-o", "{work}/l.parquet"),
+        build=_truncated_png,
         message="not a readable image",
     ),
     Case(
@@ -902,6 +931,11 @@ ITEM_9_ANALYZE = [
         forbid=NO_ANALYSIS,
     ),
 ]
+
+CAMERA = "[camera]\npixel_size = 1.15\nfps = 100\n"
+CAMERA_FPS_0 = "[camera]\npixel_size = 1.15\nfps = 0\n"
+SAMPLE = "[sample]\nroller_radius = 2.4\npost_radius = 10\n"
+MOVIE = '[[movie]]\npath = "{movie}"\n'
 
 ITEM_9_TOML = [
     Case(
@@ -1022,36 +1056,28 @@ ITEM_9_TOML = [
     Case(
         'pixel_size = "1.15 parsec/px"',
         RUN,
-        build=_raw_toml(
-            '[camera]\npixel_size = "1.15 parsec/px"\nfps = 100\n[sample]\nroller_radius = 2.4\npost_radius = 10\n[[movie]]\npath = "{movie}"\n'
-        ),
+        build=_raw_toml('[camera]\npixel_size = "1.15 parsec/px"\nfps = 100\n' + SAMPLE + MOVIE),
         message="is not one of",
         forbid=NO_TRACK,
     ),
     Case(
         "fps = 0",
         RUN,
-        build=_raw_toml(
-            '[camera]\npixel_size = 1.15\nfps = 0\n[sample]\nroller_radius = 2.4\npost_radius = 10\n[[movie]]\npath = "{movie}"\n'
-        ),
+        build=_raw_toml(CAMERA_FPS_0 + SAMPLE + MOVIE),
         message="fps",
         forbid=NO_TRACK,
     ),
     Case(
         "movie frames = [10, 5]",
         RUN,
-        build=_raw_toml(
-            '[camera]\npixel_size = 1.15\nfps = 100\n[sample]\nroller_radius = 2.4\npost_radius = 10\n[[movie]]\npath = "{movie}"\nframes = [10, 5]\n'
-        ),
+        build=_raw_toml(CAMERA + SAMPLE + MOVIE + "frames = [10, 5]\n"),
         message="frames must be [start, stop]",
         forbid=NO_TRACK,
     ),
     Case(
         "missing post_radius",
         RUN,
-        build=_raw_toml(
-            '[camera]\npixel_size = 1.15\nfps = 100\n[sample]\nroller_radius = 2.4\n[[movie]]\npath = "{movie}"\n'
-        ),
+        build=_raw_toml(CAMERA + "[sample]\nroller_radius = 2.4\n" + MOVIE),
         message="missing sample.post_radius",
         forbid=NO_TRACK,
     ),
@@ -1268,7 +1294,7 @@ ITEM_12 = [
 ]
 
 
-# --------------------------------------------------------------------------- every command, the usual mistakes
+# --------------------------------------------------------------------------- the usual mistakes
 
 GENERAL_TRACK = [
     Case("track: no movie given", ("track",), message="required"),
@@ -1610,7 +1636,7 @@ GENERAL_OTHER = [
 ]
 
 
-# --------------------------------------------------------------------------- blocks of other helpers
+# --------------------------------------------------------------------------- others' blocks
 # Append your block here (one list per helper or issue item) and name it in BLOCKS.
 
 
@@ -1769,8 +1795,9 @@ def _params() -> list:
 
 
 @pytest.mark.parametrize("case", _params())
-def test_bad_input(case: Case, inputs: Inputs, monkeypatch, capsys):
-    run_case(case, inputs, monkeypatch, capsys)
+def test_bad_input(case: Case, inputs: Inputs, monkeypatch, capfd):
+    # capfd, not capsys: C libraries (libpng, OpenCV) write to file descriptor 2 directly.
+    run_case(case, inputs, monkeypatch, capfd)
 
 
 # --------------------------------------------------------------------------- what must keep working

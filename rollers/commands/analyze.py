@@ -106,6 +106,9 @@ def run(args: argparse.Namespace) -> int:
     _check_numbers(args)
     out = Path(args.out) if args.out else Path("out") / Path(args.table).stem
     check_output_path(out, folder=True, what="--out")
+    here = Path.cwd()
+    if out.resolve() in (here, *here.parents):
+        raise InputError(f"--out {out}: the folder is replaced whole; give a subfolder")
     if out.is_dir() and not _replaceable(out):
         raise InputError(
             f"--out {out}: folder holds files that rollers analyze did not write; give a "
