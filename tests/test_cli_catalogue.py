@@ -814,7 +814,7 @@ ITEM_9_PICTURES = [
     Case(
         "lattice on a truncated TIFF",
         ("lattice", "{trunc}", "--pixel-size", "1.15", "-o", "{work}/l.parquet"),
-        message="truncated or damaged",
+        message="{trunc} frame",
     ),
     Case(
         "lattice on an empty file",
@@ -830,7 +830,7 @@ ITEM_9_PICTURES = [
         "lattice on a truncated PNG",
         ("lattice", "{work}/cut.png", "--pixel-size", "1.15", "-o", "{work}/l.parquet"),
         build=_truncated_png,
-        message="not a readable image",
+        message="truncated",
     ),
     Case(
         "lattice on a text file named .tif",

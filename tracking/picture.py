@@ -52,6 +52,7 @@ def decode_picture(
         else:
             import cv2
 
+            _check_complete(name, label, what)
             image = cv2.imread(name, cv2.IMREAD_UNCHANGED)
             if image is not None and image.ndim == 3:
                 image = image[..., ::-1]  # OpenCV gives BGR(A); the luma weights want RGB(A)
@@ -60,6 +61,24 @@ def decode_picture(
     if image is None:
         raise InputError(f"{label}: not a readable image (the {what} is corrupt or no image)")
     return np.ascontiguousarray(image)
+
+
+_PNG_END = b"IEND\xaeB`\x82"
+_JPEG_END = b"\xff\xd9"
+
+
+def _check_complete(name: str, label: str, what: str) -> None:
+    """Refuse a PNG or JPEG cut short (a copy interrupted) before OpenCV sees it: libpng
+    prints its own line on stderr and libjpeg decodes the missing part as grey."""
+    suffix = Path(name).suffix.lower()
+    if suffix not in (".png", ".jpg", ".jpeg"):
+        return
+    with open(name, "rb") as handle:
+        handle.seek(max(0, os.path.getsize(name) - 64))
+        tail = handle.read().rstrip(b"\0")
+    end = _PNG_END if suffix == ".png" else _JPEG_END
+    if not tail.endswith(end):
+        raise InputError(f"{label}: not a readable image (the {what} is truncated)")
 
 
 def read_picture(path: str | os.PathLike[str], *, what: str = "picture") -> np.ndarray:
