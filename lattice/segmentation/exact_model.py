@@ -25,9 +25,11 @@ import math
 
 import numba
 import numpy as np
+from rollers.lattice.segmentation.profile import Profile, delta_columns, delta_map
 from scipy import ndimage
 
 SUB = 4  # sub-samples per pixel side in the area coverage
+DEEP_INTERIOR = 0.98  # blurred-disc coverage above which a pixel is inside the union
 _MAX_NEAR = 32
 
 
@@ -241,14 +243,28 @@ def blur(image: np.ndarray, sigma: float) -> np.ndarray:
     return _blur(np.ascontiguousarray(image, dtype=np.float64), gaussian_kernel(sigma))
 
 
-def picture_model(centres: np.ndarray, radius: float, sigma: float, shape, offset=(0, 0)):
-    """``M = G_sigma * A`` on a picture (or a crop at ``offset = (x0, y0)``)."""
+def picture_model(
+    centres: np.ndarray,
+    radius: float,
+    sigma: float,
+    shape,
+    offset=(0, 0),
+    profile: Profile | None = None,
+):
+    """``M = G_sigma * A`` on a picture (or a crop at ``offset = (x0, y0)``), plus the
+    picture's own departure ``Delta(d_nearest)`` when a ``profile`` is given."""
     height, width = int(shape[0]), int(shape[1])
+    x0, y0 = map(float, offset)
     if height * width > 250_000:
-        area = area_map(_c(centres), float(radius), height, width, *map(float, offset))
-        return ndimage.gaussian_filter(area, sigma, mode="nearest", truncate=4.0)
-    area, _, _ = stamp_area(_c(centres), float(radius), height, width, *map(float, offset))
-    return blur(area, sigma)
+        area = area_map(_c(centres), float(radius), height, width, x0, y0)
+        model = ndimage.gaussian_filter(area, sigma, mode="nearest", truncate=4.0)
+    else:
+        area, _, _ = stamp_area(_c(centres), float(radius), height, width, x0, y0)
+        model = blur(area, sigma)
+    if profile is not None:
+        values, step = profile.values, profile.step
+        model += delta_map(_c(centres), values, step, height, width, x0, y0)[0]
+    return model
 
 
 def fit_psf_sigma(
@@ -271,7 +287,7 @@ def fit_radius(
     coverage: np.ndarray, centres: np.ndarray, radius: float, sigma: float, max_side: int = 768
 ) -> float:
     """Disc radius minimising the squared misfit of the exact model, the centres and the
-    PSF held (golden section within 5% of ``radius``, on the central ``max_side`` square).
+    PSF held (golden section within 8% of ``radius``, on the central ``max_side`` square).
 
     The fast model's radius is biased by about -0.6% (its edge is not the blurred union's),
     which the exact model sees as a ring of residual around every disc."""
@@ -284,7 +300,7 @@ def fit_radius(
         area = area_map(inside, float(r), *crop.shape, float(j0), float(i0))
         return float(np.sum((crop - ndimage.gaussian_filter(area, sigma, mode="nearest")) ** 2))
 
-    return _golden_section(cost, 0.95 * radius, 1.05 * radius, 16)
+    return _golden_section(cost, 0.92 * radius, 1.08 * radius, 18)
 
 
 def _golden_section(cost, low: float, high: float, steps: int) -> float:
@@ -311,7 +327,7 @@ def _c(centres) -> np.ndarray:
 class Crop:
     """A window of the picture around some discs, with every disc that touches it."""
 
-    def __init__(self, coverage, centres, tree, focus, radius, sigma):
+    def __init__(self, coverage, centres, tree, focus, radius, sigma, profile=None):
         margin = radius + 4.0 * sigma + 6.0
         height, width = coverage.shape
         low = np.floor(focus.min(axis=0) - margin).astype(int)
@@ -321,6 +337,8 @@ class Crop:
         self.data = coverage[self.i0 : self.i1 + 1, self.j0 : self.j1 + 1]
         centre = 0.5 * (low + high)
         reach = 0.5 * math.hypot(*(high - low)) + radius + 1.0
+        if profile is not None:
+            reach += profile.reach - radius  # a post's halo reaches beyond its edge
         self.members = np.array(tree.query_ball_point(centre, reach), dtype=np.int64)
         self.centres = centres[self.members]  # as they were when the crop was cut
         # the misfit is summed away from the crop's border (the blur is cut there)
@@ -329,19 +347,35 @@ class Crop:
         inner[pad:-pad, pad:-pad] = True
         self.inner = inner
         self._inner_rect = (slice(pad, -pad), slice(pad, -pad))  # the same pixels, as slices
-        self.radius, self.sigma = radius, sigma
+        self.radius, self.sigma, self.profile = radius, sigma, profile
+        # the deep interior of the union does not vote: there a second disc changes nothing
+        # of the blurred discs, and what the picture shows is the post's interior, which no
+        # disc model draws for sure (domes, dark centres); with the discs as cut
+        offset = (float(self.j0), float(self.i0))
+        area = stamp_area(_c(self.centres), float(radius), *self.data.shape, *offset)[0]
+        band = blur(area, sigma)[self._inner_rect] < DEEP_INTERIOR
+        self._band = band.ravel()
 
     def misfit(self, centres: np.ndarray) -> float:
         return self._stamped(centres)[0]
 
     def _stamped(self, centres: np.ndarray):
-        """The misfit, the inner residual and :func:`stamp_area`'s buffers (for the
-        Jacobian of the next Gauss-Newton step: one stamping per accepted step)."""
-        area, best, arg = stamp_area(
-            _c(centres), float(self.radius), *self.data.shape, float(self.j0), float(self.i0)
-        )
-        resid = (self.data - blur(area, self.sigma))[self._inner_rect].ravel()
-        return float(resid @ resid), resid, best, arg
+        """The misfit, the inner residual and the buffers of :func:`stamp_area` and
+        :func:`delta_map` (for the Jacobian of the next Gauss-Newton step: one stamping per
+        accepted step)."""
+        offset = (float(self.j0), float(self.i0))
+        centres = _c(centres)
+        area, best, arg = stamp_area(centres, float(self.radius), *self.data.shape, *offset)
+        model = blur(area, self.sigma)
+        nearest = slope = None
+        if self.profile is not None:
+            step = self.profile.step
+            delta, nearest, slope = delta_map(
+                centres, self.profile.values, step, *self.data.shape, *offset
+            )
+            model += delta
+        resid = (self.data - model)[self._inner_rect].ravel()[self._band]
+        return float(resid @ resid), resid, (best, arg, nearest, slope)
 
     def _blurred_columns(self, jac: np.ndarray, centres: np.ndarray) -> np.ndarray:
         """``G * dA/dx_k`` on the inner pixels, one column per coordinate, blurring only
@@ -364,11 +398,18 @@ class Crop:
     def refit(self, centres: np.ndarray, movable: np.ndarray, iterations: int = 5) -> float:
         """Gauss-Newton on the ``movable`` rows of ``centres`` (in place); the misfit."""
         offset = (float(self.j0), float(self.i0))
-        cost, resid, best, arg = self._stamped(centres)
+        cost, resid, buffers = self._stamped(centres)
         damping = 1e-3
+        slots = np.full(len(centres), -1, dtype=np.int64)
+        slots[movable] = np.arange(len(movable))
+        pad = self._inner_rect[0].start
         for _ in range(iterations):
+            best, arg, nearest, slope = buffers
             jac = stamped_jacobian(_c(centres), movable.astype(np.int64), best, arg, *offset)
             columns = self._blurred_columns(jac, centres[movable])
+            if nearest is not None:
+                columns += delta_columns(nearest, slope, _c(centres), slots, pad, *offset)
+            columns = columns[self._band]
             normal = columns.T @ columns
             rhs = columns.T @ resid
             improved = False
@@ -383,7 +424,7 @@ class Crop:
                 new_cost = stamped[0]
                 if new_cost < cost:
                     centres[movable] = trial[movable]
-                    _, resid, best, arg = stamped
+                    _, resid, buffers = stamped
                     improved = abs(cost - new_cost) > 1e-6 * cost
                     cost = new_cost
                     damping = max(damping / 3, 1e-4)

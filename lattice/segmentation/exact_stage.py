@@ -8,12 +8,14 @@ from dataclasses import dataclass
 
 import numpy as np
 from rollers.lattice.segmentation.exact_model import (
+    DEEP_INTERIOR,
     Crop,
     _c,
     fit_psf_sigma,
     gaussian_kernel,
     picture_model,
 )
+from rollers.lattice.segmentation.profile import Profile
 from scipy import ndimage
 from scipy.spatial import cKDTree
 from skimage.feature import peak_local_max
@@ -65,6 +67,7 @@ def exact_polish(
     *,
     sigma: float | None = None,
     focus: np.ndarray | None = None,
+    profile: Profile | None = None,
 ) -> tuple[np.ndarray, dict]:
     """Splits, additions and removals decided on the exact model's misfit, with local refits.
 
@@ -87,8 +90,8 @@ def exact_polish(
     variance = max(noise, 1e-6) ** 2
     sigma = fit_psf_sigma(coverage, centres, radius) if sigma is None else sigma
     info = {"psf_sigma": sigma, "exact_split": 0, "exact_removed": 0, "exact_added": 0}
-    model = picture_model(centres, radius, sigma, coverage.shape)
-    structure = residual_structure(coverage - model, centres, radius, variance)
+    _, residual = _edge_residual(coverage, centres, radius, sigma, profile)
+    structure = residual_structure(residual, centres, radius, variance)
     tree = cKDTree(centres)
     near_focus = _near(centres, focus, 3.0 * radius)
     order = np.flatnonzero((structure > rules.try_z) & near_focus)
@@ -102,7 +105,7 @@ def exact_polish(
         n_axes = 3 if structure[k] > rules.all_axes_z else 1
         accept = rules.split_chi2 * variance
         result = _try_split(
-            coverage, centres, tree, k, neighbours, radius, sigma, accept, n_axes, rules
+            coverage, centres, tree, k, neighbours, radius, sigma, accept, n_axes, rules, profile
         )
         if result is None or result[0] < accept:
             continue
@@ -117,7 +120,7 @@ def exact_polish(
         touched = np.concatenate([touched, np.ones(len(new_rows), bool)])
     n_before = len(centres)
     centres, added = _try_additions(
-        coverage, centres, touched, radius, sigma, variance, rules, focus
+        coverage, centres, touched, radius, sigma, variance, rules, focus, profile
     )
     info["exact_added"] = len(added)
     if added:
@@ -126,7 +129,7 @@ def exact_polish(
     changed = [centres[:n_before][touched], np.array(added).reshape(-1, 2)]
     judged = np.concatenate([near_focus, np.ones(len(new_rows), bool)])
     kept, removed = _remove_weak_exact(
-        coverage, centres, radius, sigma, rules.keep_chi2 * variance, judged
+        coverage, centres, radius, sigma, rules.keep_chi2 * variance, judged, profile
     )
     changed.append(centres[~kept])
     info["exact_removed"] = int(removed)
@@ -134,7 +137,7 @@ def exact_polish(
     return centres[kept], info
 
 
-def _try_additions(coverage, centres, touched, radius, sigma, variance, rules, focus):
+def _try_additions(coverage, centres, touched, radius, sigma, variance, rules, focus, profile=None):
     """New discs where the exact model's residual asks for one: the peaks (above
     ``rules.add_chi2`` variances) of the least-squares gain of one more disc with the others
     held, each kept when, refitted with its neighbours within ``2 R``, it lowers the misfit
@@ -142,8 +145,8 @@ def _try_additions(coverage, centres, touched, radius, sigma, variance, rules, f
     moved this round; a proposal beside one waits for the next round."""
     if not math.isfinite(rules.add_chi2) or len(centres) == 0:
         return centres, []
-    model = picture_model(centres, radius, sigma, coverage.shape)
-    gain = _addition_gain(coverage, model, radius, sigma)
+    model = picture_model(centres, radius, sigma, coverage.shape, profile=profile)
+    gain = _addition_gain(coverage, model, radius, sigma, profile)
     peaks = peak_local_max(
         gain,
         min_distance=max(1, int(radius / 4)),
@@ -162,7 +165,7 @@ def _try_additions(coverage, centres, touched, radius, sigma, variance, rules, f
         neighbours = tree.query_ball_point(q, 2.0 * radius)
         if touched[neighbours].any():
             continue
-        crop = Crop(coverage, centres, tree, q[None], radius, sigma)
+        crop = Crop(coverage, centres, tree, q[None], radius, sigma, profile)
         local = crop.centres.copy()
         before = crop.misfit(local)
         slots = [int(np.flatnonzero(crop.members == j)[0]) for j in neighbours]
@@ -176,17 +179,32 @@ def _try_additions(coverage, centres, touched, radius, sigma, variance, rules, f
     return centres, added
 
 
-def _addition_gain(coverage, model, radius, sigma) -> np.ndarray:
+def _addition_gain(coverage, model, radius, sigma, profile=None) -> np.ndarray:
     """Squared-misfit drop of one more disc at each pixel, the others held: a disc ``K``
     (the exact model of one disc) changes the model by about ``(1 - M) K``, so the gain is
     ``2 K * [r (1 - M)] - K^2 * (1 - M)^2`` (``*``: convolution, ``K`` symmetric)."""
     from scipy.signal import fftconvolve
 
     half = math.ceil(radius + 4.0 * sigma + 1.0)
-    kernel = picture_model(np.zeros((1, 2)), radius, sigma, (2 * half + 1,) * 2, (-half, -half))
+    if profile is not None:
+        half = max(half, math.ceil(profile.reach))
+    one = np.zeros((1, 2))
+    kernel = picture_model(one, radius, sigma, (2 * half + 1,) * 2, (-half, -half), profile)
     free = 1.0 - model
     first = fftconvolve((coverage - model) * free, kernel, mode="same")
     return 2.0 * first - fftconvolve(free * free, kernel**2, mode="same")
+
+
+def _edge_residual(coverage, centres, radius, sigma, profile):
+    """The picture model and its residual outside the union's deep interior (zero there:
+    it does not vote, see :class:`Crop`)."""
+    plain = picture_model(centres, radius, sigma, coverage.shape)
+    model = (
+        plain
+        if profile is None
+        else picture_model(centres, radius, sigma, coverage.shape, profile=profile)
+    )
+    return model, np.where(plain < DEEP_INTERIOR, coverage - model, 0.0)
 
 
 def _near(centres: np.ndarray, focus: np.ndarray | None, reach: float) -> np.ndarray:
@@ -198,7 +216,9 @@ def _near(centres: np.ndarray, focus: np.ndarray | None, reach: float) -> np.nda
     return cKDTree(focus).query(centres, distance_upper_bound=reach)[0] < np.inf
 
 
-def _try_split(coverage, centres, tree, k, neighbours, radius, sigma, accept, n_axes, rules):
+def _try_split(
+    coverage, centres, tree, k, neighbours, radius, sigma, accept, n_axes, rules, profile=None
+):
     """The best pair that disc ``k`` can become (misfit drop, the pair, its neighbours
     refitted), or None: split symmetrically by 0.25 R along the residual's axis (and two
     more directions when ``n_axes`` is 3), stopping at the first that gains ``accept``;
@@ -206,7 +226,7 @@ def _try_split(coverage, centres, tree, k, neighbours, radius, sigma, accept, n_
     residual (0: not tried), kept only if the pair ends
     ``FAR_PARTNER_SEPARATION`` R apart (closer pairs are the symmetric trials' business)."""
     focus = centres[[k, *neighbours]]
-    crop = Crop(coverage, centres, tree, focus, radius, sigma)
+    crop = Crop(coverage, centres, tree, focus, radius, sigma, profile)
     local = crop.centres.copy()
     index_k = int(np.flatnonzero(crop.members == k)[0])
     movable_ids = [index_k] + [int(np.flatnonzero(crop.members == j)[0]) for j in neighbours]
@@ -250,7 +270,9 @@ def _try_split(coverage, centres, tree, k, neighbours, radius, sigma, accept, n_
 def _positive_residual(crop, centre, radius):
     """The squared positive residual within ``R + 3`` of ``centre`` and the offsets of
     its pixels from it."""
-    model = picture_model(crop.centres, radius, crop.sigma, crop.data.shape, (crop.j0, crop.i0))
+    model = picture_model(
+        crop.centres, radius, crop.sigma, crop.data.shape, (crop.j0, crop.i0), crop.profile
+    )
     positive = np.clip(crop.data - model, 0.0, None) ** 2
     rows, cols = np.mgrid[crop.i0 : crop.i1 + 1, crop.j0 : crop.j1 + 1]
     dx, dy = cols - centre[0], rows - centre[1]
@@ -264,28 +286,25 @@ def _split_angles(weights, dx, dy) -> np.ndarray:
     return angle + np.arange(3) * math.pi / 3
 
 
-def _remove_weak_exact(coverage, centres, radius, sigma, threshold, judged):
+def _remove_weak_exact(coverage, centres, radius, sigma, threshold, judged, profile=None):
     """Which discs to keep: remove, weakest first, the ``judged`` discs whose removal
     (neighbours refitted) costs less than ``threshold``. Returns (keep mask, removed)."""
     removed = 0
     alive = np.ones(len(centres), bool)
-    model = picture_model(centres, radius, sigma, coverage.shape)
-    squared = (coverage - model) ** 2
     # screen: the removal cost with the neighbours fixed; the discs below the threshold are
     # then judged with their neighbours refitted (which can only lower the cost further)
     screen = np.full(len(centres), np.inf)
     tree = cKDTree(centres)
     for k in np.flatnonzero(judged):
-        crop = Crop(coverage, centres, tree, centres[k : k + 1], radius, sigma)
+        crop = Crop(coverage, centres, tree, centres[k : k + 1], radius, sigma, profile)
         local = centres[crop.members]
-        with_k = squared[crop.i0 : crop.i1 + 1, crop.j0 : crop.j1 + 1][crop.inner].sum()
-        screen[k] = crop.misfit(local[crop.members != k]) - with_k
+        screen[k] = crop.misfit(local[crop.members != k]) - crop.misfit(local)
     for k in np.argsort(screen):
         if screen[k] >= threshold:
             break
         live = np.flatnonzero(alive)
         tree = cKDTree(centres[live])
-        crop = Crop(coverage, centres[live], tree, centres[k : k + 1], radius, sigma)
+        crop = Crop(coverage, centres[live], tree, centres[k : k + 1], radius, sigma, profile)
         local = centres[live][crop.members].copy()
         position = np.flatnonzero(live[crop.members] == k)
         if len(position) == 0:
@@ -335,3 +354,131 @@ def _disc_sums(values: np.ndarray, centres: np.ndarray, reach: float) -> np.ndar
     rows = np.clip(np.round(centres[:, 1]).astype(int), 0, values.shape[0] - 1)
     cols = np.clip(np.round(centres[:, 0]).astype(int), 0, values.shape[1] - 1)
     return summed[rows, cols]
+
+
+def single_post_gains(
+    coverage: np.ndarray,
+    centres: np.ndarray,
+    radius: float,
+    sigma: float,
+    variance: float,
+    rules: ExactRules,
+    max_posts: int = 48,
+    profile: Profile | None = None,
+) -> dict[str, np.ndarray]:
+    """What the picture's own single posts gain from a false second disc, in variances.
+
+    The exact model is a sharp disc blurred by a Gaussian; a real post is not (its edge,
+    its halo, its interior). On the posts that stand alone (no other disc within
+    ``2 R + 6`` px, clear of the border), every gain a second disc shows is the mismatch
+    of one post with the model, not a post. Returns, per such post (at most ``max_posts``,
+    spread over the picture): ``split`` the best misfit drop of a split (the trials of
+    :func:`_try_split`, three directions and the far partner), ``add`` the drop of the
+    best new disc within ``2 R`` (the peak of the gain map, refitted with the post), and
+    ``z`` the residual-structure score of :func:`residual_structure`.
+    """
+    height, width = coverage.shape
+    tree = cKDTree(centres)
+    if len(centres) < 2:
+        return {"split": np.zeros(0), "add": np.zeros(0), "z": np.zeros(0)}
+    nearest = tree.query(centres, k=2)[0][:, 1]
+    margin = radius + 4.0 * sigma + 6.0
+    x, y = centres[:, 0], centres[:, 1]
+    alone = (
+        (nearest > 2.0 * radius + 6.0)
+        & (x > margin)
+        & (x < width - 1 - margin)
+        & (y > margin)
+        & (y < height - 1 - margin)
+    )
+    chosen = np.flatnonzero(alone)
+    if len(chosen) > max_posts:
+        chosen = chosen[np.linspace(0, len(chosen) - 1, max_posts).round().astype(int)]
+    model, residual = _edge_residual(coverage, centres, radius, sigma, profile)
+    z = residual_structure(residual, centres[chosen], radius, variance)
+    gain = _addition_gain(coverage, model, radius, sigma, profile)
+    split_gains, add_gains = [], []
+    every = ExactRules(**{**rules.__dict__, "far_partner_step": rules.far_partner_step})
+    for k in chosen:
+        best = _try_split(
+            coverage, centres, tree, k, [], radius, sigma, math.inf, 3, every, profile
+        )
+        split_gains.append(0.0 if best is None else max(best[0], 0.0) / variance)
+        add_gains.append(
+            _best_nearby_addition(coverage, centres, tree, k, gain, radius, sigma, profile)
+        )
+    return {
+        "split": np.array(split_gains),
+        "add": np.array(add_gains) / variance,
+        "z": np.asarray(z),
+    }
+
+
+def _best_nearby_addition(coverage, centres, tree, k, gain, radius, sigma, profile) -> float:
+    """Misfit drop of one more disc at the gain map's peak within ``2 R`` of disc ``k``
+    (the disc and the new one refitted)."""
+    height, width = coverage.shape
+    cx, cy = centres[k]
+    reach = int(2.0 * radius)
+    i0, i1 = max(0, int(cy) - reach), min(height, int(cy) + reach + 1)
+    j0, j1 = max(0, int(cx) - reach), min(width, int(cx) + reach + 1)
+    window = gain[i0:i1, j0:j1]
+    i, j = np.unravel_index(int(np.argmax(window)), window.shape)
+    q = np.array([j0 + j, i0 + i], dtype=np.float64)
+    crop = Crop(coverage, centres, tree, np.vstack([centres[k], q]), radius, sigma, profile)
+    local = crop.centres.copy()
+    before = crop.misfit(local)
+    slot = int(np.flatnonzero(crop.members == k)[0])
+    trial = np.vstack([local, q])
+    after = crop.refit(trial, np.array([slot, len(local)], dtype=np.int64))
+    return max(before - after, 0.0)
+
+
+FALSE_GAIN_QUANTILE = 90  # percentile of the single posts' false gains that sets the rules
+FALSE_GAIN_MARGIN = 1.5  # the rules stay this far above it
+
+
+def calibrated_rules(
+    coverage: np.ndarray,
+    centres: np.ndarray,
+    radius: float,
+    sigma: float,
+    noise: float,
+    rules: ExactRules = ExactRules(),
+    profile: Profile | None = None,
+) -> tuple[ExactRules, dict]:
+    """The exact stage's rules raised to what this picture's single posts gain falsely.
+
+    A second disc is kept only when it explains the picture better than a single post of
+    this picture, drawn by the model, fails to: the split and addition thresholds (and the
+    keep threshold, which must not remove what they keep) become at least
+    ``FALSE_GAIN_MARGIN`` times the ``FALSE_GAIN_QUANTILE``-th percentile of the false gains
+    of :func:`single_post_gains`, and the structure screen at least that percentile of
+    their z-scores. On a picture the model draws well they stay as given.
+    """
+    variance = max(noise, 1e-6) ** 2
+    gains = single_post_gains(coverage, centres, radius, sigma, variance, rules, profile=profile)
+    info = {"single_posts": len(gains["split"])}
+    if len(gains["split"]) < 5:
+        return rules, info
+    false = np.concatenate([gains["split"], gains["add"]])
+    level = FALSE_GAIN_MARGIN * float(np.percentile(false, FALSE_GAIN_QUANTILE))
+    z_level = float(np.percentile(gains["z"], FALSE_GAIN_QUANTILE))
+    scaled = ExactRules(
+        try_z=max(rules.try_z, z_level),
+        all_axes_z=max(rules.all_axes_z, z_level + 1.0),
+        split_chi2=max(rules.split_chi2, level),
+        keep_chi2=max(rules.keep_chi2, level),
+        add_chi2=rules.add_chi2,
+        min_pair_separation=rules.min_pair_separation,
+        far_partner_step=rules.far_partner_step,
+    )
+    info.update(
+        {
+            "single_post_false_gain": float(np.percentile(false, FALSE_GAIN_QUANTILE)),
+            "single_post_z": z_level,
+            "split_chi2": scaled.split_chi2,
+            "try_z": scaled.try_z,
+        }
+    )
+    return scaled, info

@@ -36,7 +36,16 @@ def flatten_illumination(
         ``noise`` is the robust standard deviation of ``c`` on the free space.
     """
     smooth = ndimage.gaussian_filter(image, 1.0)
+    if np.ptp(smooth) <= 1e-9 * max(float(np.abs(smooth).max()), 1e-300):
+        return None  # a uniform picture (up to rounding)
     first = smooth / _poly_surface(smooth, np.ones(smooth.shape, bool), degree)
+    for _ in range(2):
+        # the surface through the majority class alone: through every pixel, the posts
+        # bend it (on a 128^2 movie median with a gradient the two levels then read 3.7
+        # spreads apart and the picture was declared empty; 5.5 refitted, pure noise 2.3)
+        low = first < threshold_otsu(first)
+        majority = low if low.mean() >= 0.5 else ~low
+        first = smooth / _poly_surface(smooth, majority, degree)
     if not _has_two_levels(first):
         return None
     low = first < threshold_otsu(first)
@@ -50,8 +59,12 @@ def flatten_illumination(
         free_level = _poly_surface(image, free_core, degree)
         post_level = _poly_level(image, post_core, free_core, free_level, degree)
         step = post_level - free_level
-        if np.any(step == 0) or np.sign(step).min() != np.sign(step).max():
-            return None
+        if not _one_sign(step):
+            # the post surface, extrapolated where few post pixels are (a small picture),
+            # crossed the free one: a constant ratio to the free surface instead
+            step = _poly_level(image, post_core, free_core, free_level, -1) - free_level
+            if not _one_sign(step):
+                return None
         coverage = (image - free_level) / step
         posts = ndimage.gaussian_filter(coverage, 1.0) > 0.5
     noise = _robust_std(coverage[ndimage.binary_erosion(~posts, iterations=3, border_value=1)])
@@ -86,9 +99,14 @@ def _poly_surface(image: np.ndarray, where: np.ndarray, degree: int) -> np.ndarr
     return surface
 
 
+def _one_sign(step: np.ndarray) -> bool:
+    return not np.any(step == 0) and np.sign(step).min() == np.sign(step).max()
+
+
 def _poly_level(image, post_core, free_core, free_level, degree) -> np.ndarray:
-    """Post-interior surface; with few interior pixels, a constant ratio to the free one."""
-    if post_core.sum() >= 20 * (degree + 1) ** 2:
+    """Post-interior surface; with few interior pixels (or ``degree`` -1), a constant ratio
+    to the free one."""
+    if degree >= 0 and post_core.sum() >= 20 * (degree + 1) ** 2:
         return _poly_surface(image, post_core, degree)
     if post_core.sum() == 0:
         post_core = ~free_core

@@ -51,12 +51,15 @@ from rollers.lattice.segmentation.fast_fit import (
     split_pairs,
 )
 from rollers.lattice.segmentation.flatten import flatten_illumination, radius_guess
+from rollers.lattice.segmentation.profile import learn_profile
 from rollers.lattice.segmentation.result import Segmentation, build_result, empty_result
 from rollers.lattice.segmentation.seeds import hough_seeds
 from scipy import ndimage
 from tqdm.auto import tqdm
 
 from rollers.core import InputError, check_positive
+
+CLOSE_PAIR_MERGE = 0.35  # with b fitted, pairs closer than this (times R) are merged first
 
 
 def segment_posts(
@@ -72,6 +75,7 @@ def segment_posts(
     keep_outside: bool = False,
     progress: bool | None = None,
     exact_rounds: int = 3,
+    own_profile: bool = True,
 ) -> Segmentation:
     """Find every post of a picture of the lattice, with sub-pixel centres.
 
@@ -107,6 +111,12 @@ def segment_posts(
         Rounds of splits, additions and removals decided on the exact picture model (sharp discs
         averaged over each pixel, then blurred; :mod:`lattice.segmentation.exact_model`) after the
         fast model's rounds; 0 keeps the fast model's answer (quicker, misses close pairs).
+    own_profile : bool
+        Measure the picture's own post profile (edge, halo, interior) on the posts that
+        only one post reaches, and add it to the exact model
+        (:mod:`~rollers.lattice.segmentation.profile`); False keeps the blurred disc. Either
+        way the exact stage's thresholds are raised to what the picture's single posts gain
+        from a false second disc (:func:`~.exact_stage.calibrated_rules`).
 
     Returns
     -------
@@ -146,7 +156,14 @@ def segment_posts(
         return empty_result(frame, pixel_size_um, post_radius_um, interaction_range_um)
     coverage, used_polarity, noise = flat
     fit = _fit_discs(
-        coverage, radius_px, noise, min_exposed_fraction, max_rounds, progress, int(exact_rounds)
+        coverage,
+        radius_px,
+        noise,
+        min_exposed_fraction,
+        max_rounds,
+        progress,
+        int(exact_rounds),
+        bool(own_profile),
     )
     if fit["centres"].shape[0] == 0:
         return empty_result(frame, pixel_size_um, post_radius_um, interaction_range_um, coverage)
@@ -186,7 +203,14 @@ def _check_image(image: np.ndarray) -> np.ndarray:
 
 
 def _fit_discs(
-    coverage, radius_px, noise, min_exposed_fraction, max_rounds, progress=None, exact_rounds=3
+    coverage,
+    radius_px,
+    noise,
+    min_exposed_fraction,
+    max_rounds,
+    progress=None,
+    exact_rounds=3,
+    own_profile=True,
 ) -> dict[str, Any]:
     """Seeds, then rounds of refit / remove / add / split; ``R`` fitted when not given.
 
@@ -249,6 +273,13 @@ def _fit_discs(
         changed = np.vstack([gone, pairs, added])
     # the rounds refitted loosely: a full, tight refit of every disc
     bar.set_postfix(discs=len(centres), stage="final refit")
+    if estimate_radius:
+        # a nearly coincident pair mimics a larger disc: with the radius free, the fast
+        # rounds can settle on a radius too small and a pair in every post (a 128^2 movie
+        # median: b 9.44 for 10 um, 52 discs for ~30 posts). Merged here, the radius is
+        # refitted on single discs; the exact stage decides close pairs on its own
+        centres, merged = merge_close_pairs(centres, CLOSE_PAIR_MERGE * radius)
+        info["merged"] = merged
     centres, radius, s = refine(coverage, centres, radius, s, estimate_radius, None)
     centres, removed = remove_weak(
         coverage, centres, radius, s, min_exposed_fraction * math.pi * radius**2
@@ -263,11 +294,31 @@ def _fit_discs(
         sigma = exact_model.fit_psf_sigma(coverage, centres, radius)
         radius = exact_model.fit_radius(coverage, centres, radius, sigma)
         info["psf_sigma"] = exact_model.fit_psf_sigma(coverage, centres, radius)
+    profile, rules = None, exact_stage.ExactRules()
+    if exact_rounds:
+        bar.set_postfix(discs=len(centres), stage="post profile")
+        sigma = info.get("psf_sigma") or exact_model.fit_psf_sigma(coverage, centres, radius)
+        info["psf_sigma"] = sigma
+        if own_profile:
+            model_now = exact_model.picture_model(centres, radius, sigma, coverage.shape)
+            profile = learn_profile(coverage, model_now, centres, radius, sigma, noise)
+        rules, calibration = exact_stage.calibrated_rules(
+            coverage, centres, radius, sigma, noise, rules, profile
+        )
+        info.update(calibration)
+        info["profile_posts"] = 0 if profile is None else profile.n_posts
     for _ in range(exact_rounds):
         # close pairs and buried posts decided on the exact picture model (its docstring)
         bar.set_postfix(discs=len(centres), stage="exact model")
         centres, exact = exact_stage.exact_polish(
-            coverage, centres, radius, noise, sigma=info.get("psf_sigma"), focus=focus
+            coverage,
+            centres,
+            radius,
+            noise,
+            rules,
+            sigma=info.get("psf_sigma"),
+            focus=focus,
+            profile=profile,
         )
         focus = exact.pop("changed")  # the next round looks only around these changes
         for key in ("exact_split", "exact_removed", "exact_added"):
@@ -291,6 +342,26 @@ def _fit_discs(
         "radius_weights": weights,
         "info": info,
     }
+
+
+def merge_close_pairs(centres: np.ndarray, distance: float) -> tuple[np.ndarray, int]:
+    """Replace every pair of discs closer than ``distance`` by its midpoint (closest pairs
+    first, each disc merged once per call); returns the discs and the number merged."""
+    from scipy.spatial import cKDTree
+
+    if len(centres) < 2:
+        return centres, 0
+    pairs = cKDTree(centres).query_pairs(distance, output_type="ndarray")
+    if len(pairs) == 0:
+        return centres, 0
+    gaps = np.hypot(*(centres[pairs[:, 0]] - centres[pairs[:, 1]]).T)
+    used = np.zeros(len(centres), bool)
+    merged = []
+    for a, b in pairs[np.argsort(gaps)]:
+        if not used[a] and not used[b]:
+            used[[a, b]] = True
+            merged.append(0.5 * (centres[a] + centres[b]))
+    return np.vstack([centres[~used], np.array(merged)]), len(merged)
 
 
 def _state_key(centres: np.ndarray) -> bytes:

@@ -1,0 +1,187 @@
+"""The picture's own post: what a single post looks like beyond the blurred-disc model.
+
+The exact picture model (:mod:`~rollers.lattice.segmentation.exact_model`) draws a post
+as a sharp disc blurred by a Gaussian. A real post is not that: its rim may mix two blur
+widths (resist wall, optics), a halo may ring it, its top may be domed or dark-centred, a
+temporal median may leave a tanh-like edge. Left unmodelled, every such departure is
+residual around every post, and a second disc always explains some of it: the exact stage
+then splits single posts (precision 0.91 on fluorescence posts with a two-blur rim, +50% of
+posts on a roller movie's median).
+
+This module measures the departure on the picture itself: the residual of the exact
+model as a function of the distance ``d`` to the nearest post centre,
+
+    Delta(d) = median { c(p) - (G_sigma * A)(p) : p nearest to one post and
+                                                   farther than the reach from all others },
+
+binned in ``d`` (0.25 px), smoothed, and zero where too few clean pixels were seen. The
+picture model becomes ``M = G_sigma * A + Delta(d_nearest)``: a pixel takes the departure
+of its nearest post (the halo of the union's nearest post; at the union's boundary, the
+post whose edge it is). Its derivative with respect to that centre enters the refits.
+The deep interior of the union, where this composition is least sure and where a second
+disc changes nothing of the blurred disc, does not vote on the exact stage's decisions
+(:class:`~rollers.lattice.segmentation.exact_model.Crop`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+from scipy.spatial import cKDTree
+
+PROFILE_STEP = 0.25  # px per bin of the distance to the centre
+PROFILE_REACH = 6.0  # px beyond the radius (halo rings within it)
+MIN_PIXELS_PER_BIN = 40  # fewer clean pixels at a distance: no correction there
+
+
+@dataclass(frozen=True)
+class Profile:
+    """``Delta(d)``: the mean departure of the picture's posts from the blurred disc.
+
+    Attributes
+    ----------
+    values : ndarray
+        ``Delta`` at ``d = 0, step, 2 step, ...`` (coverage units); 0 beyond the last.
+    step : float
+        Bin width in px.
+    n_posts : int
+        Posts that contributed clean pixels.
+    scatter : ndarray
+        Robust spread of the clean pixels about ``Delta`` per bin (noise and post-to-post
+        differences together).
+    """
+
+    values: np.ndarray
+    step: float
+    n_posts: int
+    scatter: np.ndarray
+
+    @property
+    def reach(self) -> float:
+        return self.step * (len(self.values) - 1)
+
+    def at(self, distance: np.ndarray) -> np.ndarray:
+        grid = np.arange(len(self.values)) * self.step
+        return np.interp(distance, grid, self.values, right=0.0)
+
+
+def learn_profile(
+    coverage: np.ndarray,
+    model: np.ndarray,
+    centres: np.ndarray,
+    radius: float,
+    sigma: float,
+    noise: float,
+) -> Profile | None:
+    """Measure ``Delta(d)`` from the pixels that only one post reaches (module docstring).
+
+    ``model`` is the exact model ``G_sigma * A`` of ``centres`` on the whole picture.
+    None when fewer than 5 posts contribute.
+    """
+    if len(centres) < 2:
+        return None
+    outer = radius + PROFILE_REACH
+    height, width = coverage.shape
+    stride = 1 if height * width <= 1_200_000 else 2
+    rows, cols = np.mgrid[0:height:stride, 0:width:stride]
+    points = np.column_stack([cols.ravel(), rows.ravel()]).astype(np.float64)
+    distance, index = cKDTree(centres).query(points, k=2, distance_upper_bound=outer + outer)
+    d1, d2 = distance[:, 0], distance[:, 1]
+    # clean: within the profile's reach of one post, beyond every other post's edge, halo
+    # and blur
+    clean = (d1 < outer) & (d2 > outer + 4.0 * sigma + 1.0)
+    if clean.sum() == 0:
+        return None
+    owners = index[clean, 0]
+    if len(np.unique(owners)) < 5:
+        return None
+    residual = (coverage - model)[rows.ravel()[clean], cols.ravel()[clean]]
+    bins = np.floor(d1[clean] / PROFILE_STEP + 0.5).astype(np.int64)
+    n_bins = math.ceil(outer / PROFILE_STEP) + 1
+    values = np.zeros(n_bins)
+    scatter = np.full(n_bins, noise)
+    order = np.argsort(bins, kind="stable")
+    bins, residual = bins[order], residual[order]
+    edges = np.searchsorted(bins, np.arange(n_bins + 1))
+    for b in range(n_bins):
+        chunk = residual[edges[b] : edges[b + 1]]
+        if len(chunk) >= MIN_PIXELS_PER_BIN:
+            values[b] = np.median(chunk)
+            scatter[b] = 1.4826 * np.median(np.abs(chunk - values[b]))
+    # light smoothing over ~1 px, and a taper to 0 over the last px of the reach
+    smooth = np.convolve(np.pad(values, 2, mode="edge"), np.ones(5) / 5.0, mode="valid")
+    taper = np.clip((outer - np.arange(n_bins) * PROFILE_STEP) / 1.0, 0.0, 1.0)
+    return Profile(
+        values=smooth * taper,
+        step=PROFILE_STEP,
+        n_posts=len(np.unique(owners)),
+        scatter=scatter,
+    )
+
+
+@numba.njit(cache=True)
+def delta_map(centres, values, step, height, width, x_offset, y_offset):  # pragma: no cover
+    """``Delta(d_nearest)`` on a crop, the nearest disc of each pixel (-1: none within the
+    profile's reach) and ``Delta'(d)`` there."""
+    out = np.zeros((height, width))
+    nearest = np.full((height, width), -1, dtype=np.int64)
+    slope = np.zeros((height, width))
+    reach = step * (values.shape[0] - 1)
+    n_values = values.shape[0]
+    distance = np.full((height, width), np.inf)
+    for k in range(centres.shape[0]):
+        cx = centres[k, 0] - x_offset
+        cy = centres[k, 1] - y_offset
+        j0 = max(0, math.floor(cx - reach))
+        j1 = min(width - 1, math.ceil(cx + reach))
+        i0 = max(0, math.floor(cy - reach))
+        i1 = min(height - 1, math.ceil(cy + reach))
+        for i in range(i0, i1 + 1):
+            for j in range(j0, j1 + 1):
+                d = math.hypot(j - cx, i - cy)
+                if d < distance[i, j]:
+                    distance[i, j] = d
+                    nearest[i, j] = k
+    for i in range(height):
+        for j in range(width):
+            k = nearest[i, j]
+            if k < 0:
+                continue
+            position = distance[i, j] / step
+            b = int(position)
+            if b >= n_values - 1:
+                nearest[i, j] = -1
+                continue
+            fraction = position - b
+            out[i, j] = values[b] + fraction * (values[b + 1] - values[b])
+            slope[i, j] = (values[b + 1] - values[b]) / step
+    return out, nearest, slope
+
+
+@numba.njit(cache=True)
+def delta_columns(nearest, slope, centres, slots, pad, x_offset, y_offset):  # pragma: no cover
+    """``d Delta(d_nearest) / d(x_k, y_k)`` over a crop's inner pixels (row-major), column
+    ``2 q + t`` for coordinate ``t`` of the disc in slot ``q`` (``slots[k]``, -1: fixed)."""
+    height, width = nearest.shape
+    inner_h, inner_w = max(height - 2 * pad, 0), max(width - 2 * pad, 0)
+    n_movable = 0
+    for k in range(slots.shape[0]):
+        if slots[k] >= 0:
+            n_movable += 1
+    out = np.zeros((inner_h * inner_w, 2 * n_movable))
+    for i in range(pad, height - pad):
+        for j in range(pad, width - pad):
+            k = nearest[i, j]
+            if k < 0 or slots[k] < 0:
+                continue
+            dx = x_offset + j - centres[k, 0]
+            dy = y_offset + i - centres[k, 1]
+            d = math.hypot(dx, dy) + 1e-12
+            row = (i - pad) * inner_w + (j - pad)
+            # d/dx_k of Delta(|p - x_k|) = -Delta'(d) (p_x - x_k) / d
+            out[row, 2 * slots[k]] = -slope[i, j] * dx / d
+            out[row, 2 * slots[k] + 1] = -slope[i, j] * dy / d
+    return out
