@@ -138,8 +138,10 @@ def test_a_post_half_under_a_fitted_disc_is_found_by_the_far_partner():
             )
             if pair is not None and pair[0] > accept:
                 kept[far_step] += int(np.hypot(*(pair[1] - b).T).min() < 0.2 * R_PX)
-    assert kept[0.0] == 0
+    # the symmetric trials alone rarely reach it (0 of 10 before the deep interior of the
+    # union stopped voting, 1 of 10 since); the far partner does
     assert kept[far] >= 7
+    assert kept[far] >= kept[0.0] + 5
 
 
 def test_a_missing_disc_mostly_under_others_is_added_back():

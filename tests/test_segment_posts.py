@@ -1,8 +1,6 @@
 """Post segmentation on small synthetic pictures (fast); the density grid is in
 test_segment_density_grid.py (slow)."""
 
-import math
-
 import cv2
 import numpy as np
 import pytest
@@ -172,8 +170,35 @@ def test_command_unreadable_file(tmp_path, capsys):
     assert main(["lattice", str(bad), "--pixel-size", "1", "-o", str(tmp_path / "l.parquet")]) == 2
     assert "not a readable image" in capsys.readouterr().err
     missing = tmp_path / "missing.tif"
-    assert main(["lattice", str(missing), "--pixel-size", "1"]) == 2
-    assert math.isfinite(1.0)
+    output = tmp_path / "m.parquet"
+    assert main(["lattice", str(missing), "--pixel-size", "1", "-o", str(output)]) == 2
+    assert "missing.tif: no such file or folder" in capsys.readouterr().err
+    assert not output.exists()
+
+
+def test_small_movie_median_posts_are_found_and_an_empty_picture_is_said_so(tmp_path, capsys):
+    # issue 14 item 2: the median of a 128^2 synth movie (faint posts, a gradient) was
+    # declared postless (0 posts, b = nan, exit 0): the free-space surface was fitted
+    # through the posts too; now it holds posts, and a picture without any is said so
+    movie = tmp_path / "good.tif"
+    synth = ["synth", "-o", str(movie), "--shape", "128", "128", "--frames", "40"]
+    synth += ["--rollers", "8", "--pixel-size", "1.15", "--fps", "100", "--seed", "1"]
+    assert main([*synth, "--no-progress"]) == 0
+    capsys.readouterr()
+    output = tmp_path / "lat.parquet"
+    assert main(["lattice", str(movie), "--pixel-size", "1.15", "-o", str(output)]) == 0
+    printed = capsys.readouterr().out
+    n_posts = int(printed.split("posts:")[1].split()[0])
+    assert 25 <= n_posts <= 40, printed  # 35 true posts centred in the field
+    assert "self-check:" in printed
+    noise = tmp_path / "noise.png"
+    rng = np.random.default_rng(0)
+    cv2.imwrite(str(noise), (100 + 10 * rng.normal(size=(128, 128))).clip(0, 255).astype(np.uint8))
+    empty = tmp_path / "empty.parquet"
+    assert main(["lattice", str(noise), "--pixel-size", "1.15", "-o", str(empty)]) == 3
+    message = capsys.readouterr().err
+    assert "no posts found" in message and "two well-separated intensity levels" in message
+    assert not empty.exists()
 
 
 def test_command_reads_a_tiff_movie_through_its_median(tmp_path, capsys):

@@ -350,11 +350,12 @@ class Crop:
         self.radius, self.sigma, self.profile = radius, sigma, profile
         # the deep interior of the union does not vote: there a second disc changes nothing
         # of the blurred discs, and what the picture shows is the post's interior, which no
-        # disc model draws for sure (domes, dark centres); with the discs as cut
+        # disc model draws for sure (domes, dark centres). A pixel votes when it is off the
+        # deep interior of the discs as cut or of the discs as they are now, so that a
+        # change which uncovers a pixel pays for it
         offset = (float(self.j0), float(self.i0))
         area = stamp_area(_c(self.centres), float(radius), *self.data.shape, *offset)[0]
-        band = blur(area, sigma)[self._inner_rect] < DEEP_INTERIOR
-        self._band = band.ravel()
+        self._initial_band = (blur(area, sigma)[self._inner_rect] < DEEP_INTERIOR).ravel()
 
     def misfit(self, centres: np.ndarray) -> float:
         return self._stamped(centres)[0]
@@ -363,19 +364,27 @@ class Crop:
         """The misfit, the inner residual and the buffers of :func:`stamp_area` and
         :func:`delta_map` (for the Jacobian of the next Gauss-Newton step: one stamping per
         accepted step)."""
+        model, plain, buffers = self._model(centres)
+        band = self._initial_band | (plain[self._inner_rect] < DEEP_INTERIOR).ravel()
+        resid = (self.data - model)[self._inner_rect].ravel()[band]
+        return float(resid @ resid), resid, (*buffers, band)
+
+    def _model(self, centres: np.ndarray):
+        """The picture model on the crop, the blurred discs alone, and the buffers of
+        :func:`stamp_area` and :func:`delta_map`."""
         offset = (float(self.j0), float(self.i0))
         centres = _c(centres)
         area, best, arg = stamp_area(centres, float(self.radius), *self.data.shape, *offset)
-        model = blur(area, self.sigma)
+        plain = blur(area, self.sigma)
+        model = plain
         nearest = slope = None
         if self.profile is not None:
             step = self.profile.step
             delta, nearest, slope = delta_map(
                 centres, self.profile.values, step, *self.data.shape, *offset
             )
-            model += delta
-        resid = (self.data - model)[self._inner_rect].ravel()[self._band]
-        return float(resid @ resid), resid, (best, arg, nearest, slope)
+            model = plain + delta
+        return model, plain, (best, arg, nearest, slope)
 
     def _blurred_columns(self, jac: np.ndarray, centres: np.ndarray) -> np.ndarray:
         """``G * dA/dx_k`` on the inner pixels, one column per coordinate, blurring only
@@ -404,12 +413,12 @@ class Crop:
         slots[movable] = np.arange(len(movable))
         pad = self._inner_rect[0].start
         for _ in range(iterations):
-            best, arg, nearest, slope = buffers
+            best, arg, nearest, slope, band = buffers
             jac = stamped_jacobian(_c(centres), movable.astype(np.int64), best, arg, *offset)
             columns = self._blurred_columns(jac, centres[movable])
             if nearest is not None:
                 columns += delta_columns(nearest, slope, _c(centres), slots, pad, *offset)
-            columns = columns[self._band]
+            columns = columns[band]
             normal = columns.T @ columns
             rhs = columns.T @ resid
             improved = False

@@ -436,6 +436,9 @@ def _best_nearby_addition(coverage, centres, tree, k, gain, radius, sigma, profi
 
 FALSE_GAIN_QUANTILE = 90  # percentile of the single posts' false gains that sets the rules
 FALSE_GAIN_MARGIN = 1.5  # the rules stay this far above it
+# fewer single posts than this: the rules stay as given (a few "single" posts may be close
+# pairs, whose gains are real; the 90th percentile of 20 or more is robust to that)
+MIN_SINGLE_POSTS = 20
 
 
 def calibrated_rules(
@@ -459,7 +462,7 @@ def calibrated_rules(
     variance = max(noise, 1e-6) ** 2
     gains = single_post_gains(coverage, centres, radius, sigma, variance, rules, profile=profile)
     info = {"single_posts": len(gains["split"])}
-    if len(gains["split"]) < 5:
+    if len(gains["split"]) < MIN_SINGLE_POSTS:
         return rules, info
     false = np.concatenate([gains["split"], gains["add"]])
     level = FALSE_GAIN_MARGIN * float(np.percentile(false, FALSE_GAIN_QUANTILE))

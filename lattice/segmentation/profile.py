@@ -35,6 +35,7 @@ from scipy.spatial import cKDTree
 PROFILE_STEP = 0.25  # px per bin of the distance to the centre
 PROFILE_REACH = 6.0  # px beyond the radius (halo rings within it)
 MIN_PIXELS_PER_BIN = 40  # fewer clean pixels at a distance: no correction there
+MIN_POSTS = 20  # fewer posts with clean pixels: no profile (the median of a few is not one)
 
 
 @dataclass(frozen=True)
@@ -79,7 +80,7 @@ def learn_profile(
     """Measure ``Delta(d)`` from the pixels that only one post reaches (module docstring).
 
     ``model`` is the exact model ``G_sigma * A`` of ``centres`` on the whole picture.
-    None when fewer than 5 posts contribute.
+    None when fewer than ``MIN_POSTS`` posts contribute.
     """
     if len(centres) < 2:
         return None
@@ -96,7 +97,7 @@ def learn_profile(
     if clean.sum() == 0:
         return None
     owners = index[clean, 0]
-    if len(np.unique(owners)) < 5:
+    if len(np.unique(owners)) < MIN_POSTS:
         return None
     residual = (coverage - model)[rows.ravel()[clean], cols.ravel()[clean]]
     bins = np.floor(d1[clean] / PROFILE_STEP + 0.5).astype(np.int64)

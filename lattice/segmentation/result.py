@@ -27,7 +27,11 @@ class Segmentation:
     rho_pi_b2 : float
         ``rho pi b^2`` from the count.
     covered_fraction : float
-        Fraction of the picture covered by posts, from the coverage map (model-free).
+        Fraction of the picture covered by posts: of the pixels whose coverage is above the
+        level that a single post of this picture shows at its radius ``b`` (the exact
+        model of one disc plus the picture's own profile there; ~0.5 for a blurred disc).
+        The level set of a post is then its disc, whatever its interior (domed,
+        dark-centred) or its halo; the posts' centres do not enter it.
     rho_pi_b2_covered : float
         ``-ln(1 - covered_fraction)``: the second estimate of ``rho pi b^2``, exact on
         average for Poisson posts (paper: posts placed uniformly at random).
@@ -56,6 +60,11 @@ class Segmentation:
         assumptions). ``rho_pi_b2`` stays the raw count.
     hidden_fraction : float
         ``h`` at the corrected density: the fraction of posts assumed unseen.
+    densities_agree : bool
+        Whether the corrected count and ``-ln(1 - covered)`` agree within twice their
+        combined error (:func:`density_check`).
+    density_check : str
+        That check in words, with the numbers and which estimate to trust.
     """
 
     lattice: Lattice
@@ -75,6 +84,8 @@ class Segmentation:
     info: dict[str, Any] = field(default_factory=dict)
     rho_pi_b2_corrected: float = math.nan
     hidden_fraction: float = math.nan
+    densities_agree: bool = True
+    density_check: str = ""
 
     def summary(self) -> dict[str, Any]:
         """The numbers to print: count, radius, and both density estimates side by side."""
@@ -91,6 +102,8 @@ class Segmentation:
             "covered_fraction": self.covered_fraction,
             "rho_pi_b2_covered": self.rho_pi_b2_covered,
             "polarity": self.polarity,
+            "densities_agree": self.densities_agree,
+            "density_check": self.density_check,
         }
 
 
@@ -117,10 +130,11 @@ def build_result(
     window = window_um(coverage.shape, pixel_size_um)
     area = (window[1] - window[0]) * (window[3] - window[2])
     rho = float(inside.sum()) / area
-    covered = float(np.clip(coverage.mean(), 0.0, 1.0))
+    covered = float(np.mean(coverage > fit.get("edge_level", 0.5)))
     keep = np.ones(len(centres), bool) if keep_outside else inside
     rho_pi_b2 = rho * math.pi * b_um**2
     corrected, hidden = hidden_posts.corrected_rho_pi_b2(rho_pi_b2)
+    agree, statement = density_check(corrected, _minus_log_free(covered), int(inside.sum()), hidden)
     meta = {
         "source": "segment_posts",
         "pixel_size_um": pixel_size_um,
@@ -162,6 +176,45 @@ def build_result(
         info=fit["info"],
         rho_pi_b2_corrected=corrected,
         hidden_fraction=hidden,
+        densities_agree=agree,
+        density_check=statement,
+    )
+
+
+def density_check(
+    corrected: float, covered: float, n_posts: int, hidden: float
+) -> tuple[bool, str]:
+    """Do the count-based and the area-based densities agree? ``(agree, statement)``.
+
+    Both estimate ``rho pi b^2`` of the same picture. Their difference scatters, for Poisson
+    posts, by ``c(phi) / sqrt(n)`` relative with ``c = 0.2 + 0.4 phi`` (seeded Monte Carlo,
+    40 pictures of 512^2 px per density at phi = 0.1-1.6: c = 0.19, 0.25, 0.27, 0.41, 0.67,
+    0.61); the hidden-post correction adds a quarter of itself, the flattening 1% of the
+    area estimate. They disagree when they differ by more than twice that combined error.
+    Then the area estimate is the one to trust: a second disc inside one post, or a post
+    no segmentation sees, changes the count and not the covered area.
+    """
+    if n_posts == 0 or not (math.isfinite(corrected) and math.isfinite(covered)):
+        return True, ""
+    phi = max(covered, 1e-9)
+    relative = math.hypot(
+        (0.2 + 0.4 * phi) / math.sqrt(n_posts),
+        0.25 * hidden / max(1.0 - hidden, 1e-9),
+        0.01,
+    )
+    combined = 2.0 * relative * phi
+    difference = corrected - covered
+    if abs(difference) <= combined:
+        return True, (
+            f"count and area agree: {corrected:.3f} vs {covered:.3f} "
+            f"(difference {difference:+.3f}, within their combined error {combined:.3f})"
+        )
+    cause = "posts split in two" if difference > 0 else "posts missed"
+    return False, (
+        f"count and area DISAGREE: {corrected:.3f} (corrected count) vs {covered:.3f} "
+        f"(-ln(1 - covered)), difference {difference:+.3f}, more than their combined error "
+        f"{combined:.3f}; trust the area estimate (the count suggests {cause}; check the "
+        "overlay)"
     )
 
 
@@ -194,8 +247,10 @@ def window_um(shape, pixel_size_um) -> tuple[float, float, float, float]:
     return (-0.5 * p, (width - 0.5) * p, -0.5 * p, (height - 0.5) * p)
 
 
-def empty_result(image, pixel_size_um, post_radius_um, interaction_range_um, coverage=None):
-    """No posts: an empty lattice, rho = 0."""
+def empty_result(
+    image, pixel_size_um, post_radius_um, interaction_range_um, coverage=None, reason=""
+):
+    """No posts: an empty lattice, rho = 0; ``info["empty_reason"]`` says why."""
     b_um = post_radius_um
     l_um = interaction_range_um or DEFAULT_INTERACTION_FACTOR * (b_um or 10.0)
     lattice = Lattice(
@@ -222,7 +277,7 @@ def empty_result(image, pixel_size_um, post_radius_um, interaction_range_um, cov
         coverage=np.zeros(image.shape) if coverage is None else coverage,
         polarity="none",
         pixel_size_um=pixel_size_um,
-        info={"empty": True},
+        info={"empty": True, "empty_reason": reason},
         rho_pi_b2_corrected=0.0,
         hidden_fraction=0.0,
     )

@@ -153,7 +153,13 @@ def segment_posts(
     degree = int(background_degree)
     flat = None if uniform else flatten_illumination(frame, radius_px, polarity, degree)
     if flat is None:
-        return empty_result(frame, pixel_size_um, post_radius_um, interaction_range_um)
+        reason = (
+            "the picture shows no two well-separated intensity levels (posts and free "
+            "space) after flattening its illumination"
+        )
+        return empty_result(
+            frame, pixel_size_um, post_radius_um, interaction_range_um, None, reason
+        )
     coverage, used_polarity, noise = flat
     fit = _fit_discs(
         coverage,
@@ -166,7 +172,10 @@ def segment_posts(
         bool(own_profile),
     )
     if fit["centres"].shape[0] == 0:
-        return empty_result(frame, pixel_size_um, post_radius_um, interaction_range_um, coverage)
+        reason = "two intensity levels, but no post-sized disc fits them"
+        return empty_result(
+            frame, pixel_size_um, post_radius_um, interaction_range_um, coverage, reason
+        )
     return build_result(
         fit,
         coverage,
@@ -334,14 +343,35 @@ def _fit_discs(
     steps, weights = model.radius_steps(centres, active, radius, s, coverage, logfree)
     info["residual_rms"] = math.sqrt(model.squared_residual(coverage, logfree) / coverage.size)
     info["noise"] = noise
+    sigma = info.get("psf_sigma") or exact_model.fit_psf_sigma(coverage, centres, radius)
+    edge_level = _edge_level(radius, sigma, profile)
+    info["edge_level"] = edge_level
     return {
         "centres": centres,
+        "edge_level": edge_level,
         "radius": radius,
         "s": s,
         "radius_steps": steps,
         "radius_weights": weights,
         "info": info,
     }
+
+
+def _edge_level(radius: float, sigma: float, profile) -> float:
+    """The coverage a single post shows at distance ``radius`` from its centre: the exact
+    model of one disc there (mean over a ring of samples), plus the picture's profile."""
+    angles = np.linspace(0.0, 2 * math.pi, 64, endpoint=False)
+    half = math.ceil(radius + 4.0 * sigma + 2.0)
+    one = exact_model.picture_model(
+        np.zeros((1, 2)), radius, sigma, (2 * half + 1,) * 2, (-half, -half)
+    )
+    ring = ndimage.map_coordinates(
+        one, [half + radius * np.sin(angles), half + radius * np.cos(angles)], order=1
+    )
+    level = float(ring.mean())
+    if profile is not None:
+        level += float(profile.at(radius))
+    return level
 
 
 def merge_close_pairs(centres: np.ndarray, distance: float) -> tuple[np.ndarray, int]:

@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from rollers.core import InputError, atomic_outputs, check_output_path, check_positive
 from rollers.core.jsonio import dumps_json
+
+EXIT_NO_POSTS = 3  # the picture was read and segmented, and holds no post
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -19,7 +22,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "movie, which removes the rollers), with sub-pixel centres, even where posts "
             "overlap; write the lattice (centres in um, post radius b, the window; edge "
             "posts flagged), an overlay PNG beside it, and print rho pi b^2 from the count "
-            "and from the covered area, side by side."
+            "and from the covered area, side by side, with a self-check that says in words "
+            "when they disagree and which to trust. Exit status 0: posts found; 2: bad "
+            f"input; {EXIT_NO_POSTS}: the picture holds no posts (said why; nothing written)."
         ),
     )
     parser.add_argument(
@@ -105,6 +110,16 @@ def run(args: argparse.Namespace) -> int:
             f"{args.image}: the picture is uniform (every pixel is {image.flat[0]:g}), no "
             "posts to find; is it the right file, or an all-black frame?"
         )
+    if result.lattice.n == 0:
+        # an empty lattice is an answer, not an error, but never a silent one
+        print(
+            f"rollers lattice: no posts found in {args.image}: "
+            f"{result.info.get('empty_reason', 'no post fitted')}; nothing written "
+            f"(exit status {EXIT_NO_POSTS}). Check --polarity and --post-radius-um, or the "
+            "picture itself.",
+            file=sys.stderr,
+        )
+        return EXIT_NO_POSTS
     # The lattice and its overlay appear together or not at all.
     with atomic_outputs(output, overlay) as (lattice_tmp, overlay_tmp):
         save_lattice(result.lattice, lattice_tmp)
@@ -133,5 +148,8 @@ def _print_numbers(numbers: dict) -> None:
         f"                  {numbers['rho_pi_b2_covered']:.4f} from -ln(1 - covered), "
         f"covered fraction {numbers['covered_fraction']:.4f}"
     )
+    if numbers.get("density_check"):
+        flag = "" if numbers["densities_agree"] else "WARNING: "
+        print(f"self-check:       {flag}{numbers['density_check']}")
     print(f"lattice:          {numbers['lattice']}")
     print(f"overlay:          {numbers['overlay']}")

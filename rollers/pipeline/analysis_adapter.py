@@ -120,7 +120,8 @@ def movie_numbers(name: str, summary: Mapping[str, Any], result: Any = None) -> 
             None,
             "",
             "the post count corrected for the Poisson posts no picture shows "
-            f"(hidden fraction {_num(seg.get('hidden_fraction')):.3f}; lattice.segmentation)",
+            f"(hidden fraction {_num(seg.get('hidden_fraction')):.3f}; lattice.segmentation)"
+            + (f"; {seg['density_check']}" if seg.get("density_check") else ""),
         ),
         ("n_posts", "posts in the field", float(n_posts), None, "", "segmentation"),
         (

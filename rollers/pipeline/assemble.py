@@ -71,6 +71,9 @@ def assemble_report(
             content.parameters.setdefault("model", {})[name] = compare
         for assumed in summaries[name].get("assumed", []):
             content.warnings.append(f"{name}: {assumed}")
+        segmentation = summaries[name].get("segmentation", {})
+        if not segmentation.get("densities_agree", True):  # the segmentation's self-check
+            content.warnings.append(f"{name}: post density: {segmentation['density_check']}")
     acquisitions = {a.name: a for a in experiment.acquisitions}
     a = next(iter(acquisitions.values())).roller_radius_um
     b = next(iter(acquisitions.values())).post_radius_um

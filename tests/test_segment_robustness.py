@@ -1,0 +1,97 @@
+"""Segmentation on pictures NOT drawn by the fitter's model (issue 16).
+
+The pictures come from ``independent_posts`` (its docstring: exact distance to the union,
+edges of their own shape, halos, domed and dark-centred interiors, uneven light, dust,
+defocus, 8-bit JPEG, bright and dark posts, a roller movie's temporal median), which shares
+no code with the segmentation or with ``rollers.simulate.post_image``. Targets, per
+appearance and density: precision >= 0.99 (one found disc per true post within b/2,
+interior posts), recall >= 0.99 up to rho pi b^2 = 0.45 and >= 0.95 at 1.1, centre RMS
+<= 0.15 px for isolated posts and <= 0.75 px for posts with a neighbour within 2b, the
+corrected count within 3% of the true density and -ln(1 - covered) within 2%.
+
+The default suite runs a few appearances on 320^2 pictures; there the area estimate is
+compared with the true union's -ln(1 - covered) (a 320^2 picture's covered fraction
+scatters by ~1.5% around the density of its own centres). The grid of every appearance and
+density on 768^2 pictures is slow: ``pytest -m slow tests/test_segment_robustness.py -s``
+prints the table.
+"""
+
+from __future__ import annotations
+
+import math
+
+import independent_posts as ip
+import pytest
+from rollers.lattice.segmentation import segment_posts
+
+
+def _short(name, rho_pi_b2, seed, measured):
+    """A case short of the issue's target: kept as the target, strict xfail, with the
+    number measured (2026-12-17)."""
+    mark = pytest.mark.xfail(strict=True, reason=measured)
+    return pytest.param(name, rho_pi_b2, seed, marks=mark)
+
+
+FAST_CASES = (
+    # 2 of 189 missed: a pair 0.13 b apart showing 15% of its edge, and a post hidden whole
+    _short("two-blur-rim", 0.45, 31, "recall 0.9894 (2 of 189 missed)"),
+    ("dark-centre", 0.45, 32),
+    # 3 nearly coincident false pairs (0.07-0.18 b) inside clusters, SNR ~11 after the median
+    _short("movie-median", 0.45, 33, "precision 0.9830 (3 false of 176)"),
+    ("jpeg-8bit", 0.3, 34),
+)
+_CACHE: dict = {}
+
+
+def _picture(name: str, rho_pi_b2: float, size: int, seed: int):
+    if name == "movie-median":
+        return ip.render_movie_median(rho_pi_b2, size, seed)
+    return ip.render(name, rho_pi_b2, size, seed)
+
+
+def _scored(name: str, rho_pi_b2: float, size: int, seed: int) -> dict:
+    key = (name, rho_pi_b2, size, seed)
+    if key not in _CACHE:
+        truth = _picture(name, rho_pi_b2, size, seed)
+        result = segment_posts(truth.image, ip.PIXEL_UM, ip.B_UM, progress=False)
+        _CACHE[key] = ip.score(truth, result)
+        _print(key, _CACHE[key])
+    return _CACHE[key]
+
+
+def _print(key, numbers: dict) -> None:
+    name, rho_pi_b2, size, seed = key
+    print(
+        f"\n| {name} | {rho_pi_b2} | {numbers['n_true']} | {numbers['recall']:.4f} | "
+        f"{numbers['precision']:.4f} | {numbers['rms_isolated']:.3f} / "
+        f"{numbers['rms_neighboured']:.3f} | {100 * numbers['count_error']:+.1f}% | "
+        f"{100 * numbers['area_error']:+.1f}% ({100 * numbers['area_error_vs_union']:+.1f}% "
+        f"vs union) | {size}^2 seed {seed}"
+    )
+
+
+def _check(numbers: dict, rho_pi_b2: float, area_key: str) -> None:
+    assert numbers["precision"] >= 0.99, numbers
+    assert numbers["recall"] >= (0.99 if rho_pi_b2 <= 0.45 else 0.95), numbers
+    if not math.isnan(numbers["rms_isolated"]):
+        assert numbers["rms_isolated"] <= 0.15, numbers
+    assert numbers["rms_neighboured"] <= 0.75, numbers
+    assert abs(numbers["count_error"]) <= 0.03, numbers
+    assert abs(numbers[area_key]) <= 0.02, numbers
+
+
+@pytest.mark.parametrize(("name", "rho_pi_b2", "seed"), FAST_CASES)
+def test_posts_of_other_appearances(name, rho_pi_b2, seed):
+    _check(_scored(name, rho_pi_b2, 320, seed), rho_pi_b2, "area_error_vs_union")
+
+
+GRID_DENSITIES = (0.1, 0.3, 0.45, 0.75, 1.1)
+GRID_APPEARANCES = (*ip.APPEARANCES, "movie-median")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("rho_pi_b2", GRID_DENSITIES)
+@pytest.mark.parametrize("name", GRID_APPEARANCES)
+def test_robustness_grid(name, rho_pi_b2):
+    seed = 1000 + 10 * GRID_APPEARANCES.index(name) + GRID_DENSITIES.index(rho_pi_b2)
+    _check(_scored(name, rho_pi_b2, 768, seed), rho_pi_b2, "area_error")
