@@ -1,122 +1,140 @@
-"""Benchmark of post segmentation (issue 5): seconds per picture, before vs after.
+"""Benchmark of post segmentation (issue 16): seconds per picture, ours vs a reference commit.
 
 Renders the synthetic bright-field post pictures of the tests (b = 10 um at 1.15 um/px,
-gradient 0.3, vignetting 0.1, SNR 20) at rho pi b^2 = 0.1, 0.45 and 1.1 and times
-``lattice.segmentation.segment_posts`` with the given radius, side by side in one run, for
+gradient 0.3, vignetting 0.1, SNR 20; ``tests/test_segment_truth.post_picture``) and times
+``segment_posts`` with the given radius on the same pictures, side by side in one run, for
 
-* *after*: the working tree's ``lattice.segmentation``;
-* *before*: ``lattice/segment.py`` and the private modules of ``lattice/`` as they were
-  at ``--reference-commit`` (read with ``git show``, imported as a private package from a
-  temporary folder; its numba kernels are compiled once on a small warm-up picture, outside
-  the timing, as are ours).
+* *ours*: the working tree's ``rollers.lattice.segmentation``;
+* *reference*: the code of ``--reference-commit`` (default 14002d7, the last commit before
+  the namespace rename: its imports are ``lattice.segment`` and ``rollers_core``),
+  extracted with ``git archive`` into a temporary folder and imported from there alone.
 
-Each line prints the seconds of both, their ratio, and the number of posts each found
-(against the truth), so that a speed-up bought by finding fewer posts would show.
+Each side runs in its own subprocess with every engine held to one thread
+(``NUMBA_NUM_THREADS``, ``OMP_NUM_THREADS``, ``OPENBLAS_NUM_THREADS``, ``MKL_NUM_THREADS`` = 1,
+``cv2.setNumThreads(1)``; scipy.fft runs on one worker by default); numba kernels are
+compiled (or loaded from cache) on a 256^2 crop of the picture outside the timing. Each line
+prints CPU seconds and wall seconds of both, the ratio of CPU seconds, and the number of
+posts each found against the truth, so that a speed-up bought by finding fewer posts shows.
 
-Run: ``.venv/bin/python benchmarks/bench_segment.py [--sizes 512 2048]
-[--densities 0.1 0.45 1.1] [--reference-commit 4f4ff92] [--no-reference]
-[--exact-rounds 0]`` (``--exact-rounds 0``: the fast model only, see ``segment_posts``).
+Run: ``.venv/bin/python benchmarks/bench_segment.py [--sizes 1024 2048]
+[--densities 0.45 1.1] [--reference-commit 14002d7] [--no-reference]``.
 """
 
 from __future__ import annotations
 
 import argparse
-import importlib
+import json
+import os
 import subprocess
 import sys
+import tarfile
 import tempfile
-import time
+from io import BytesIO
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "tests"))
+ONE_THREAD = {
+    "NUMBA_NUM_THREADS": "1",
+    "OMP_NUM_THREADS": "1",
+    "OPENBLAS_NUM_THREADS": "1",
+    "MKL_NUM_THREADS": "1",
+}
 
-from test_segment_truth import B_UM, PIXEL_UM, post_picture, score  # noqa: E402
+# one timing, run in a subprocess: ``python -c WORKER import_name picture.npy pixel b``
+WORKER = r"""
+import json, sys, time
+import numpy as np
+try:
+    import cv2
+    cv2.setNumThreads(1)
+except ImportError:
+    pass
+module, path, pixel, b = sys.argv[1], sys.argv[2], float(sys.argv[3]), float(sys.argv[4])
+segment_posts = __import__(module, fromlist=["segment_posts"]).segment_posts
+image = np.load(path)
+segment_posts(image[:256, :256].copy(), pixel, b)  # warm-up: numba compile or cache load
+cpu, wall = time.process_time(), time.perf_counter()
+result = segment_posts(image, pixel, b, progress=False) if "rollers" in module else (
+    segment_posts(image, pixel, b)
+)
+cpu, wall = time.process_time() - cpu, time.perf_counter() - wall
+print(json.dumps({"cpu": cpu, "wall": wall, "n": int(result.lattice.n),
+                  "centres": np.asarray(result.centers_px).tolist()}))
+"""
 
 
-def _reference_segment(commit: str, folder: Path):
-    """``segment_posts`` of ``commit``, imported from ``folder/_segment_reference``.
-
-    ``lattice/segment.py`` and every private module of ``lattice/`` at ``commit`` are
-    copied, and their ``from lattice import _module`` imports made relative, so that the
-    reference runs its own exact stage and hidden-post table, not the working tree's.
-    """
-    package = folder / "_segment_reference"
-    package.mkdir()
-    (package / "__init__.py").write_text("")
-    listing = _git("ls-tree", "--name-only", f"{commit}:lattice/").split()
-    private = [name[:-3] for name in listing if name.startswith("_") and name.endswith(".py")]
-    private.remove("__init__")
-    for name in ["segment", *private]:
-        source = _git("show", f"{commit}:lattice/{name}.py")
-        for module in private:
-            source = source.replace(f"from lattice import {module} ", f"from . import {module} ")
-        (package / f"{name}.py").write_text(source)
-    sys.path.insert(0, str(folder))
-    return importlib.import_module("_segment_reference.segment").segment_posts
-
-
-def _git(*command: str) -> str:
-    return subprocess.run(
-        ["git", *command], cwd=ROOT, check=True, capture_output=True, text=True
+def _extract(commit: str, folder: Path) -> Path:
+    """The ``lattice`` and ``rollers_core`` folders of ``commit`` under ``folder``."""
+    archive = subprocess.run(
+        ["git", "archive", "--format=tar", commit, "lattice", "rollers_core"],
+        cwd=ROOT,
+        check=True,
+        capture_output=True,
     ).stdout
+    with tarfile.open(fileobj=BytesIO(archive)) as tar:
+        tar.extractall(folder, filter="data")
+    return folder
 
 
-def _timed(segment, image, **kwargs) -> tuple[float, object]:
-    start = time.perf_counter()
-    result = segment(image, PIXEL_UM, B_UM, **kwargs)
-    return time.perf_counter() - start, result
+def _time(module: str, picture: Path, python_path: str | None) -> dict:
+    env = {**os.environ, **ONE_THREAD}
+    if python_path is not None:
+        env["PYTHONPATH"] = python_path
+    done = subprocess.run(
+        [sys.executable, "-c", WORKER, module, str(picture), "1.15", "10.0"],
+        env=env,
+        check=True,
+        capture_output=True,
+        text=True,
+        cwd=python_path or ROOT,
+    )
+    return json.loads(done.stdout.strip().splitlines()[-1])
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Print seconds per picture, before and after, for every size and density."""
+    """Print seconds per picture, ours and the reference's, for every size and density."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--sizes", type=int, nargs="+", default=[512, 2048])
-    parser.add_argument("--densities", type=float, nargs="+", default=[0.1, 0.45, 1.1])
-    parser.add_argument("--reference-commit", default="4f4ff92")
-    parser.add_argument("--no-reference", action="store_true", help="time only the new code")
-    parser.add_argument(
-        "--exact-rounds",
-        type=int,
-        default=None,
-        help="exact_rounds of the new code (default: segment_posts' default)",
-    )
+    parser.add_argument("--sizes", type=int, nargs="+", default=[2048])
+    parser.add_argument("--densities", type=float, nargs="+", default=[0.45, 1.1])
+    parser.add_argument("--reference-commit", default="14002d7")
+    parser.add_argument("--no-reference", action="store_true", help="time only our code")
     args = parser.parse_args(argv)
 
-    from rollers.lattice.segmentation import segment_posts
+    import numpy as np
+
+    sys.path.insert(0, str(ROOT / "tests"))
+    from test_segment_truth import PIXEL_UM, match, post_picture
 
     with tempfile.TemporaryDirectory() as folder:
-        before = (
-            None if args.no_reference else _reference_segment(args.reference_commit, Path(folder))
-        )
-        warm = post_picture(0.45, 96, seed=1).image
-        segment_posts(warm, PIXEL_UM, B_UM, progress=False)
-        if before is not None:
-            before(warm, PIXEL_UM, B_UM)
+        reference = None
+        if not args.no_reference:
+            reference = str(_extract(args.reference_commit, Path(folder) / "reference"))
         print(
-            f"{'size':>5} {'rho pi b^2':>10} {'after s':>8} {'before s':>9} {'ratio':>6}"
-            f"  found after / before / true"
+            "size  rho pi b^2 | ours cpu s (wall) | reference cpu s (wall) | ratio | "
+            "posts ours / reference / true (matched ours / reference) | threads 1 / 1",
+            flush=True,
         )
         for size in args.sizes:
             for rho_pi_b2 in args.densities:
                 picture = post_picture(rho_pi_b2, size, seed=int(100 * rho_pi_b2))
-                options = {"progress": False}
-                if args.exact_rounds is not None:
-                    options["exact_rounds"] = args.exact_rounds
-                after_s, after = _timed(segment_posts, picture.image, **options)
-                n_true = score(picture, after)["n_true"]
-                if before is None:
-                    print(
-                        f"{size:>5} {rho_pi_b2:>10} {after_s:>8.1f} {'-':>9} {'-':>6}"
-                        f"  {after.lattice.n} / - / {n_true}",
-                        flush=True,
-                    )
+                path = Path(folder) / f"picture_{size}_{rho_pi_b2}.npy"
+                np.save(path, picture.image)
+                n_true = int(picture.inside.sum())
+                radius = 10.0 / PIXEL_UM
+                ours = _time("rollers.lattice.segmentation", path, None)
+                matched = len(match(picture.centers_px, np.array(ours["centres"]), radius / 2))
+                line = (
+                    f"{size:5d} {rho_pi_b2:5.2f}      | {ours['cpu']:7.1f} ({ours['wall']:6.1f}) "
+                )
+                if reference is None:
+                    print(f"{line}| - | - | {ours['n']} / - / {n_true} ({matched})", flush=True)
                     continue
-                before_s, old = _timed(before, picture.image)
+                old = _time("lattice.segment", path, reference)
+                old_matched = len(match(picture.centers_px, np.array(old["centres"]), radius / 2))
                 print(
-                    f"{size:>5} {rho_pi_b2:>10} {after_s:>8.1f} {before_s:>9.1f} "
-                    f"{before_s / after_s:>6.2f}  {after.lattice.n} / {old.lattice.n} / "
-                    f"{n_true}",
+                    f"{line}| {old['cpu']:7.1f} ({old['wall']:6.1f}) | "
+                    f"{old['cpu'] / ours['cpu']:5.2f} | {ours['n']} / {old['n']} / {n_true} "
+                    f"({matched} / {old_matched})",
                     flush=True,
                 )
     return 0

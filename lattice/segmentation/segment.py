@@ -244,7 +244,7 @@ def _fit_discs(
         delay=0 if progress else 2.0,
     )
     for round_index in range(max_rounds):
-        bar.set_postfix(discs=len(centres))
+        bar.set_postfix(discs=len(centres), stage="fast model")
         # the seeds miss posts, which inflates a fitted edge width: R and s wait for round 2;
         # rounds before the last refit loosely (their discs move again after the changes)
         centres, radius, s = refine(
