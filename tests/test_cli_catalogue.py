@@ -1294,6 +1294,62 @@ ITEM_12 = [
 ]
 
 
+# --------------------------------------------------------------------------- the machine fails
+
+
+def _disk_full(monkeypatch: pytest.MonkeyPatch) -> None:
+    """pyarrow's writer fails halfway through the file, as on a full disk."""
+    import pyarrow.parquet as parquet
+
+    def write_table(table, where, *args, **kwargs):
+        Path(where).write_bytes(b"PAR1 half a file")
+        raise OSError(28, "No space left on device", str(where))
+
+    monkeypatch.setattr(parquet, "write_table", write_table)
+
+
+def _out_of_memory(monkeypatch: pytest.MonkeyPatch) -> None:
+    import rollers.simulate.run as run
+
+    def simulate_trajectories(*args, **kwargs):
+        raise MemoryError
+
+    monkeypatch.setattr(run, "simulate_trajectories", simulate_trajectories)
+
+
+MACHINE = [
+    Case(
+        "simulate: disk full while writing the table",
+        SIM_SMALL,
+        patch=_disk_full,
+        status=1,
+        message="No space left on device",
+    ),
+    Case(
+        "simulate over an earlier table: disk full (earlier kept)",
+        SIM_SMALL,
+        build=_touch("sim.parquet", text="earlier"),
+        patch=_disk_full,
+        status=1,
+        message="No space left on device",
+    ),
+    Case(
+        "lattice: disk full while writing (the overlay not written either)",
+        LATTICE_OUT,
+        patch=_disk_full,
+        status=1,
+        message="No space left on device",
+    ),
+    Case(
+        "simulate: out of memory",
+        SIM_SMALL,
+        patch=_out_of_memory,
+        status=1,
+        message="out of memory",
+    ),
+]
+
+
 # --------------------------------------------------------------------------- the usual mistakes
 
 GENERAL_TRACK = [
@@ -1373,8 +1429,20 @@ GENERAL_TRACK = [
     ),
     Case("track --diameter 4 (even)", (*TRACK_OUT, "--diameter", "4"), message="odd integer"),
     Case("track --v0 0", (*TRACK_OUT, "--v0", "0"), message="v0_um_s must be > 0"),
+    Case("track --search-range 0", (*TRACK_OUT, "--search-range", "0"), message="must be > 0"),
+    Case("track --search-range nan", (*TRACK_OUT, "--search-range", "nan"), message="NaN"),
+    Case("track --separation -1", (*TRACK_OUT, "--separation", "-1"), message="separation"),
+    Case("track --noise-size -1", (*TRACK_OUT, "--noise-size", "-1"), message="noise_size"),
+    Case(
+        "track --roller-diameter 0", (*TRACK_OUT, "--roller-diameter", "0"), message="must be > 0"
+    ),
     Case("track --engine gpu", (*TRACK_OUT, "--engine", "gpu"), message="invalid choice"),
-    Case("track -o x.csv", (*TRACK, "-o", "{work}/t.csv"), message="written as .parquet"),
+    Case(
+        "track -o x.csv",
+        (*TRACK, "-o", "{work}/t.csv"),
+        message="written as .parquet",
+        forbid=NO_TRACK,
+    ),
     Case(
         "track --preview 999",
         (*TRACK, "--preview", "999", "-o", "{work}/p.png"),
@@ -1384,6 +1452,7 @@ GENERAL_TRACK = [
         "track --preview -o x.jpg",
         (*TRACK, "--preview", "0", "-o", "{work}/p.jpg"),
         message="written as .png",
+        forbid=("rollers.tracking:annotate_frame",),
     ),
 ]
 
@@ -1778,6 +1847,7 @@ BLOCKS = {
     "synth": GENERAL_SYNTH,
     "simulate": GENERAL_SIMULATE,
     "other commands": GENERAL_OTHER,
+    "the machine fails": MACHINE,
     "issue 14, others' items": ISSUE_14_OTHERS,
 }
 

@@ -114,6 +114,10 @@ def run(args: argparse.Namespace) -> int:
         "refine": args.refine,
     }
     options = {k: v for k, v in options.items() if v is not None}
+    suffix = ".png" if args.preview is not None else ".parquet"
+    if not args.output.lower().endswith(suffix):
+        what = "the annotated frame" if args.preview is not None else "the trajectory table"
+        raise InputError(f"{args.output}: {what} is written as {suffix}")
     check_output_path(args.output, what="-o")  # before the work, not after an hour of it
     if args.preview is not None:
         features, _ = annotate_frame(
