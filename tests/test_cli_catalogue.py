@@ -1829,6 +1829,12 @@ ISSUE_14_OTHERS = [
     ),
 ]
 
+# One list per helper: add your cases to yours (kept apart so that merges do not collide).
+H15_CASES: list[Case] = []  # table readers, movie formats, tracking defaults (issue 15)
+H16_CASES: list[Case] = []  # post segmentation (issue 16)
+H17_CASES: list[Case] = []  # detection speed, worker processes (issue 17)
+H18_CASES: list[Case] = []  # simulation engine and sweeps (issue 18)
+
 BLOCKS = {
     "item 1 (t vs frame*dt)": ITEM_1,
     "item 6 (analyze --out whole)": ITEM_6,
@@ -1848,6 +1854,10 @@ BLOCKS = {
     "simulate": GENERAL_SIMULATE,
     "other commands": GENERAL_OTHER,
     "the machine fails": MACHINE,
+    "h15": H15_CASES,
+    "h16": H16_CASES,
+    "h17": H17_CASES,
+    "h18": H18_CASES,
     "issue 14, others' items": ISSUE_14_OTHERS,
 }
 
@@ -1964,3 +1974,13 @@ def test_ctrl_c_during_simulate_leaves_nothing(tmp_path):
     assert process.returncode == 130, text
     assert "rollers simulate: interrupted" in text and "Traceback" not in text
     assert sorted(p.name for p in tmp_path.iterdir()) == []
+
+
+if __name__ == "__main__":  # the counts for a report: python tests/test_cli_catalogue.py
+    total = sum(len(cases) for cases in BLOCKS.values())
+    weak = [(block, c) for block, cases in BLOCKS.items() for c in cases if c.weak]
+    for block, cases in BLOCKS.items():
+        print(f"{len(cases):4d}  {block}")
+    print(f"{total} cases, {total - len(weak)} good, {len(weak)} weak")
+    for block, case in weak:
+        print(f"  weak: [{block}] {case.name}: {case.weak}")
