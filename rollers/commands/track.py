@@ -57,7 +57,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "Cramer-Rao bound; slower)",
     )
     detect.add_argument("--processes", type=int, default=2, help="worker processes (2)")
-    detect.add_argument("--frames", metavar="START:STOP", help="track only these frames")
+    detect.add_argument(
+        "--frames",
+        metavar="START:STOP",
+        help="track only frames START <= k < STOP (frames=(START, STOP) in Python, "
+        "frames = [START, STOP] in an experiment TOML)",
+    )
     link = parser.add_argument_group("linking")
     link.add_argument(
         "--v0",
