@@ -67,10 +67,10 @@ def _agreement(a, b, tol=0.01):
 def test_fast_engine_gives_trackpy_features(movie, options):
     frame = tifffile.imread(movie, key=6)
     theirs = locate(frame, 7, engine="trackpy", **options)
-    ours = locate(frame, 7, engine="fast", precision="float64", **options)
+    ours = locate(frame, 7, engine="fast", **options)  # float64, the default
     assert len(ours) == len(theirs) > 0
     assert _agreement(theirs, ours, 1e-5) == 1.0
-    fast = locate(frame, 7, engine="fast", **options)  # float32 low-pass, the default
+    fast = locate(frame, 7, engine="fast", precision="float32", **options)
     assert _agreement(theirs, fast, 0.01) >= 0.995
     # Same to rounding for sigma = 1; other widths differ in the last bits of the low-pass,
     # which moves the integer rounding of a few band-pass pixels (1e-6 relative).
@@ -79,6 +79,62 @@ def test_fast_engine_gives_trackpy_features(movie, options):
     else:
         np.testing.assert_allclose(ours[["y", "x"]], theirs[["y", "x"]], atol=1e-4, rtol=0)
         np.testing.assert_allclose(ours["mass"], theirs["mass"], rtol=1e-4)
+
+
+def _blob_frame(bit_depth: int, seed: int, size: int = 256, n_blobs: int = 60) -> np.ndarray:
+    """Gaussian blobs (sigma 1 px) on a gradient, Poisson and read noise: drawn here, not by
+    the project's renderer. 12-bit frames are stored as uint16."""
+    rng = np.random.default_rng(seed)
+    gain = {8: 0.2, 12: 1.0, 16: 48.0}[bit_depth]
+    yy, xx = np.mgrid[0:size, 0:size].astype(np.float64)
+    photons = 100 + 150 * xx / size + 80 * yy / size
+    for y, x, amplitude in zip(
+        *rng.uniform(4, size - 4, (2, n_blobs)), rng.uniform(300, 900, n_blobs), strict=True
+    ):
+        photons += amplitude * np.exp(-((yy - y) ** 2 + (xx - x) ** 2) / 2)
+    adu = rng.poisson(photons) * gain + rng.normal(0, 3 * max(gain, 0.5), photons.shape)
+    adu = np.clip(np.rint(adu), 0, 2**bit_depth - 1)
+    return adu.astype(np.uint8 if bit_depth == 8 else np.uint16)
+
+
+@pytest.mark.parametrize("bit_depth", [8, 12, 16])
+@pytest.mark.parametrize(
+    "diameter, options",
+    [
+        (7, {"minmass": 0}),
+        (7, {"minmass": 300}),
+        (5, {"minmass": 0}),  # an even dilation box (8 px)
+        (7, {"minmass": 0, "noise_size": 1.5, "smoothing_size": 11}),  # a 13-tap kernel
+        (9, {"minmass": 0, "separation": 6, "percentile": 50, "invert": True}),
+        (7, {"minmass": 100, "topn": 20, "maxsize": 1.6}),
+    ],
+)
+def test_fast_engine_is_trackpy_bit_for_bit(bit_depth, diameter, options):
+    """Issue 15 item 6: float64 (the default) gives trackpy's features exactly."""
+    import trackpy
+
+    frame = _blob_frame(bit_depth, seed=bit_depth)
+    options = dict(options)
+    if "minmass" in options and bit_depth != 12:
+        options["minmass"] *= {8: 0.2, 16: 48.0}[bit_depth]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # trackpy's note on invert
+        theirs = trackpy.locate(frame, diameter, **options).reset_index(drop=True)
+    ours = locate(frame, diameter, **options)
+    assert len(theirs) > 5
+    exact = ["y", "x", "mass", "size", "ecc", "signal", "raw_mass"]
+    pd.testing.assert_frame_equal(ours[exact], theirs[exact], check_exact=True)
+    np.testing.assert_allclose(ours["ep"], theirs["ep"], rtol=1e-12)
+
+
+def test_float32_precision_is_an_option_close_to_trackpy():
+    frames = [_blob_frame(8, seed) for seed in range(3)]
+    for frame in frames:
+        theirs = locate(frame, 7, engine="trackpy", minmass=0)
+        ours = locate(frame, 7, minmass=0, precision="float32")
+        assert _agreement(theirs, ours, 0.01) >= 0.995
+    with pytest.raises(InputError, match="precision"):
+        locate(frames[0], 7, precision="float16")
 
 
 @pytest.mark.parametrize("kind", ["uint8", "float", "invert", "diameter5"])

@@ -3,19 +3,19 @@
 Two engines behind :func:`locate`:
 
 - ``engine="trackpy"`` calls :func:`trackpy.locate` itself;
-- ``engine="fast"`` runs the same pipeline (Crocker & Grier 1996, as trackpy 0.7 implements
-  it) with faster full-frame steps: the Gaussian low-pass with ``cv2.sepFilter2D`` (zero
-  padding, trackpy's kernel, float64), the boxcar background as exact integer running sums
-  truncated per axis as scipy does for integer images (numba, fused with the subtraction
-  and the threshold), the conversion to integers fused with the histogram that gives the
-  percentile threshold exactly (numpy's linear interpolation), the grey dilation with
-  ``cv2.dilate`` (scipy's origin for even sizes), the maxima with ``cv2.compare`` and the
-  background noise with ``cv2.meanStdDev``; and trackpy's own functions for the rest:
-  :func:`trackpy.refine.refine_com` (numba), :func:`trackpy.find.where_close`,
-  :func:`trackpy.masks.gaussian_kernel`, trackpy.uncertainty's static error. Candidates
-  at or below ``minmass`` are dropped before ``where_close`` (they can never remove a
-  brighter feature), which changes nothing but the cost. On 16-bit frames with
-  ``noise_size=1`` the features are those of trackpy.locate to ~1e-12 px.
+- ``engine="fast"`` (default) computes trackpy.locate's features, the same ones. On 8- and
+  16-bit frames (the cameras' formats) it runs the fused numba kernels of
+  :mod:`tracking._kernels`: the band-pass (Gaussian low-pass minus boxcar, thresholded)
+  one row at a time in float64 with scipy's operations in scipy's order, the conversion to
+  integers with the histogram that gives the percentile threshold, the grey dilation and
+  local-maximum test in one streaming pass, and trackpy's centre-of-mass refinement with the
+  minmass cut applied before the characterisation; trackpy's own ``where_close`` and
+  static-error formula finish. The candidates, positions, mass, size, ecc, signal and
+  raw_mass are then trackpy's bit for bit (``ep`` to ~1e-13 relative: the background
+  variance is summed exactly). ``precision="float32"`` runs the low-pass in single
+  precision, ~10 % faster, and moves a few band-pass pixels across an integer rounding:
+  about 0.1 % of features differ on 8-bit frames. Other pixel types (float, 32-bit) take
+  OpenCV filters with the same borders and rounding (features equal to ~1e-9 px).
 
 Both return trackpy's columns ``y, x, mass, size, ecc, signal, raw_mass, ep, frame``.
 :func:`locate_frames` runs either engine over a whole movie in chunks on several processes,
@@ -24,10 +24,12 @@ streaming, with bounded memory.
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 import multiprocessing
 import os
+import threading
 import warnings
 from collections.abc import Iterable, Iterator, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor
@@ -37,6 +39,7 @@ from typing import Any
 import numba
 import numpy as np
 import pandas as pd
+from rollers.tracking import _kernels
 from rollers.tracking.io import Movie, open_movie
 from rollers.tracking.refine import REFINEMENTS, refine_disc
 from tqdm.auto import tqdm
@@ -45,6 +48,10 @@ from rollers.core import InputError, check_positive
 
 COLUMNS = ["y", "x", "mass", "size", "ecc", "signal", "raw_mass", "ep", "frame"]
 ENGINES = ("fast", "trackpy")
+#: Arithmetic of the fast engine's band-pass: "float64" gives trackpy's features bit for
+#: bit; "float32" is ~10 % faster and moves a few band-pass pixels across an integer
+#: rounding (about 0.1 % of the features on 8-bit frames, < 0.01 px on 16-bit ones).
+PRECISIONS = ("float64", "float32")
 #: Parameters of :func:`trackpy.locate` that :func:`locate` passes on, with trackpy's defaults.
 TRACKPY_DEFAULTS: dict[str, Any] = {
     "minmass": None,
@@ -110,7 +117,7 @@ def locate(
     *,
     engine: str = "fast",
     frame_no: int = 0,
-    precision: str = "float32",
+    precision: str = "float64",
     refine: str | None = None,
     **params: Any,
 ) -> pd.DataFrame:
@@ -124,13 +131,13 @@ def locate(
         Odd feature diameter in px.
     engine : {"fast", "trackpy"}
         ``"trackpy"`` calls :func:`trackpy.locate`; ``"fast"`` gives the same features
-        (within floating-point rounding of the band-pass) several times faster.
+        (bit for bit on 8/16-bit frames) more than ten times faster.
     frame_no : int
         Written to the ``frame`` column.
-    precision : {"float32", "float64"}
-        Arithmetic of the fast engine's Gaussian low-pass. float64 reproduces trackpy's
-        band-pass to ~1e-13 (identical features in practice); float32 (default) is about
-        twice as fast for this step and moves positions by ~1e-5 px.
+    precision : {"float64", "float32"}
+        Arithmetic of the fast engine's band-pass. "float64" (default) gives trackpy's
+        features bit for bit; "float32" is ~10 % faster and differs in ~0.1 % of the
+        features of 8-bit frames (a few band-pass pixels round to the other integer).
     refine : {None, "disc"}
         Optional sub-pixel refinement after trackpy's: None keeps trackpy's centroid (the
         features of trackpy.locate); "disc" fits a blurred disc to the raw frame around
@@ -156,6 +163,16 @@ def locate(
         raise InputError(f"frame {frame_no}: pixel type {frame.dtype} is not a number type")
     full = {**TRACKPY_DEFAULTS, **params}
     diameter = _odd_diameter(diameter)
+    if engine == "fast" and precision not in PRECISIONS:
+        raise InputError(f"precision must be one of {list(PRECISIONS)}, got {precision!r}")
+    if engine == "fast" and refine is None and _fused(frame, full):
+        # The common case, without pandas round trips: trackpy's columns straight away.
+        columns = _locate_fast(frame, diameter, precision=precision, as_arrays=True, **full)
+        n = len(columns["y"])
+        columns["frame"] = np.full(n, frame_no, np.int64)
+        for column in COLUMNS[:-1]:
+            columns.setdefault(column, np.full(n, np.nan))
+        return pd.DataFrame({c: columns[c] for c in COLUMNS})
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message="I am interpreting the image")
         warnings.filterwarnings("ignore", category=PendingDeprecationWarning)
@@ -164,8 +181,6 @@ def locate(
 
             found = trackpy.locate(frame, diameter, engine="auto", **full)
         else:
-            if precision not in ("float32", "float64"):
-                raise InputError(f"precision must be 'float32' or 'float64', got {precision!r}")
             found = _locate_fast(frame, diameter, precision=precision, **full)
     found = found.reset_index(drop=True)
     if refine == "disc" and len(found):
@@ -342,9 +357,12 @@ def _locate_fast(
     preprocess,
     max_iterations,
     characterize,
-    precision="float32",
-) -> pd.DataFrame:
-    """trackpy.locate's pipeline with the full-frame steps done by OpenCV (see module doc)."""
+    precision="float64",
+    as_arrays=False,
+) -> pd.DataFrame | dict[str, np.ndarray]:
+    """trackpy.locate's pipeline: the fused kernels of tracking._kernels for 8/16-bit
+    frames, OpenCV for the full-frame steps otherwise (see the module doc). With
+    ``as_arrays`` (fused path only) the columns come as a dict of arrays."""
     from trackpy.find import where_close
     from trackpy.preprocessing import invert_image
     from trackpy.refine import refine_com
@@ -358,6 +376,23 @@ def _locate_fast(
         threshold = 1 / 255.0 if is_float else 1
     if invert:
         raw_image = invert_image(raw_image)
+    if _fused(raw_image, {"preprocess": preprocess, "threshold": threshold}):
+        columns = _locate_uint(
+            raw_image,
+            radius,
+            separation,
+            noise_size,
+            smoothing_size,
+            float(threshold),
+            percentile,
+            minmass,
+            maxsize,
+            topn,
+            max_iterations,
+            characterize,
+            precision,
+        )
+        return columns if as_arrays else pd.DataFrame(columns)
     image = (
         _bandpass_cv(raw_image, noise_size, smoothing_size, threshold, precision)
         if preprocess
@@ -401,6 +436,186 @@ def _locate_fast(
         refined = refined.iloc[np.argsort(refined["mass"].to_numpy())[-topn:]]
     if characterize and len(refined):
         refined["ep"] = _static_error_cv(image, raw_image, radius, noise_size, refined)
+    return refined
+
+
+def _fused(frame: np.ndarray, params: dict[str, Any]) -> bool:
+    """Whether :func:`_locate_uint` takes this frame: 8/16-bit, band-passed, threshold
+    >= 0, and box sums that fit int32."""
+    if frame.dtype not in (np.uint8, np.uint16) or not params.get("preprocess", True):
+        return False
+    threshold = params.get("threshold")
+    if threshold is not None and threshold < 0:
+        return False
+    return (frame.shape[1] + 64) * np.iinfo(frame.dtype).max < 2**31
+
+
+_WORKSPACE = threading.local()
+
+
+def _buffer(name: str, shape: tuple[int, ...], dtype) -> np.ndarray:
+    """A per-thread scratch array reused from frame to frame (no page faults per frame)."""
+    store = _WORKSPACE.__dict__.setdefault("arrays", {})
+    key = (name, shape, np.dtype(dtype))
+    array = store.get(key)
+    if array is None:
+        store.clear() if len(store) > 8 else None
+        array = store[key] = np.empty(shape, dtype)
+    return array
+
+
+@functools.lru_cache(maxsize=8)
+def _masks(radius: tuple[int, int]) -> tuple[np.ndarray, ...]:
+    """trackpy's refinement masks, as the flat lists its numba loop walks (row-major)."""
+    from trackpy.masks import binary_mask, cosmask, r_squared_mask, sinmask
+
+    mask = binary_mask(radius, 2)
+    mask_y, mask_x = (np.asarray(c, np.int64) for c in mask.nonzero())
+    structure = mask.astype(np.uint8)
+    return (
+        mask_y,
+        mask_x,
+        np.ascontiguousarray(r_squared_mask(radius, 2)[mask]),
+        np.ascontiguousarray(cosmask(radius)[mask], np.float64),
+        np.ascontiguousarray(sinmask(radius)[mask], np.float64),
+        structure,
+    )
+
+
+@functools.lru_cache(maxsize=8)
+def _gaussian_kernels(noise_size: tuple, precision: str) -> tuple[np.ndarray, np.ndarray]:
+    from trackpy.masks import gaussian_kernel
+
+    dtype = np.float64 if precision == "float64" else np.float32
+    return tuple(  # type: ignore[return-value]
+        np.ascontiguousarray(gaussian_kernel(s, 4) if s > 0 else np.ones(1), dtype)
+        for s in noise_size
+    )
+
+
+def _locate_uint(
+    raw_image: np.ndarray,
+    radius,
+    separation,
+    noise_size,
+    smoothing_size,
+    threshold: float,
+    percentile,
+    minmass,
+    maxsize,
+    topn,
+    max_iterations,
+    characterize,
+    precision,
+) -> dict[str, np.ndarray]:
+    """trackpy.locate on an 8/16-bit frame with the fused kernels of tracking._kernels.
+
+    Every step is trackpy's arithmetic (see that module): with ``precision="float64"`` the
+    candidates, positions, mass, size, ecc, signal and raw_mass are trackpy's bit for bit;
+    ``ep`` uses the exact background variance where numpy sums in floating point (~1e-13
+    relative).
+    """
+    import cv2
+    from trackpy.find import where_close
+    from trackpy.masks import N_binary_mask
+    from trackpy.uncertainty import _static_error
+
+    for size in smoothing_size:
+        if int(size) != size or size % 2 == 0:
+            raise InputError(f"smoothing_size must be odd, got {smoothing_size}")
+    if any(n >= s for n, s in zip(noise_size, smoothing_size, strict=True)):
+        raise InputError("noise_size must be smaller than smoothing_size")
+    raw_image = np.ascontiguousarray(raw_image)
+    shape = raw_image.shape
+    kernel_y, kernel_x = _gaussian_kernels(tuple(float(n) for n in noise_size), precision)
+    bandpassed = _buffer("bandpass", shape, kernel_y.dtype)
+    peak = _kernels.bandpass_uint(
+        raw_image,
+        kernel_y,
+        kernel_x,
+        int(smoothing_size[0]),
+        int(smoothing_size[1]),
+        threshold,
+        bandpassed,
+    )
+    dtype = raw_image.dtype
+    max_value = np.iinfo(dtype).max
+    # trackpy.preprocessing.convert_to_int: max_value / image.max() (a numpy scalar).
+    peak = bandpassed.dtype.type(peak)
+    scale_factor = 1.0 if peak == 0 else max_value / peak
+    image = _buffer("image", shape, dtype)
+    histogram = np.zeros(max_value + 1 + 8, np.int64)
+    _kernels.scale_to_int(bandpassed, bandpassed.dtype.type(scale_factor), image, histogram)
+    columns = ["y", "x", "mass", "size", "ecc", "signal", "raw_mass"]
+    if not characterize:
+        columns = columns[:3]
+    margin = tuple(
+        max(r, s // 2 - 1, m // 2)
+        for r, s, m in zip(radius, separation, smoothing_size, strict=True)
+    )
+    level = _percentile_nonzero(image, percentile, histogram[: max_value + 1])
+    if np.isnan(level):
+        warnings.warn("Image is completely black.", UserWarning, stacklevel=4)
+        return {c: np.empty(0) for c in columns}
+    size = [int(2 * s / np.sqrt(2)) for s in separation]
+    coords = _kernels.maxima(
+        image, size[0], size[1], math.floor(level), int(margin[0]), int(margin[1])
+    )
+    if len(coords) == 0:
+        warnings.warn("Image contains no local maxima.", UserWarning, stacklevel=4)
+        return {c: np.empty(0) for c in columns}
+    mask_y, mask_x, r2_mask, cos_mask, sin_mask, structure = _masks(tuple(radius))
+    results, _ = _kernels.refine_centroids(
+        raw_image,
+        image,
+        int(radius[0]),
+        int(radius[1]),
+        coords,
+        max(int(max_iterations), 1),
+        0.6,
+        mask_y,
+        mask_x,
+        r2_mask,
+        cos_mask,
+        sin_mask,
+        float(scale_factor),
+        float(minmass or 0),
+        bool(characterize),
+    )
+    results = results[:, : len(columns)]
+    if separation[0] > 0 and separation[1] > 0 and len(results):
+        to_drop = where_close(results[:, :2], separation, results[:, 2])
+        if len(to_drop):
+            results = np.delete(results, to_drop, axis=0)
+    results[:, 2] /= scale_factor
+    if characterize:
+        results[:, 5] /= scale_factor
+    keep = results[:, 2] > (0 if minmass is None else minmass)
+    if maxsize is not None and characterize:
+        keep &= results[:, 3] < maxsize
+    results = results[keep]
+    if topn is not None and len(results) > topn:
+        order = np.argsort(results[:, 2])
+        results = results[[order[-1]] if topn == 1 else order[-topn:]]
+    refined = {c: np.ascontiguousarray(results[:, k]) for k, c in enumerate(columns)}
+    if len(results) == 0:
+        warnings.warn(
+            "No maxima survived mass- and size-based filtering.", UserWarning, stacklevel=4
+        )
+    if characterize and len(results):
+        covered = _buffer("covered", shape, np.uint8)
+        np.greater(image, 0, out=covered.view(bool))
+        covered = cv2.dilate(covered, structure, borderType=cv2.BORDER_CONSTANT, borderValue=0)
+        count, total, squares = _kernels.background_sums(raw_image, covered)
+        if count == 0:
+            black_level, noise = np.nan, np.nan
+        else:
+            black_level = total / count
+            # Exact integer variance, correctly rounded (numpy's float sums agree to ~1e-13).
+            variance = (count * squares - total * total) / count**2
+            noise = np.nan if count == 1 else math.sqrt(variance)
+        mass = refined["raw_mass"] - N_binary_mask(tuple(radius), 2) * black_level
+        refined["ep"] = np.asarray(_static_error(mass, noise, tuple(radius), tuple(noise_size)))
     return refined
 
 
