@@ -1,77 +1,68 @@
-"""Benchmark of tracking (issue 4): our detection and `rollers track` against trackpy.
+"""Benchmark of tracking (issues 4, 17): detection per core and `rollers track` against trackpy.
 
-Renders a movie at the reference scale (2048 x 2048 px at 1.15 um/px, ~200 rollers, posts
-at rho pi b^2 = 0.45, 16-bit, SNR 10) and prints, side by side in one run:
+Every engine is held to ``--threads`` (default 1): OMP/MKL/OpenBLAS/numexpr and
+``NUMBA_NUM_THREADS`` are set before numpy and numba load, ``cv2.setNumThreads``, and
+scipy.fft workers. Prints, side by side in one run:
 
-1. detection on one core: frames/s of ``tracking.locate(engine="fast")`` and of
-   ``trackpy.locate`` on the same frames and parameters, their ratio, and the fraction of
-   trackpy's features matched by ours within 0.01 px;
-2. the whole ``rollers track`` (2 worker processes) against ``trackpy.batch(processes=2)``
-   + ``trackpy.link`` + ``filter_stubs`` on the same movie, frames/s and the implied hours
-   for a 56,400-frame movie;
-3. peak memory (RSS summed over the process tree, sampled every 20 ms) of
-   ``rollers track`` on the movie and on one half as long, to show it does not grow with
-   the length.
+1. detection per core on frames drawn here (not by the project's renderer): 2048^2 px,
+   Gaussian blobs of sigma 1 px on a background gradient with Poisson and read noise, 200
+   (sparse) and 1500 (dense) per frame, 8-bit, 12-bit stored as uint16 and 16-bit
+   full-range frames; diameter 7, minmass 300 at 12 bit scaled by the gain. Ours
+   (``tracking.locate``, default float64, and float32), ``trackpy.locate`` with the same
+   parameters, and the code of commit 14002d7 (``--base``, run in a subprocess from that
+   checkout): CPU and wall ms per frame, ratio, the fraction of trackpy's features matched
+   within 0.01 px, our extra features, and whether every column is identical;
+2. the whole ``rollers track`` (reading, detection on 2 processes, linking, writing) on a
+   generated 16-bit movie (``--frames``, 100 rollers) and one a quarter as long, each written,
+   measured and deleted in turn, with ``trackpy.batch(processes=2)`` + ``trackpy.link`` on
+   the shorter one: frames/s and the extrapolation to a 56,400-frame movie;
+3. peak memory (PSS summed over the process tree) at both lengths.
 
-Run: ``.venv/bin/python benchmarks/bench_tracking.py [--frames 128] [--detect-frames 20]``.
-``--accuracy SNR --size 320 --frames 240 --rollers 24 --seed 10`` prints instead the
-issue's accuracy list (recall, precision, RMS against trackpy's and the Cramer-Rao bound,
-trajectories as one track, v0, D_half, MSD raw and noise-corrected) on a movie of
-simulated rollers (:func:`simulate.movie.simulated_motion`).
-``--memory-only --bit-depth 8 --frames 1000`` measures only [3], on 8-bit movies of 4 MiB a
-frame (1000 frames: a 4 GB TIFF, the issue's case) and half as long, with ``--minmass auto``.
+Run: ``.venv/bin/python benchmarks/bench_tracking.py --detect-only`` ([1], ~3 min) and
+``nice .venv/bin/python benchmarks/bench_tracking.py --movie-only --frames 1000`` ([2]-[3],
+8.4 GB of movie at a time). ``--accuracy SNR --size 320 --frames 240 --rollers 24 --seed
+10`` prints instead the issue's accuracy list on a movie of simulated rollers.
 """
 
 from __future__ import annotations
 
-import argparse
 import os
-import subprocess
 import sys
-import tempfile
-import threading
-import time
-from pathlib import Path
 
-import numpy as np
+
+def _threads_from_argv(default: int = 1) -> int:
+    for k, arg in enumerate(sys.argv):
+        if arg == "--threads" and k + 1 < len(sys.argv):
+            return int(sys.argv[k + 1])
+        if arg.startswith("--threads="):
+            return int(arg.split("=", 1)[1])
+    return default
+
+
+# Every engine is held to --threads (default 1) before numpy, numba or OpenCV load: the
+# BLAS/OpenMP pools read these at import, numba reads NUMBA_NUM_THREADS at import.
+THREADS = _threads_from_argv()
+for _name in (
+    "OMP_NUM_THREADS",
+    "MKL_NUM_THREADS",
+    "OPENBLAS_NUM_THREADS",
+    "VECLIB_MAXIMUM_THREADS",
+    "NUMEXPR_NUM_THREADS",
+    "NUMBA_NUM_THREADS",
+):
+    os.environ[_name] = str(THREADS)
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import subprocess  # noqa: E402
+import tempfile  # noqa: E402
+import threading  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
 
 MOVIE_FRAMES_5MIN = 56_400
-
-
-def _render(
-    path: Path, size: int, n_frames: int, n_rollers: int, seed: int, bit_depth: int = 16
-) -> None:
-    from rollers.simulate.movie import movie_lattice, render_movie, roller_motion
-
-    pixel = 1.15
-    field = (size * pixel, size * pixel)
-    posts = movie_lattice(field, rho_pi_b2=0.45, seed=seed)
-    motion = roller_motion(
-        n_rollers, n_frames, fps=188.0, field_um=field, lattice=posts, seed=seed + 1
-    )
-    render_movie(
-        motion,
-        posts,
-        path,
-        pixel_size_um=pixel,
-        fps=188.0,
-        shape=(size, size),
-        bit_depth=bit_depth,
-        snr=10.0,
-        seed=seed + 2,
-        progress=False,
-    )
-
-
-def _peak_rss(command: list[str]) -> tuple[float, float, float]:
-    """Run ``command``; return (wall seconds, peak RSS, peak PSS), MB summed over its tree.
-
-    RSS counts the pages workers share with the forkserver once per process; PSS (the
-    proportional set size) splits shared pages between their users, so its sum is the
-    memory the tree really occupies.
-    """
-    peak = _peak_memory(command)
-    return peak["seconds"], peak["Rss"], peak["Pss"]
 
 
 def _rollup(pid: int) -> dict[str, float]:
@@ -120,69 +111,244 @@ def _peak_memory(command: list[str]) -> dict[str, float]:
     return {**peak, "seconds": time.perf_counter() - start}
 
 
-def _detection_one_core(path: Path, n_frames: int) -> dict:
-    import cv2
-    import trackpy
-    from rollers.tracking import auto_minmass, locate, open_movie
+#: ADU per photon of the three cameras of the detection benchmark: 8-bit, 12-bit stored
+#: as uint16, 16-bit using the full range. minmass scales with it (300 at 12 bit).
+GAIN = {8: 0.2, 12: 1.0, 16: 48.0}
+CASES = [(bits, n) for bits in (8, 12, 16) for n in (200, 1500)]
+
+
+def blob_frame(
+    rng: np.random.Generator, size: int, n_blobs: int, bit_depth: int, sigma: float = 1.0
+) -> np.ndarray:
+    """A frame drawn here, not by the project's renderer: Gaussian blobs (sigma ~1 px,
+    300-900 photons peak) on a background gradient (100-330 photons), Poisson photon
+    noise, Gaussian read noise, the camera's gain and clipping."""
+    yy, xx = np.mgrid[0:size, 0:size].astype(np.float64)
+    photons = 100 + 150 * xx / size + 80 * yy / size
+    reach = int(5 * sigma) + 1
+    for (y, x), amplitude in zip(
+        rng.uniform(8, size - 8, (n_blobs, 2)), rng.uniform(300, 900, n_blobs), strict=True
+    ):
+        rows = slice(int(y) - reach, int(y) + reach + 1)
+        cols = slice(int(x) - reach, int(x) + reach + 1)
+        r2 = (yy[rows, cols] - y) ** 2 + (xx[rows, cols] - x) ** 2
+        photons[rows, cols] += amplitude * np.exp(-r2 / (2 * sigma**2))
+    gain = GAIN[bit_depth]
+    adu = rng.poisson(photons) * gain + rng.normal(0, 3 * max(gain, 0.5), photons.shape)
+    adu = np.clip(np.rint(adu), 0, 2**bit_depth - 1)
+    return adu.astype(np.uint8 if bit_depth == 8 else np.uint16)
+
+
+def case_frames(bits: int, n_blobs: int, n_frames: int, size: int, seed: int) -> list:
+    rng = np.random.default_rng([seed, bits, n_blobs])
+    return [blob_frame(rng, size, n_blobs, bits) for _ in range(n_frames)]
+
+
+def _timed(function, frames: list) -> tuple[float, float, list]:
+    """(wall ms, CPU ms) per frame of ``function`` over ``frames``, after one warm-up call."""
+    function(frames[0])
+    wall, cpu = time.perf_counter(), time.process_time()
+    results = [function(f) for f in frames]
+    n = len(frames)
+    return (time.perf_counter() - wall) * 1e3 / n, (time.process_time() - cpu) * 1e3 / n, results
+
+
+def _agreement(theirs: list, ours: list, tolerance: float = 0.01) -> dict:
+    """Fraction of trackpy's features with one of ours within ``tolerance`` px, our
+    features with none of trackpy's within it, and whether every column is identical."""
     from scipy.spatial import cKDTree
 
-    trackpy.quiet()
-    cv2.setNumThreads(1)
-    with open_movie(path) as movie:
-        minmass = auto_minmass(movie, diameter=7)
-        frames = [movie[k] for k in range(n_frames)]
-    locate(frames[0], 7, minmass=minmass)  # compile and warm both engines
-    trackpy.locate(frames[0], 7, minmass=minmass)
-    start = time.perf_counter()
-    ours = [locate(f, 7, minmass=minmass, engine="fast") for f in frames]
-    t_fast = time.perf_counter() - start
-    start = time.perf_counter()
-    theirs = [trackpy.locate(f, 7, minmass=minmass) for f in frames]
-    t_trackpy = time.perf_counter() - start
-    matched = total = 0
+    matched = total = extras = 0
+    identical = True
     for a, b in zip(theirs, ours, strict=True):
-        total += len(a)
-        if len(a) and len(b):
-            distance, _ = cKDTree(b[["y", "x"]].to_numpy()).query(a[["y", "x"]].to_numpy())
-            matched += int(np.sum(distance < 0.01))
-    return {
-        "minmass": minmass,
-        "fps_fast": n_frames / t_fast,
-        "fps_trackpy": n_frames / t_trackpy,
-        "agreement": matched / max(total, 1),
-        "features_per_frame": total / n_frames,
+        a_yx, b_yx = np.asarray(a[["y", "x"]], float), np.asarray(b[["y", "x"]], float)
+        total += len(a_yx)
+        if len(a_yx) and len(b_yx):
+            d_ab, _ = cKDTree(b_yx).query(a_yx)
+            d_ba, _ = cKDTree(a_yx).query(b_yx)
+            matched += int(np.sum(d_ab < tolerance))
+            extras += int(np.sum(d_ba >= tolerance))
+        else:
+            extras += len(b_yx)
+        columns = ["y", "x", "mass", "size", "ecc", "signal", "raw_mass"]
+        same_shape = len(a) == len(b)
+        identical &= same_shape and all(
+            np.array_equal(np.asarray(a[c], float), np.asarray(b[c], float)) for c in columns
+        )
+    return {"matched": matched / max(total, 1), "extras": extras, "identical": identical}
+
+
+def _thread_report() -> str:
+    import cv2
+    import numba
+
+    return (
+        f"OpenCV {cv2.getNumThreads()}, numba {numba.get_num_threads()}, "
+        f"OMP/MKL/OpenBLAS {os.environ['OMP_NUM_THREADS']}, scipy.fft workers {THREADS}"
+    )
+
+
+def _base_worker(base: str, n_frames: int, size: int, seed: int, out: str) -> None:
+    """Subprocess mode: time the detection of the code at ``base`` (commit 14002d7,
+    imported as top-level ``tracking``) on the same frames; features saved to ``out``."""
+    sys.path.insert(0, base)
+    import cv2
+
+    from tracking.detect import locate as base_locate  # the pre-rename layout
+
+    cv2.setNumThreads(THREADS)
+    report = {}
+    features = {}
+    for bits, n_blobs in CASES:
+        frames = case_frames(bits, n_blobs, n_frames, size, seed)
+        minmass = 300 * GAIN[bits]
+        wall, cpu, found = _timed(lambda f, m=minmass: base_locate(f, 7, minmass=m), frames)
+        report[f"{bits}-{n_blobs}"] = {"wall": wall, "cpu": cpu}
+        for k, table in enumerate(found):
+            features[f"{bits}-{n_blobs}-{k}"] = table[["y", "x", "mass"]].to_numpy()
+    np.savez(out, **features)
+    print(json.dumps(report))
+
+
+def _run_base(base: str, n_frames: int, size: int, seed: int, workdir: Path) -> dict | None:
+    if not Path(base, "tracking", "detect.py").exists():
+        return None
+    out = workdir / "base_features.npz"
+    env = {
+        **os.environ,
+        "PYTHONDONTWRITEBYTECODE": "1",
+        "NUMBA_CACHE_DIR": str(workdir / "numba_base"),
+        "PYTHONPATH": base,
     }
+    command = [sys.executable, __file__, "--base-worker", base, "--threads", str(THREADS)]
+    command += ["--detect-frames", str(n_frames), "--size", str(size), "--seed", str(seed)]
+    command += ["--base-out", str(out)]
+    done = subprocess.run(command, env=env, capture_output=True, text=True, check=False)
+    if done.returncode != 0:
+        print(f"    base run failed: {done.stderr[-1500:]}", flush=True)
+        return None
+    timing = json.loads(done.stdout.strip().splitlines()[-1])
+    stored = np.load(out)
+    import pandas as pd
+
+    for key in timing:
+        timing[key]["features"] = [
+            pd.DataFrame(stored[f"{key}-{k}"], columns=["y", "x", "mass"]) for k in range(n_frames)
+        ]
+    return timing
 
 
-def _trackpy_batch(path: Path, minmass: float) -> float:
-    """trackpy.batch(processes=2) + link + filter_stubs, timed (frames read by our reader)."""
+def detection_table(n_frames: int, size: int, seed: int, base: str, workdir: Path) -> list:
+    """[1]: per case, ours (float64 and float32), trackpy.locate and the code of 14002d7,
+    ms per frame (CPU and wall), ratios and agreement; every engine on THREADS threads."""
+    import cv2
+    import scipy.fft
     import trackpy
-    from rollers.tracking import open_movie
-    from rollers.tracking.link import default_search_range, expected_step_px
+    from rollers.tracking import locate
 
     trackpy.quiet()
-    step = expected_step_px(240.0, 188.0, 1.15)
-    start = time.perf_counter()
-    with open_movie(path) as movie:
-        features = trackpy.batch(movie, 7, minmass=minmass, processes=2)
-    linked = trackpy.link(features, default_search_range(step, 3, None), memory=3)
-    trackpy.filter_stubs(linked, 10)
-    return time.perf_counter() - start
+    cv2.setNumThreads(THREADS)
+    before = _run_base(base, n_frames, size, seed, workdir) if base else None
+    print(
+        f"\n[1] detection per core: {n_frames} frames of {size}^2 px per case, diameter 7, "
+        f"minmass 300 x gain (8-bit 60, 12-bit 300, 16-bit 14400); threads: {_thread_report()}"
+    )
+    print(
+        "    case            trackpy ms    ours ms  ratio  agree   extra identical | float32 "
+        "ms ratio agree | 14002d7 ms ratio agree   (ms: CPU per frame; wall in brackets)"
+    )
+    rows = []
+    with scipy.fft.set_workers(THREADS):
+        for bits, n_blobs in CASES:
+            frames = case_frames(bits, n_blobs, n_frames, size, seed)
+            minmass = 300 * GAIN[bits]
+            t_wall, t_cpu, theirs = _timed(
+                lambda f, m=minmass: trackpy.locate(f, 7, minmass=m), frames
+            )
+            o_wall, o_cpu, ours = _timed(lambda f, m=minmass: locate(f, 7, minmass=m), frames)
+            s_wall, s_cpu, single = _timed(
+                lambda f, m=minmass: locate(f, 7, minmass=m, precision="float32"), frames
+            )
+            agree = _agreement(theirs, ours)
+            agree32 = _agreement(theirs, single)
+            row = {
+                "case": f"{bits}-bit {n_blobs}",
+                "features": float(np.mean([len(t) for t in theirs])),
+                "trackpy": (t_cpu, t_wall),
+                "ours": (o_cpu, o_wall),
+                "float32": (s_cpu, s_wall),
+                "agree": agree,
+                "agree32": agree32,
+            }
+            text = (
+                f"    {bits:2d}-bit {n_blobs:4d} ({row['features']:4.0f}) "
+                f"{t_cpu:5.0f} [{t_wall:5.0f}] {o_cpu:4.1f} [{o_wall:5.1f}] "
+                f"{t_cpu / o_cpu:5.1f}x {100 * agree['matched']:6.2f}% {agree['extras']:5d} "
+                f"{'yes' if agree['identical'] else 'NO ':3s}      | {s_cpu:5.1f} "
+                f"{t_cpu / s_cpu:5.1f}x {100 * agree32['matched']:6.2f}%"
+            )
+            if before is not None:
+                old = before[f"{bits}-{n_blobs}"]
+                old_agree = _agreement(theirs, old["features"])
+                row["base"] = (old["cpu"], old["wall"])
+                row["agree_base"] = old_agree
+                text += (
+                    f" | {old['cpu']:6.1f} {t_cpu / old['cpu']:5.1f}x "
+                    f"{100 * old_agree['matched']:6.2f}%"
+                )
+            print(text, flush=True)
+            rows.append(row)
+    ratios = [r["trackpy"][0] / r["ours"][0] for r in rows]
+    print(
+        f"    ratio trackpy / ours (CPU): min {min(ratios):.1f}x, max {max(ratios):.1f}x "
+        "(goal >= 10x, moonshot 20x); 'agree' = trackpy's features with one of ours within "
+        "0.01 px, 'extra' = ours with none of trackpy's"
+    )
+    return rows
 
 
-def _steady_detection(long_movie: Path, short_movie: Path, n_frames: int, minmass: float) -> float:
-    """Frames/s of locate_frames on 2 processes with the pool start-up subtracted."""
-    from rollers.tracking import locate_frames
+def write_movie(
+    path: Path, n_frames: int, size: int, n_rollers: int, seed: int, bit_depth: int = 16
+) -> None:
+    """A movie drawn here (not by the project's renderer), streamed to a BigTIFF: rollers
+    as the blobs of :func:`blob_frame` (sigma 1.3 px) moving at ~1.1 px per frame
+    (240 um/s at 188 fps and 1.15 um/px) with a slowly turning heading, reflected at the
+    edges."""
+    import tifffile
 
-    times = []
-    for movie in (long_movie, short_movie):
-        start = time.perf_counter()
-        locate_frames(movie, diameter=7, minmass=minmass, processes=2, progress=False)
-        times.append(time.perf_counter() - start)
-    return (n_frames - n_frames // 2) / max(times[0] - times[1], 1e-9)
+    rng = np.random.default_rng(seed)
+    position = rng.uniform(10, size - 10, (n_rollers, 2))
+    heading = rng.uniform(0, 2 * np.pi, n_rollers)
+    step = 240.0 / 188.0 / 1.15
+    yy, xx = np.mgrid[0:size, 0:size].astype(np.float64)
+    background = 100 + 150 * xx / size + 80 * yy / size
+    gain = GAIN[bit_depth]
+    with tifffile.TiffWriter(path, bigtiff=True) as tiff:
+        for _ in range(n_frames):
+            photons = background.copy()
+            for (y, x), amplitude in zip(position, np.full(n_rollers, 600.0), strict=True):
+                rows = slice(max(int(y) - 6, 0), int(y) + 7)
+                cols = slice(max(int(x) - 6, 0), int(x) + 7)
+                r2 = (yy[rows, cols] - y) ** 2 + (xx[rows, cols] - x) ** 2
+                photons[rows, cols] += amplitude * np.exp(-r2 / (2 * 1.3**2))
+            adu = rng.poisson(photons) * gain + rng.normal(0, 3 * gain, photons.shape)
+            frame = np.clip(np.rint(adu), 0, 2**bit_depth - 1)
+            tiff.write(frame.astype(np.uint16), contiguous=True)
+            heading += rng.normal(0, 0.1, n_rollers)
+            position += step * np.column_stack([np.sin(heading), np.cos(heading)])
+            low, high = 8.0, size - 9.0
+            for axis in (0, 1):
+                below, above = position[:, axis] < low, position[:, axis] > high
+                position[below, axis] = 2 * low - position[below, axis]
+                position[above, axis] = 2 * high - position[above, axis]
+                flip = below | above
+                if axis == 0:
+                    heading[flip] = np.pi - heading[flip]
+                else:
+                    heading[flip] = -heading[flip]
 
 
-def _track_command(movie: Path, minmass: str) -> list[str]:
+def _track_command(movie: Path, minmass: float, processes: int) -> list[str]:
     rollers = str(Path(sys.executable).with_name("rollers"))
     return [
         rollers,
@@ -192,40 +358,91 @@ def _track_command(movie: Path, minmass: str) -> list[str]:
         "1.15",
         "--fps",
         "188",
+        "--diameter",
+        "7",
         "--processes",
-        "2",
+        str(processes),
         "--minmass",
-        minmass,
+        str(minmass),
         "--no-progress",
         "-o",
         str(movie.with_suffix(".parquet")),
     ]
 
 
-def _memory_only(long_movie: Path, short_movie: Path, n_frames: int) -> None:
-    """[3] alone: peak memory of `rollers track` (minmass auto) on both movies."""
+def _trackpy_batch_command(movie: Path, minmass: float) -> list[str]:
+    """trackpy.batch(processes=2) + trackpy.link + filter_stubs in a fresh process (its
+    memory measured the same way), frames read by tifffile's memory map."""
+    code = f"""
+import warnings, tifffile, trackpy
+from rollers.tracking.link import default_search_range, expected_step_px
+trackpy.quiet()
+warnings.simplefilter("ignore")
+if __name__ == "__main__":
+    frames = tifffile.memmap({str(movie)!r})
+    features = trackpy.batch(frames, 7, minmass={minmass}, processes=2)
+    search = default_search_range(expected_step_px(240.0, 188.0, 1.15), 3, None)
+    linked = trackpy.link(features, search, memory=3)
+    trackpy.filter_stubs(linked, 10).to_parquet({str(movie.with_suffix(".tp.parquet"))!r})
+"""
+    return [sys.executable, "-c", code]
+
+
+def whole_movie(args, workdir: Path) -> None:
+    """[2] + [3]: `rollers track` end to end on a generated movie at two lengths (time,
+    peak memory), trackpy.batch(processes=2) + link on the shorter one, side by side."""
     import pandas as pd
 
-    print("\n[3] peak memory of `rollers track` (main + forkserver + 2 workers), minmass auto")
-    peaks = []
-    for movie, frames in ((long_movie, n_frames), (short_movie, n_frames // 2)):
-        peak = _peak_memory(_track_command(movie, "auto"))
-        seconds, rss, pss = peak["seconds"], peak["Rss"], peak["Pss"]
+    minmass = 300 * GAIN[16] * 1.3**2  # blobs of sigma 1.3 carry 1.7x the mass of sigma 1
+    lengths = (args.frames, args.frames // 4)
+    print(
+        f"\n[2] whole `rollers track` (reading, detection on {args.processes} processes, "
+        f"linking, writing) on movies of {args.size}^2 px, 16-bit, {args.rollers} rollers; "
+        f"{lengths[0]} and {lengths[1]} frames (each written, measured, deleted)",
+        flush=True,
+    )
+    measured = {}
+    for n_frames in lengths:
+        movie = workdir / f"movie_{n_frames}.tif"
+        start = time.perf_counter()
+        write_movie(movie, n_frames, args.size, args.rollers, seed=args.seed)
+        size_gb = movie.stat().st_size / 1e9
+        print(f"    wrote {movie.name}: {size_gb:.2f} GB in {time.perf_counter() - start:.0f} s")
+        peak = _peak_memory(_track_command(movie, minmass, args.processes))
         tracks = pd.read_parquet(movie.with_suffix(".parquet"), columns=["particle"])
-        peaks.append((rss, pss))
+        rate = n_frames / peak["seconds"]
+        measured[n_frames] = peak
         print(
-            f"    {movie.stat().st_size / 2**30:.2f} GiB TIFF ({frames} frames): "
-            f"PSS {pss:6.0f} MB (anon {peak['Pss_Anon']:.0f}, file {peak['Pss_File']:.0f}), "
-            f"RSS {rss:6.0f} MB, {seconds:6.0f} s, "
+            f"    rollers track {n_frames:5d} frames: {peak['seconds']:7.1f} s = {rate:5.2f} "
+            f"frames/s -> {MOVIE_FRAMES_5MIN / rate / 60:5.1f} min for {MOVIE_FRAMES_5MIN} "
+            f"frames; peak PSS {peak['Pss']:5.0f} MB (RSS {peak['Rss']:5.0f}); "
             f"{tracks['particle'].nunique()} tracks, {len(tracks)} positions",
             flush=True,
         )
-    (rss_long, pss_long), (rss_short, pss_short) = peaks
+        if n_frames == lengths[1] and not args.skip_trackpy:
+            theirs = _peak_memory(_trackpy_batch_command(movie, minmass))
+            linked = pd.read_parquet(movie.with_suffix(".tp.parquet"), columns=["particle"])
+            trate = n_frames / theirs["seconds"]
+            print(
+                f"    trackpy.batch(2)+link {n_frames:5d} frames: {theirs['seconds']:7.1f} s = "
+                f"{trate:5.2f} frames/s -> {MOVIE_FRAMES_5MIN / trate / 60:5.1f} min; peak "
+                f"PSS {theirs['Pss']:5.0f} MB; {linked['particle'].nunique()} tracks; "
+                f"ratio {rate / trate:.1f}x",
+                flush=True,
+            )
+        movie.unlink()
+    long, short = (measured[n] for n in lengths)
+    steady = (lengths[0] - lengths[1]) / max(long["seconds"] - short["seconds"], 1e-9)
     print(
-        f"    growth for twice the length: PSS {pss_long - pss_short:+.0f} MB, "
-        f"RSS {rss_long - rss_short:+.0f} MB"
+        f"    steady rate (long minus short): {steady:5.2f} frames/s -> "
+        f"{MOVIE_FRAMES_5MIN / steady / 60:5.1f} min for {MOVIE_FRAMES_5MIN} frames "
+        f"(+ {short['seconds'] - lengths[1] / steady:.0f} s fixed)"
     )
-    print(f"\nload average after: {os.getloadavg()}")
+    print(
+        f"[3] peak memory: {lengths[1]} frames PSS {short['Pss']:.0f} MB, {lengths[0]} frames "
+        f"PSS {long['Pss']:.0f} MB: growth {long['Pss'] - short['Pss']:+.0f} MB for "
+        f"{lengths[0] / lengths[1]:.0f}x the length"
+    )
 
 
 def _accuracy(path: Path, size: int, n_frames: int, n_rollers: int, snr: float, seed: int):
@@ -319,16 +536,19 @@ def _accuracy(path: Path, size: int, n_frames: int, n_rollers: int, snr: float, 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--threads", type=int, default=1, help="threads of every engine (1)")
     parser.add_argument("--size", type=int, default=2048)
-    parser.add_argument("--rollers", type=int, default=200)
-    parser.add_argument("--frames", type=int, default=128, help="frames of the main movie")
-    parser.add_argument("--detect-frames", type=int, default=20)
-    parser.add_argument("--workdir", default=None)
-    parser.add_argument("--reuse", action="store_true", help="keep movies already in workdir")
-    parser.add_argument("--bit-depth", type=int, default=16, choices=(8, 12, 16))
+    parser.add_argument("--detect-frames", type=int, default=5, help="frames per case (5)")
     parser.add_argument(
-        "--memory-only", action="store_true", help="only [3]: peak memory, long and half movie"
+        "--base", default="/work/base", help="checkout of the 'before' code (14002d7)"
     )
+    parser.add_argument("--detect-only", action="store_true", help="only [1]")
+    parser.add_argument("--movie-only", action="store_true", help="only [2] and [3]")
+    parser.add_argument("--frames", type=int, default=1000, help="long movie (1000 frames)")
+    parser.add_argument("--rollers", type=int, default=100)
+    parser.add_argument("--processes", type=int, default=2)
+    parser.add_argument("--skip-trackpy", action="store_true", help="[2] without trackpy")
+    parser.add_argument("--workdir", default=None)
     parser.add_argument(
         "--accuracy",
         type=float,
@@ -338,7 +558,12 @@ def main() -> None:
         "(use with --size, --frames, --rollers, --seed)",
     )
     parser.add_argument("--seed", type=int, default=10)
+    parser.add_argument("--base-worker", default=None, help=argparse.SUPPRESS)
+    parser.add_argument("--base-out", default=None, help=argparse.SUPPRESS)
     args = parser.parse_args()
+    if args.base_worker:
+        _base_worker(args.base_worker, args.detect_frames, args.size, args.seed, args.base_out)
+        return
     workdir = Path(args.workdir or tempfile.mkdtemp(prefix="bench_tracking_"))
     workdir.mkdir(parents=True, exist_ok=True)
     if args.accuracy is not None:
@@ -346,90 +571,11 @@ def main() -> None:
         _accuracy(movie, args.size, args.frames, args.rollers, args.accuracy, args.seed)
         movie.unlink()
         return
-    long_movie = workdir / "long.tif"
-    short_movie = workdir / "short.tif"
-    print(f"load average before: {os.getloadavg()}", flush=True)
-    start = time.perf_counter()
-    for movie, n_frames in ((long_movie, args.frames), (short_movie, args.frames // 2)):
-        if not (args.reuse and movie.exists()):
-            _render(movie, args.size, n_frames, args.rollers, seed=1, bit_depth=args.bit_depth)
-    print(
-        f"rendered {args.frames} + {args.frames // 2} frames of {args.size}^2 px in "
-        f"{time.perf_counter() - start:.0f} s: {long_movie.stat().st_size / 2**30:.2f} GiB "
-        f"and {short_movie.stat().st_size / 2**30:.2f} GiB",
-        flush=True,
-    )
-
-    if args.memory_only:
-        _memory_only(long_movie, short_movie, args.frames)
-        return
-    det = _detection_one_core(long_movie, args.detect_frames)
-    ratio = det["fps_fast"] / det["fps_trackpy"]
-    print(
-        f"\n[1] detection, one core, {args.detect_frames} frames, diameter 7, minmass "
-        f"{det['minmass']:.1f} ({det['features_per_frame']:.0f} features/frame)"
-    )
-    print(f"    fast engine     : {det['fps_fast']:7.2f} frames/s")
-    print(f"    trackpy.locate  : {det['fps_trackpy']:7.2f} frames/s")
-    print(f"    ratio           : {ratio:7.1f} x   (goal >= 10 x)")
-    print(
-        f"    agreement       : {100 * det['agreement']:.3f} % of trackpy's features within "
-        "0.01 px (goal >= 99.5 %)",
-        flush=True,
-    )
-
-    rollers = str(Path(sys.executable).with_name("rollers"))
-    command = [
-        rollers,
-        "track",
-        "",
-        "--pixel-size",
-        "1.15",
-        "--fps",
-        "188",
-        "--processes",
-        "2",
-        "--minmass",
-        f"{det['minmass']}",
-        "--no-progress",
-        "-o",
-        "",
-    ]
-
-    def track(movie: Path) -> tuple[float, float, float]:
-        command[2], command[-1] = str(movie), str(movie.with_suffix(".parquet"))
-        return _peak_rss(command)
-
-    t_ours, peak_long, pss_long = track(long_movie)
-    t_theirs = _trackpy_batch(long_movie, det["minmass"])
-    fps_ours, fps_theirs = args.frames / t_ours, args.frames / t_theirs
-    print(f"\n[2] whole tracking, 2 processes, {args.frames} frames (wall clock, incl. start-up)")
-    print(
-        f"    rollers track               : {fps_ours:6.2f} frames/s -> "
-        f"{MOVIE_FRAMES_5MIN / fps_ours / 3600:6.2f} h for {MOVIE_FRAMES_5MIN} frames"
-    )
-    print(
-        f"    trackpy.batch(2) + link     : {fps_theirs:6.2f} frames/s -> "
-        f"{MOVIE_FRAMES_5MIN / fps_theirs / 3600:6.2f} h for {MOVIE_FRAMES_5MIN} frames"
-    )
-    print(f"    ratio                       : {fps_ours / fps_theirs:6.1f} x", flush=True)
-
-    steady = _steady_detection(long_movie, short_movie, args.frames, det["minmass"])
-    print(
-        f"    locate_frames(processes=2), start-up excluded (long minus short movie, back to "
-        f"back): {steady:6.2f} frames/s -> {MOVIE_FRAMES_5MIN / steady / 3600:6.2f} h"
-    )
-    _, peak_short, pss_short = track(short_movie)
-    print("\n[3] peak memory of `rollers track` (main + forkserver + 2 workers)")
-    for label, size, rss, pss in (
-        (f"{args.frames} frames", long_movie.stat().st_size, peak_long, pss_long),
-        (f"{args.frames // 2} frames", short_movie.stat().st_size, peak_short, pss_short),
-    ):
-        print(f"    {size / 2**30:.2f} GiB TIFF ({label}): PSS {pss:6.0f} MB, RSS {rss:6.0f} MB")
-    print(
-        f"    growth for twice the length: PSS {pss_long - pss_short:+.0f} MB, "
-        f"RSS {peak_long - peak_short:+.0f} MB"
-    )
+    print(f"load average before: {os.getloadavg()}, threads per engine: {THREADS}", flush=True)
+    if not args.movie_only:
+        detection_table(args.detect_frames, args.size, args.seed, args.base, workdir)
+    if not args.detect_only:
+        whole_movie(args, workdir)
     print(f"\nload average after: {os.getloadavg()}")
 
 

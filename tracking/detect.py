@@ -40,6 +40,7 @@ import numba
 import numpy as np
 import pandas as pd
 from rollers.tracking import _kernels
+from rollers.tracking._worker import init_worker
 from rollers.tracking.io import Movie, open_movie
 from rollers.tracking.refine import REFINEMENTS, refine_disc
 from tqdm.auto import tqdm
@@ -200,7 +201,7 @@ def locate_frames(
     diameter: int,
     frames: Sequence[int] | range | None = None,
     engine: str = "fast",
-    processes: int = 1,
+    processes: int | str = 1,
     chunk_size: int = 32,
     progress: bool = True,
     **params: Any,
@@ -222,8 +223,9 @@ def locate_frames(
         Frames to process (default all), in increasing order.
     engine : {"fast", "trackpy"}
         See :func:`locate`.
-    processes : int
-        Worker processes (1: everything in this process).
+    processes : int or "auto"
+        Worker processes (1: everything in this process; "auto": see
+        :func:`worker_count`). Workers die with this process, whatever ends it.
     chunk_size : int
         Frames per task.
     progress : bool
@@ -269,7 +271,7 @@ def iter_locate_frames(
     diameter: int,
     frames: Sequence[int] | range | None = None,
     engine: str = "fast",
-    processes: int = 1,
+    processes: int | str = 1,
     chunk_size: int = 32,
     progress: bool = True,
     **params: Any,
@@ -286,7 +288,7 @@ def iter_locate_frames(
     try:
         frame_list = _frame_list(frames, movie.n_frames)
         chunks = [frame_list[i : i + chunk_size] for i in range(0, len(frame_list), chunk_size)]
-        processes = max(1, int(processes))
+        processes = worker_count(processes, len(frame_list), movie.shape)
         if processes > 1 and movie.path == "<array>":
             processes = 1
         bar = tqdm(total=len(frame_list), desc="locate", unit="frame", disable=not progress)
@@ -297,6 +299,33 @@ def iter_locate_frames(
     finally:
         if own:
             movie.close()
+
+
+#: Below this many pixels x frames (about 120 frames of 2048^2, 1900 of 512^2: ~6 s of
+#: detection on one core) one process finishes before worker processes would have
+#: started and paid back their start-up (~3 s: a fresh interpreter importing numpy,
+#: pandas, OpenCV, trackpy and the compiled kernels), so ``processes="auto"`` uses one.
+PARALLEL_MIN_PIXEL_FRAMES = 5e8
+
+
+def worker_count(processes: int | str, n_frames: int, frame_shape: tuple[int, ...] | None) -> int:
+    """Detection processes for a movie: ``processes`` as given when it is a number;
+    ``"auto"``: one for short movies (see :data:`PARALLEL_MIN_PIXEL_FRAMES`), else the
+    cores this process may use (at most 8: reading the frames becomes the limit)."""
+    if processes == "auto":
+        pixels = float(np.prod(frame_shape[-2:])) if frame_shape else 0.0
+        if n_frames * pixels < PARALLEL_MIN_PIXEL_FRAMES:
+            return 1
+        try:
+            cores = len(os.sched_getaffinity(0))
+        except AttributeError:  # not Linux
+            cores = os.cpu_count() or 1
+        return max(1, min(cores, 8))
+    if isinstance(processes, bool) or not isinstance(processes, (int, np.integer)):
+        raise InputError(f"processes must be a positive integer or 'auto', got {processes!r}")
+    if processes < 1:
+        raise InputError(f"processes must be >= 1 (or 'auto'), got {processes}")
+    return int(processes)
 
 
 def warn_no_features(path: str, n_frames: int) -> None:
@@ -973,9 +1002,6 @@ def _worker_chunk(
     spec: dict[str, Any], chunk: list[int], diameter: int, engine: str, params: dict[str, Any]
 ) -> pd.DataFrame:
     """Run in a worker: open the movie once per process, locate a chunk of frames."""
-    import cv2
-
-    cv2.setNumThreads(1)
     movie = _WORKER_MOVIE.get(spec["path"])
     if movie is None:
         movie = open_movie(spec["path"])
@@ -1004,28 +1030,45 @@ def _run_chunks(
             cv2.setNumThreads(threads)
         return
     # Not fork: a forked child of a process whose OpenCV thread pool is running hangs in
-    # its first parallel call. The forkserver starts clean, imports and compiles once
-    # (tracking._worker) and forks the workers from there. As with any multiprocessing,
-    # scripts need the ``if __name__ == "__main__":`` guard.
+    # its first parallel call. The forkserver starts clean, compiles once
+    # (tracking._forkserver) and forks the workers from there; both die with their parent
+    # (tracking._worker). As with any multiprocessing, scripts need the
+    # ``if __name__ == "__main__":`` guard.
     methods = multiprocessing.get_all_start_methods()
     context = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
     if "forkserver" in methods:
-        context.set_forkserver_preload(["rollers.tracking._worker"])
+        context.set_forkserver_preload(["rollers.tracking._forkserver"])
     spec = movie.spec
     in_flight: list[Future] = []
-    with ProcessPoolExecutor(max_workers=processes, mp_context=context) as pool:
-        try:
-            for chunk in chunks:
-                in_flight.append(pool.submit(_worker_chunk, spec, chunk, diameter, engine, params))
-                if len(in_flight) >= 2 * processes:
-                    yield in_flight.pop(0).result()
-            while in_flight:
+    pool = ProcessPoolExecutor(max_workers=processes, mp_context=context, initializer=init_worker)
+    finished = False
+    try:
+        for chunk in chunks:
+            in_flight.append(pool.submit(_worker_chunk, spec, chunk, diameter, engine, params))
+            if len(in_flight) >= 2 * processes:
                 yield in_flight.pop(0).result()
-        except BrokenProcessPool:
-            raise InputError(
-                f"{movie.path}: a detection worker died (out of memory, or a script "
-                "without the if __name__ == '__main__': guard); try processes=1"
-            ) from None
-        finally:
-            for future in in_flight:
-                future.cancel()
+        while in_flight:
+            yield in_flight.pop(0).result()
+        finished = True
+    except BrokenProcessPool:
+        raise InputError(
+            f"{movie.path}: a detection worker died (out of memory, or a script "
+            "without the if __name__ == '__main__': guard); try processes=1"
+        ) from None
+    finally:
+        _close_pool(pool, wait=finished)
+
+
+def _close_pool(pool: ProcessPoolExecutor, *, wait: bool) -> None:
+    """Shut the pool down; when interrupted (Ctrl-C, SIGTERM, an error, the consumer gone)
+    kill its workers at once instead of waiting for their chunks."""
+    if wait:
+        pool.shutdown(wait=True)
+        return
+    workers = list(getattr(pool, "_processes", {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for worker in workers:
+        if worker.is_alive():
+            worker.kill()
+    for worker in workers:
+        worker.join(timeout=5)

@@ -33,8 +33,9 @@ def track_movie(
     minmass: float | str | None = "auto",
     engine: str = "fast",
     refine: str | None = None,
-    processes: int = 2,
+    processes: int | str = "auto",
     chunk_size: int = 32,
+    precision: str = "float64",
     frames: Sequence[int] | range | None = None,
     v0_um_s: float = 240.0,
     search_range_px: float | None = None,
@@ -71,8 +72,15 @@ def track_movie(
     refine : {None, "disc"}
         Optional sub-pixel refinement after trackpy's centroid (see
         :func:`tracking.detect.locate`); None keeps trackpy's positions.
-    processes, chunk_size : int
-        Worker processes for detection and frames per task.
+    processes : int or "auto"
+        Worker processes for detection ("auto": one process for short movies, where
+        starting workers costs more than it saves; else one per core, see
+        :func:`tracking.detect.worker_count`).
+    chunk_size : int
+        Frames per task.
+    precision : {"float64", "float32"}
+        Arithmetic of the fast engine's band-pass: float64 gives trackpy's features bit
+        for bit; float32 is ~10 % faster and differs in ~0.1 % of 8-bit features.
     frames : (start, stop) tuple, range, slice or list of int, optional
         Frames to track (default all). A tuple ``(start, stop)`` means
         ``start <= k < stop``, as ``--frames START:STOP`` on the command line and
@@ -122,6 +130,7 @@ def track_movie(
                 chunk_size=chunk_size,
                 progress=progress,
                 refine=refine,
+                precision=precision,
                 **params,
             )
             for chunk in chunks:
@@ -133,6 +142,7 @@ def track_movie(
             **params,
             "engine": engine,
             "refine": refine,
+            "precision": precision,
             "roller_diameter_um": roller_diameter_um,
             "minmass_requested": minmass,
         }

@@ -56,7 +56,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="after trackpy's centroid, fit a blurred disc to each feature (closer to the "
         "Cramer-Rao bound; slower)",
     )
-    detect.add_argument("--processes", type=int, default=2, help="worker processes (2)")
+    detect.add_argument(
+        "--processes",
+        default="auto",
+        help="detection processes, or 'auto' (default: one for short movies, else one per core)",
+    )
+    detect.add_argument(
+        "--precision",
+        choices=("float64", "float32"),
+        default="float64",
+        help="band-pass arithmetic: float64 gives trackpy's features exactly (default); "
+        "float32 is ~10%% faster, ~0.1%% of 8-bit features differ",
+    )
     detect.add_argument(
         "--frames",
         metavar="START:STOP",
@@ -92,6 +103,15 @@ def _minmass(value: str) -> float | str:
         return float(value)
     except ValueError:
         raise InputError(f"--minmass must be a number or 'auto', got {value!r}") from None
+
+
+def _processes(value: str) -> int | str:
+    if value == "auto":
+        return value
+    try:
+        return int(value)
+    except ValueError:
+        raise InputError(f"--processes must be a whole number or 'auto', got {value!r}") from None
 
 
 def _frames(value: str | None) -> range | None:
@@ -152,7 +172,8 @@ def run(args: argparse.Namespace) -> int:
         diameter=args.diameter,
         minmass=_minmass(args.minmass),
         engine=args.engine,
-        processes=args.processes,
+        processes=_processes(args.processes),
+        precision=args.precision,
         frames=_frames(args.frames),
         v0_um_s=args.v0,
         search_range_px=args.search_range,
