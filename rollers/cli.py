@@ -11,7 +11,9 @@ from __future__ import annotations
 import argparse
 import importlib
 import pkgutil
+import signal
 import sys
+import threading
 from collections.abc import Sequence
 
 from rollers.core import InputError, __version__
@@ -53,15 +55,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; return the exit code.
 
     0 on success, 2 on bad input (a one-line message naming it), 1 when the machine fails
-    (disk full, out of memory: one line too), 130 when interrupted (Ctrl-C).
+    (disk full, out of memory: one line too), 130 when interrupted (Ctrl-C), 143 on
+    SIGTERM (which unwinds as Ctrl-C does).
     """
     parser = build_parser()
     args = parser.parse_args(argv)
+    previous = _terminate_like_ctrl_c()
     try:
         return int(args.func(args) or 0)
     except InputError as error:
         print(f"rollers {args.command}: error: {error}", file=sys.stderr)
         return 2
+    except _Terminated:
+        print(f"rollers {args.command}: terminated", file=sys.stderr)
+        return 128 + signal.SIGTERM
     except KeyboardInterrupt:
         print(f"rollers {args.command}: interrupted", file=sys.stderr)
         return 130
@@ -73,12 +80,31 @@ def main(argv: Sequence[str] | None = None) -> int:
         # one line and exit 1; outputs are atomic, so nothing half-written is left.
         print(f"rollers {args.command}: error: {_os_message(error)}", file=sys.stderr)
         return 1
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
 
 
 def _os_message(error: OSError) -> str:
     if error.strerror and error.filename:
         return f"{error.filename}: {error.strerror}"
     return error.strerror or str(error) or type(error).__name__
+
+
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where the command is, so that it unwinds as Ctrl-C does: worker
+    processes stopped, temporary files removed, nothing half-written left."""
+
+
+def _terminate_like_ctrl_c():
+    """Make SIGTERM raise :class:`_Terminated` (main thread only); return the old handler."""
+    if threading.current_thread() is not threading.main_thread():
+        return None
+
+    def handler(signum, frame):
+        raise _Terminated
+
+    return signal.signal(signal.SIGTERM, handler)
 
 
 if __name__ == "__main__":

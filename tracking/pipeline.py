@@ -106,8 +106,9 @@ def track_movie(
     check_positive("v0_um_s", v0_um_s)
     if search_range_px is not None:
         check_positive("search_range_px", search_range_px)
+    if processes != "auto":
+        _check_int("processes", processes, 1)
     for name, value, low in (
-        ("processes", processes, 1),
         ("chunk_size", chunk_size, 1),
         ("memory", memory, 0),
         ("min_length", min_length, 1),
