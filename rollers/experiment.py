@@ -27,6 +27,9 @@ Example (every length may carry a unit; a bare number is in the unit shown)::
     [compare]
     source = "reference"               # or "simulate" (simulated on the spot)
 
+    [dask]                             # optional: detect the frames on a Dask cluster
+    scheduler = "tcp://10.0.0.5:8786"
+
     [[movie]]
     name = "rho0.21"
     path = "movie_021.tif"             # a file or a folder of frames
@@ -69,8 +72,10 @@ _TOP_KEYS = {
     "segmentation",
     "analysis",
     "compare",
+    "dask",
     "movie",
 }
+_DASK_KEYS = {"scheduler"}
 _CAMERA_KEYS = {"pixel_size", "fps"}
 _SAMPLE_KEYS = {"roller_radius", "post_radius", "interaction_range"}
 _ANALYSIS_KEYS = {"n_bootstrap", "seed", "lag_frames", "correct_localization_error"}
@@ -170,6 +175,9 @@ class Experiment:
         Settings of the comparison with the model (``source`` = "reference" or "simulate").
     description : str
         Free text shown in the report.
+    dask : dict
+        ``[dask] scheduler``: the address of a Dask scheduler on which the movies'
+        frames are detected (``rollers run --scheduler`` overrides it).
     """
 
     name: str
@@ -178,6 +186,7 @@ class Experiment:
     analysis: dict[str, Any] = field(default_factory=dict)
     compare: dict[str, Any] = field(default_factory=lambda: {"source": "reference"})
     description: str = ""
+    dask: dict[str, Any] = field(default_factory=dict)
 
     def describe(self) -> dict[str, Any]:
         """The experiment as JSON-ready values."""
@@ -330,6 +339,9 @@ def _read_one(
     segmentation = _overrides(file, raw, "segmentation", segmentation_fn)
     analysis = _analysis(file, raw)
     compare = _compare(file, raw)
+    dask = _table(file, raw, "dask", _DASK_KEYS)
+    if not isinstance(dask.get("scheduler", ""), str):
+        raise InputError(f"{file}: dask.scheduler must be an address like 'tcp://HOST:8786'")
     movies = raw.get("movie")
     if not isinstance(movies, list) or not movies:
         raise InputError(f"{file}: needs at least one [[movie]] entry with a 'path'")
@@ -357,6 +369,7 @@ def _read_one(
         "description": description,
         "analysis": analysis,
         "compare": compare,
+        "dask": dask,
         "acquisitions": acquisitions,
     }
 
@@ -624,6 +637,7 @@ def _merge(parts: list[dict[str, Any]], files: list[Path]) -> Experiment:
         analysis=first["analysis"],
         compare=first["compare"],
         description=first["description"],
+        dask=first["dask"],
     )
 
 

@@ -36,6 +36,8 @@ def track_movie(
     processes: int | str = "auto",
     chunk_size: int = 32,
     precision: str = "float64",
+    scheduler: str | None = None,
+    chunk_cache: str | os.PathLike[str] | None = None,
     frames: Sequence[int] | range | None = None,
     v0_um_s: float = 240.0,
     search_range_px: float | None = None,
@@ -81,6 +83,15 @@ def track_movie(
     precision : {"float64", "float32"}
         Arithmetic of the fast engine's band-pass: float64 gives trackpy's features bit
         for bit; float32 is ~10 % faster and differs in ~0.1 % of 8-bit features.
+    scheduler : str, optional
+        Address of a running Dask scheduler (``tcp://HOST:PORT``): the chunks of frames
+        are detected on its workers (:func:`tracking.cluster.iter_locate_cluster`; the
+        workers must see the movie at the same path), linking stays here, in frame
+        order, so the tracks are those of a local run. ``processes`` is then unused.
+    chunk_cache : path-like, optional
+        With ``scheduler``: the folder keeping every finished chunk's features, so that a
+        killed run, restarted with the same folder, computes only the missing chunks
+        (default: a temporary folder, removed afterwards).
     frames : (start, stop) tuple, range, slice or list of int, optional
         Frames to track (default all). A tuple ``(start, stop)`` means
         ``start <= k < stop``, as ``--frames START:STOP`` on the command line and
@@ -123,17 +134,29 @@ def track_movie(
             params = _resolve_params(
                 movie, pixel_size_um, roller_diameter_um, diameter, minmass, engine, detect_options
             )
-            chunks = iter_locate_frames(
-                movie,
-                frames=frames,
-                engine=engine,
-                processes=processes,
-                chunk_size=chunk_size,
-                progress=progress,
-                refine=refine,
-                precision=precision,
-                **params,
-            )
+            if scheduler is None:
+                chunks = iter_locate_frames(
+                    movie,
+                    frames=frames,
+                    engine=engine,
+                    processes=processes,
+                    chunk_size=chunk_size,
+                    progress=progress,
+                    refine=refine,
+                    precision=precision,
+                    **params,
+                )
+            else:
+                chunks = _cluster_chunks(
+                    movie,
+                    frames,
+                    scheduler,
+                    Path(chunk_cache) if chunk_cache is not None else Path(workdir) / "chunks",
+                    engine,
+                    chunk_size,
+                    progress,
+                    {**params, "refine": refine, "precision": precision},
+                )
             for chunk in chunks:
                 features.append(chunk)
             shape = movie.shape
@@ -163,6 +186,41 @@ def track_movie(
             source=source,
             params=recorded,
             progress=progress,
+        )
+
+
+def _cluster_chunks(
+    movie: Movie,
+    frames,
+    scheduler: str,
+    cache_dir: Path,
+    engine: str,
+    chunk_size: int,
+    progress: bool,
+    params: dict[str, Any],
+):
+    """The chunks of :func:`tracking.cluster.iter_locate_cluster`, with a progress bar."""
+    from rollers.tracking.cluster import iter_locate_cluster
+    from rollers.tracking.detect import _frame_list
+    from tqdm.auto import tqdm
+
+    if movie.path == "<array>":
+        raise InputError("scheduler: an in-memory array cannot be sent to a cluster; save it")
+    frame_list = _frame_list(frames, movie.n_frames)
+    options = dict(params)
+    diameter = options.pop("diameter")
+    with tqdm(total=len(frame_list), desc="locate", unit="frame", disable=not progress) as bar:
+        yield from iter_locate_cluster(
+            movie.path,
+            movie.spec,
+            frame_list,
+            scheduler=scheduler,
+            cache_dir=cache_dir,
+            diameter=diameter,
+            engine=engine,
+            chunk_size=chunk_size,
+            progress_update=bar.update,
+            **options,
         )
 
 

@@ -36,6 +36,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--no-compare", action="store_true", help="skip the comparison with the model"
     )
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
+    parser.add_argument(
+        "--scheduler",
+        metavar="tcp://HOST:PORT",
+        help="detect the movies' frames on this running Dask scheduler's workers "
+        "(default: [dask] scheduler of the experiment, else locally)",
+    )
     parser.set_defaults(func=run_command)
 
 
@@ -52,6 +58,7 @@ def run_command(args: argparse.Namespace) -> int:
         skip_compare=args.no_compare,
         progress=not args.quiet,
         command="rollers " + " ".join(shlex.quote(a) for a in sys.argv[1:]),
+        scheduler=args.scheduler,
     )
     computed = len(result.computed)
     print(

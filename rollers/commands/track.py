@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import shutil
 
 from rollers.core import InputError, check_output_path
 
@@ -74,6 +75,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="track only frames START <= k < STOP (frames=(START, STOP) in Python, "
         "frames = [START, STOP] in an experiment TOML)",
     )
+    detect.add_argument(
+        "--scheduler",
+        metavar="tcp://HOST:PORT",
+        help="detect chunks of frames on the workers of this running Dask scheduler (they "
+        "must see the movie at the same path); linking stays here: the same tracks",
+    )
+    detect.add_argument(
+        "--chunk-cache",
+        metavar="DIR",
+        help="with --scheduler: keep finished chunks here so a killed run resumes "
+        "(default OUTPUT.chunks, removed once the table is written)",
+    )
     link = parser.add_argument_group("linking")
     link.add_argument(
         "--v0",
@@ -103,6 +116,12 @@ def _minmass(value: str) -> float | str:
         return float(value)
     except ValueError:
         raise InputError(f"--minmass must be a number or 'auto', got {value!r}") from None
+
+
+def _chunk_cache(args: argparse.Namespace) -> str | None:
+    if args.scheduler is None:
+        return None
+    return args.chunk_cache or f"{args.output}.chunks"
 
 
 def _processes(value: str) -> int | str:
@@ -174,6 +193,8 @@ def run(args: argparse.Namespace) -> int:
         engine=args.engine,
         processes=_processes(args.processes),
         precision=args.precision,
+        scheduler=args.scheduler,
+        chunk_cache=_chunk_cache(args),
         frames=_frames(args.frames),
         v0_um_s=args.v0,
         search_range_px=args.search_range,
@@ -184,5 +205,7 @@ def run(args: argparse.Namespace) -> int:
         **options,
     )
     write_table(table, args.output)
+    if args.scheduler is not None and args.chunk_cache is None:
+        shutil.rmtree(_chunk_cache(args), ignore_errors=True)
     print(f"{table['particle'].nunique()} trajectories, {len(table)} positions -> {args.output}")
     return 0

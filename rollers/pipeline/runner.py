@@ -7,6 +7,8 @@ recomputes only what depends on it, and a killed run restarts where it stopped.
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import os
 import sys
 import time
@@ -64,6 +66,7 @@ def run_experiment(
     log: Callable[[str], None] | None = None,
     stages: Stages | None = None,
     command: str = "",
+    scheduler: str | None = None,
 ) -> RunResult:
     """Run (or resume) the whole pipeline on ``experiment`` and write the report in ``out_dir``.
 
@@ -86,6 +89,10 @@ def run_experiment(
         Stage implementations (default: the toolkit's).
     command : str
         The command line, recorded in the report.
+    scheduler : str, optional
+        Address of a Dask scheduler (``tcp://HOST:PORT``; default the experiment's
+        ``[dask] scheduler``): each movie's frames are detected in chunks on its workers
+        (linking stays here, in frame order: the tracks of a local run).
 
     Returns
     -------
@@ -99,11 +106,23 @@ def run_experiment(
     """
     out = check_out_dir(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    stages = _on_cluster(stages or Stages(), scheduler or experiment.dask.get("scheduler"), out)
     # Two runs on one folder would both compute everything and the last writer would win.
     with folder_lock(out, what="rollers run", name=LOCK_NAME):
         return _run_locked(
             experiment, out, compare_source, skip_compare, progress, log, stages, command
         )
+
+
+def _on_cluster(stages: Stages, scheduler: str | None, out: Path) -> Stages:
+    """With a Dask scheduler, the track stage detects each movie's chunks of frames on its
+    workers, every finished chunk kept in ``out/cache/chunks`` (a killed run resumes)."""
+    if not scheduler:
+        return stages
+    track = functools.partial(
+        stages.track, scheduler=scheduler, chunk_cache=out / "cache" / "chunks"
+    )
+    return dataclasses.replace(stages, track=track)
 
 
 def _run_locked(

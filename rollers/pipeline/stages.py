@@ -195,8 +195,18 @@ def call_with_supported(function: Callable[..., Any], *args: Any, **kwargs: Any)
 # --------------------------------------------------------------------------- stages
 
 
-def track_acquisition(acquisition: Any, folder: Path, *, progress: bool = True) -> dict[str, Any]:
-    """Track the movie (tracking.track_movie) and write ``tracks.parquet`` in um and s."""
+def track_acquisition(
+    acquisition: Any,
+    folder: Path,
+    *,
+    progress: bool = True,
+    scheduler: str | None = None,
+    chunk_cache: Path | None = None,
+) -> dict[str, Any]:
+    """Track the movie (tracking.track_movie) and write ``tracks.parquet`` in um and s.
+
+    With ``scheduler`` the frames are detected on that Dask cluster, every finished chunk
+    kept in ``chunk_cache`` (a killed run resumes from it)."""
     from rollers.analysis.table import write_table
     from rollers.tracking import track_movie
 
@@ -207,6 +217,8 @@ def track_acquisition(acquisition: Any, folder: Path, *, progress: bool = True) 
     if acquisition.frames is not None:
         extras["frames"] = range(*acquisition.frames)
     _check_not_blank(acquisition.movie)
+    if scheduler is not None:
+        extras.update(scheduler=scheduler, chunk_cache=chunk_cache)
     options = {**extras, **acquisition.detection}
     table = call_with_supported(
         track_movie,
