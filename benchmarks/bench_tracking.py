@@ -78,14 +78,16 @@ def _rollup(pid: int) -> dict[str, float]:
 
 def _peak_memory(command: list[str]) -> dict[str, float]:
     """Run ``command``; peak Rss, Pss, Pss_Anon, Pss_File (MB) summed over its process
-    tree, sampled every 50 ms, and the wall time. Pss_Anon is the heap (the arrays);
-    Pss_File the mapped libraries and files."""
+    tree, sampled every 50 ms, the wall time and the CPU seconds of the tree (the last
+    value seen of each process). Pss_Anon is the heap (the arrays); Pss_File the mapped
+    libraries and files."""
     import psutil
 
     start = time.perf_counter()
     process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     watched = psutil.Process(process.pid)
     peak = dict.fromkeys(("Rss", "Pss", "Pss_Anon", "Pss_File"), 0.0)
+    cpu: dict[int, float] = {}
     done = threading.Event()
 
     def sample() -> None:
@@ -95,6 +97,8 @@ def _peak_memory(command: list[str]) -> dict[str, float]:
                 for member in [watched, *watched.children(recursive=True)]:
                     for name, value in _rollup(member.pid).items():
                         total[name] += value
+                    times = member.cpu_times()
+                    cpu[member.pid] = times.user + times.system
             except (OSError, psutil.Error):
                 pass
             for name, value in total.items():
@@ -108,7 +112,7 @@ def _peak_memory(command: list[str]) -> dict[str, float]:
     thread.join()
     if process.returncode != 0:
         raise RuntimeError(f"{command} failed: {stderr.decode()[-2000:]}")
-    return {**peak, "seconds": time.perf_counter() - start}
+    return {**peak, "seconds": time.perf_counter() - start, "cpu_seconds": sum(cpu.values())}
 
 
 #: ADU per photon of the three cameras of the detection benchmark: 8-bit, 12-bit stored
@@ -415,7 +419,8 @@ def whole_movie(args, workdir: Path) -> None:
         print(
             f"    rollers track {n_frames:5d} frames: {peak['seconds']:7.1f} s = {rate:5.2f} "
             f"frames/s -> {MOVIE_FRAMES_5MIN / rate / 60:5.1f} min for {MOVIE_FRAMES_5MIN} "
-            f"frames; peak PSS {peak['Pss']:5.0f} MB (RSS {peak['Rss']:5.0f}); "
+            f"frames; CPU {peak['cpu_seconds']:.0f} s ({1e3 * peak['cpu_seconds'] / n_frames:.0f}"
+            f" ms/frame); peak PSS {peak['Pss']:5.0f} MB (RSS {peak['Rss']:5.0f}); "
             f"{tracks['particle'].nunique()} tracks, {len(tracks)} positions",
             flush=True,
         )
@@ -425,18 +430,24 @@ def whole_movie(args, workdir: Path) -> None:
             trate = n_frames / theirs["seconds"]
             print(
                 f"    trackpy.batch(2)+link {n_frames:5d} frames: {theirs['seconds']:7.1f} s = "
-                f"{trate:5.2f} frames/s -> {MOVIE_FRAMES_5MIN / trate / 60:5.1f} min; peak "
+                f"{trate:5.2f} frames/s -> {MOVIE_FRAMES_5MIN / trate / 60:5.1f} min; CPU "
+                f"{1e3 * theirs['cpu_seconds'] / n_frames:.0f} ms/frame; peak "
                 f"PSS {theirs['Pss']:5.0f} MB; {linked['particle'].nunique()} tracks; "
-                f"ratio {rate / trate:.1f}x",
+                f"ratio {rate / trate:.1f}x (wall), "
+                f"{theirs['cpu_seconds'] / peak['cpu_seconds']:.1f}x (CPU)",
                 flush=True,
             )
         movie.unlink()
     long, short = (measured[n] for n in lengths)
     steady = (lengths[0] - lengths[1]) / max(long["seconds"] - short["seconds"], 1e-9)
+    cpu_per_frame = (long["cpu_seconds"] - short["cpu_seconds"]) / (lengths[0] - lengths[1])
     print(
         f"    steady rate (long minus short): {steady:5.2f} frames/s -> "
         f"{MOVIE_FRAMES_5MIN / steady / 60:5.1f} min for {MOVIE_FRAMES_5MIN} frames "
-        f"(+ {short['seconds'] - lengths[1] / steady:.0f} s fixed)"
+        f"(+ {short['seconds'] - lengths[1] / steady:.0f} s fixed); CPU "
+        f"{1e3 * cpu_per_frame:.0f} ms/frame -> on 2 free cores "
+        f"{MOVIE_FRAMES_5MIN * cpu_per_frame / 2 / 60:5.1f} min; load average now "
+        f"{os.getloadavg()[0]:.1f}"
     )
     print(
         f"[3] peak memory: {lengths[1]} frames PSS {short['Pss']:.0f} MB, {lengths[0]} frames "
@@ -534,6 +545,63 @@ def _accuracy(path: Path, size: int, n_frames: int, n_rollers: int, snr: float, 
     print(f"  localization_error (from the tracks) {sigma / pixel:.4f} px")
 
 
+def write_short_movie(path: Path, n_frames: int = 300, seed: int = 5) -> None:
+    """A bulk_water-like movie (trackpy's walkthrough): 300 frames of 424 x 640 px, 8-bit,
+    ~100 dark beads of ~9 px on a bright background, Brownian steps of ~1 px."""
+    import tifffile
+
+    rng = np.random.default_rng(seed)
+    height, width = 424, 640
+    position = rng.uniform(10, (height - 10, width - 10), (100, 2))
+    yy, xx = np.mgrid[0:height, 0:width].astype(np.float64)
+    with tifffile.TiffWriter(path) as tiff:
+        for _ in range(n_frames):
+            image = np.full((height, width), 200.0)
+            for y, x in position:
+                rows = slice(max(int(y) - 10, 0), int(y) + 11)
+                cols = slice(max(int(x) - 10, 0), int(x) + 11)
+                r2 = (yy[rows, cols] - y) ** 2 + (xx[rows, cols] - x) ** 2
+                image[rows, cols] -= 120 * np.exp(-r2 / (2 * 2.5**2))
+            noisy = np.clip(image + rng.normal(0, 6, image.shape), 0, 255)
+            tiff.write(noisy.astype(np.uint8), photometric="minisblack")
+            position += rng.normal(0, 1.0, position.shape)
+            position = np.clip(position, 10, (height - 11, width - 11))
+
+
+def short_movie(workdir: Path) -> None:
+    """[4] issue 15 item 7: a short movie end to end, fresh processes on both sides."""
+    movie = workdir / "short.tif"
+    write_short_movie(movie)
+    rollers = str(Path(sys.executable).with_name("rollers"))
+    ours = [rollers, "track", str(movie), "--pixel-size", "0.35", "--fps", "24"]
+    ours += ["--diameter", "11", "--minmass", "20", "--invert", "--search-range", "5"]
+    ours += ["--min-length", "1", "--no-progress", "-o", str(movie.with_suffix(".parquet"))]
+    code = f"""
+import warnings, tifffile, trackpy
+trackpy.quiet(); warnings.simplefilter("ignore")
+if __name__ == "__main__":
+    frames = tifffile.imread({str(movie)!r})
+    features = trackpy.batch(frames, 11, minmass=20, invert=True)
+    trackpy.link(features, 5, memory=3).to_parquet({str(movie.with_suffix(".tp.parquet"))!r})
+"""
+    theirs = [sys.executable, "-c", code]
+    print(
+        "\n[4] short movie (300 frames of 424 x 640 px, 8-bit, dark beads; diameter 11, "
+        "minmass 20, invert, search range 5), each a fresh process, 3 rounds alternating"
+    )
+    times: dict[str, list[float]] = {"rollers track": [], "trackpy batch + link": []}
+    for _ in range(3):
+        for name, command in (("rollers track", ours), ("trackpy batch + link", theirs)):
+            start = time.perf_counter()
+            subprocess.run(command, check=True, capture_output=True)
+            times[name].append(time.perf_counter() - start)
+    for name, values in times.items():
+        print(f"    {name:22s}: " + ", ".join(f"{v:5.1f}" for v in values) + " s")
+    ratio = np.median(times["trackpy batch + link"]) / np.median(times["rollers track"])
+    print(f"    median ratio trackpy / ours: {ratio:.1f}x")
+    movie.unlink()
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--threads", type=int, default=1, help="threads of every engine (1)")
@@ -544,6 +612,7 @@ def main() -> None:
     )
     parser.add_argument("--detect-only", action="store_true", help="only [1]")
     parser.add_argument("--movie-only", action="store_true", help="only [2] and [3]")
+    parser.add_argument("--short-only", action="store_true", help="only [4]: a short movie")
     parser.add_argument("--frames", type=int, default=1000, help="long movie (1000 frames)")
     parser.add_argument("--rollers", type=int, default=100)
     parser.add_argument("--processes", type=int, default=2)
@@ -572,6 +641,9 @@ def main() -> None:
         movie.unlink()
         return
     print(f"load average before: {os.getloadavg()}, threads per engine: {THREADS}", flush=True)
+    if args.short_only:
+        short_movie(workdir)
+        return
     if not args.movie_only:
         detection_table(args.detect_frames, args.size, args.seed, args.base, workdir)
     if not args.detect_only:

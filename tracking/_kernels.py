@@ -14,7 +14,8 @@ only avoid the full-frame temporaries and the passes over memory between the ste
   subtraction and the threshold. Returns the maximum, which the conversion needs.
 - :func:`scale_to_int`: trackpy.preprocessing.convert_to_int with the histogram of the
   result, from which the percentile threshold is read exactly.
-- :func:`maxima`: the local-maximum test of trackpy.find.grey_dilation on the dilated image.
+- :func:`maxima_of_dilation`: the local-maximum test of trackpy.find.grey_dilation on the
+  image dilated by OpenCV (same box, same centring for even sizes).
 - :func:`refine_centroids`: trackpy.refine.refine_com's numba loop (``_numba_refine_2D_c``):
   the same integer sums, the same masks in the same order, with the minmass cut applied
   before the characterisation (which changes nothing but the cost).
@@ -165,10 +166,10 @@ def _bandpass_unrolled(image, ky, kx, size_y, size_x, threshold, out):  # pragma
         centre = image[i]
         for j in range(width):
             acc = _as(centre[j], y0) * y4
-            acc += (_as(u4[j], y0) + _as(d4[j], y0)) * y0
-            acc += (_as(u3[j], y0) + _as(d3[j], y0)) * y1
-            acc += (_as(u2[j], y0) + _as(d2[j], y0)) * y2
-            acc += (_as(u1[j], y0) + _as(d1[j], y0)) * y3
+            acc += _as(np.int32(u4[j]) + np.int32(d4[j]), y0) * y0
+            acc += _as(np.int32(u3[j]) + np.int32(d3[j]), y0) * y1
+            acc += _as(np.int32(u2[j]) + np.int32(d2[j]), y0) * y2
+            acc += _as(np.int32(u1[j]) + np.int32(d1[j]), y0) * y3
             padded[4 + j] = acc
         target = out[i]
         for j in range(width):
@@ -267,66 +268,24 @@ def scale_to_int(image, scale, out, histogram):  # pragma: no cover - numba
 
 
 @numba.njit(cache=True, nogil=True)
-def _window_max(padded, size, out):  # pragma: no cover - numba
-    """``out[j] = max(padded[j : j + size])``: one vectorised pass per offset (a pass over
-    a shifted slice vectorises; an in-array shift by a run-time amount does not)."""
-    width = out.shape[0]
-    for j in range(width):
-        out[j] = padded[j]
-    for k in range(1, size):
-        shifted = padded[k : k + width]
-        for j in range(width):
-            a = out[j]
-            b = shifted[j]
-            out[j] = a if a > b else b
-
-
-@numba.njit(cache=True, nogil=True)
-def maxima(image, size_y, size_x, threshold, margin_y, margin_x):  # pragma: no cover - numba
+def maxima_of_dilation(image, dilation, threshold, margin_y, margin_x):  # pragma: no cover
     """trackpy.find.grey_dilation's local maxima (``precise=False``): (row, col) of the
-    pixels equal to the maximum of the ``size_y x size_x`` box around them (scipy's
-    grey_dilation centring: ``(size - 1) // 2`` before, the rest after, so an even box
-    reaches one pixel further forward; zeros outside the frame) and above
-    ``threshold`` (an integer), outside the margins, in row-major order (np.where's).
-
-    The box maximum is computed per row only where it is needed: a running window of
-    row maxima (horizontal pass) feeds the vertical pass of one output row at a time.
-    """
+    pixels equal to their grey dilation and above ``threshold`` (of the image's integer
+    type), outside the margins, in row-major order (np.where's). Flags are computed
+    branch-free (a pixel above the threshold is a coin flip for a branch predictor),
+    then the sparse flags are scanned."""
     height, width = image.shape
-    before_y = (size_y - 1) // 2
-    after_y = size_y - before_y - 1
-    before_x = (size_x - 1) // 2
-    # Horizontal maxima of every row, kept in a ring of size_y rows.
-    ring = np.zeros((size_y, width), image.dtype)
-    padded = np.zeros(width + size_x, image.dtype)
-    column_max = np.empty(width, image.dtype)
     flags = np.zeros(width, np.uint8)
     capacity = 4 * width
     rows = np.empty(capacity, np.int64)
     cols = np.empty(capacity, np.int64)
     n = 0
-    next_row = 0  # next image row whose horizontal maxima go into the ring
     for i in range(margin_y, height - margin_y):
-        last = min(i + after_y, height - 1)
-        while next_row <= last:
-            source = image[next_row]
-            for j in range(width):
-                padded[before_x + j] = source[j]
-            _window_max(padded, size_x, ring[next_row % size_y])
-            next_row += 1
-        first = max(i - before_y, 0)
-        for j in range(width):
-            column_max[j] = 0
-        for r in range(first, last + 1):
-            slot = ring[r % size_y]
-            for j in range(width):
-                a = column_max[j]
-                b = slot[j]
-                column_max[j] = a if a > b else b
         row = image[i]
+        dilated = dilation[i]
         for j in range(width):
             value = row[j]
-            flags[j] = (value > threshold) & (value == column_max[j])
+            flags[j] = (value > threshold) & (value == dilated[j])
         if n + width > capacity:
             capacity = 2 * capacity + width
             rows_grown = np.empty(capacity, np.int64)
@@ -372,6 +331,12 @@ def refine_centroids(
     """
     n_coords = coords.shape[0]
     n_mask = mask_y.shape[0]
+    # The mask as one span of columns per row: [span_start, span_stop) in row dy.
+    span_start = np.full(2 * radius_y + 1, 2 * radius_x + 1, np.int64)
+    span_stop = np.zeros(2 * radius_y + 1, np.int64)
+    for m in range(n_mask):
+        span_start[mask_y[m]] = min(span_start[mask_y[m]], mask_x[m])
+        span_stop[mask_y[m]] = max(span_stop[mask_y[m]], mask_x[m] + 1)
     height, width = image.shape
     upper_y = height - radius_y - 1
     upper_x = width - radius_x - 1
@@ -389,15 +354,21 @@ def refine_centroids(
         for _ in range(max_iterations):
             square_y = coord_y - radius_y
             square_x = coord_x - radius_x
-            # Integer sums: exact in any order.
+            # Integer sums: exact in any order, so row by row over the mask's spans.
             sum_y = 0
             sum_x = 0
             sum_mass = 0
-            for m in range(n_mask):
-                px = np.int64(image[square_y + mask_y[m], square_x + mask_x[m]])
-                sum_y += px * mask_y[m]
-                sum_x += px * mask_x[m]
-                sum_mass += px
+            for dy in range(2 * radius_y + 1):
+                row = image[square_y + dy]
+                row_mass = 0
+                row_x = 0
+                for dx in range(span_start[dy], span_stop[dy]):
+                    px = np.int64(row[square_x + dx])
+                    row_mass += px
+                    row_x += px * dx
+                sum_mass += row_mass
+                sum_x += row_x
+                sum_y += row_mass * dy
             mass = float(sum_mass)
             cm_ny = sum_y / mass
             cm_nx = sum_x / mass
@@ -448,7 +419,8 @@ def refine_centroids(
 
 @numba.njit(cache=True, nogil=True)
 def background_sums(raw_image, covered):  # pragma: no cover - numba
-    """Count, sum and sum of squares (int64, exact) of ``raw_image`` where ``covered == 0``."""
+    """Count, sum and sum of squares (int64, exact) of ``raw_image`` where ``covered == 0``
+    (branch-free: about half the pixels are background, a coin flip for a branch)."""
     height, width = raw_image.shape
     count = 0
     total = 0
@@ -457,9 +429,9 @@ def background_sums(raw_image, covered):  # pragma: no cover - numba
         raw_row = raw_image[i]
         covered_row = covered[i]
         for j in range(width):
-            if covered_row[j] == 0:
-                value = np.int64(raw_row[j])
-                count += 1
-                total += value
-                squares += value * value
+            outside = np.int64(covered_row[j] == 0)
+            value = np.int64(raw_row[j]) * outside
+            count += outside
+            total += value
+            squares += value * value
     return count, total, squares

@@ -7,8 +7,8 @@ Two engines behind :func:`locate`:
   16-bit frames (the cameras' formats) it runs the fused numba kernels of
   :mod:`tracking._kernels`: the band-pass (Gaussian low-pass minus boxcar, thresholded)
   one row at a time in float64 with scipy's operations in scipy's order, the conversion to
-  integers with the histogram that gives the percentile threshold, the grey dilation and
-  local-maximum test in one streaming pass, and trackpy's centre-of-mass refinement with the
+  integers with the histogram that gives the percentile threshold, the local-maximum test
+  on OpenCV's grey dilation, and trackpy's centre-of-mass refinement with the
   minmass cut applied before the characterisation; trackpy's own ``where_close`` and
   static-error formula finish. The candidates, positions, mass, size, ecc, signal and
   raw_mass are then trackpy's bit for bit (``ep`` to ~1e-13 relative: the background
@@ -587,8 +587,21 @@ def _locate_uint(
         warnings.warn("Image is completely black.", UserWarning, stacklevel=4)
         return {c: np.empty(0) for c in columns}
     size = [int(2 * s / np.sqrt(2)) for s in separation]
-    coords = _kernels.maxima(
-        image, size[0], size[1], math.floor(level), int(margin[0]), int(margin[1])
+    # scipy's grey_dilation puts an even box's extra pixel after the centre: OpenCV's
+    # anchor (size - 1) // 2 does the same.
+    anchor = ((size[1] - 1) // 2, (size[0] - 1) // 2)
+    dilation = _buffer("dilation", shape, dtype)
+    cv2.dilate(
+        image,
+        np.ones(size, np.uint8),
+        dst=dilation,
+        anchor=anchor,
+        borderType=cv2.BORDER_CONSTANT,
+        borderValue=0,
+    )
+    # For integer pixels, value > level is value > floor(level).
+    coords = _kernels.maxima_of_dilation(
+        image, dilation, dtype.type(math.floor(level)), int(margin[0]), int(margin[1])
     )
     if len(coords) == 0:
         warnings.warn("Image contains no local maxima.", UserWarning, stacklevel=4)
