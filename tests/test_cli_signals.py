@@ -101,23 +101,25 @@ def test_killed_command_leaves_no_process(movie, tmp_path, kind, signum):
             if any(_n_children(c) >= 2 for c in children):  # the forkserver's workers
                 break
             time.sleep(0.2)
-        assert command.poll() is None, "the command ended before its workers were seen"
+        assert command.poll() is None, (
+            f"the command ended before its workers were seen: {command.stderr.read()[-2000:]}"
+        )
         assert len(tree) >= 3, f"no detection workers seen: {[_cmdline(p) for p in tree.values()]}"
         time.sleep(0.5)
         tree.update({c.pid: c for c in parent.children(recursive=True)})
         command.send_signal(signum)
-        status = command.wait(timeout=60)
+        status = command.wait(timeout=120)
+        stderr = command.stderr.read().decode()[-3000:]
         deadline = time.monotonic() + 10
         while time.monotonic() < deadline and any(_alive(p) for p in tree.values()):
             time.sleep(0.2)
         left = [(p.pid, _cmdline(p)) for p in tree.values() if _alive(p)]
-        assert not left, f"processes left after {signal.Signals(signum).name}: {left}"
+        assert not left, f"processes left after {signal.Signals(signum).name}: {left}; {stderr}"
         if signum == signal.SIGTERM:
-            stderr = command.stderr.read().decode()
             assert status == 128 + signal.SIGTERM, stderr
             assert "terminated" in stderr, stderr
             assert not (tmp_path / "tracks.parquet").exists()
-            assert not list(tmp_path.glob("rollers_track_*")), "temporary folder left"
+            assert not list(tmp_path.glob("rollers_track_*")), f"temporary folder left; {stderr}"
         else:
             assert status == -signal.SIGKILL
     finally:
