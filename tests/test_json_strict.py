@@ -88,9 +88,15 @@ def test_command_outputs_parse_strictly(tmp_path, capsys, strict_json_files):
     assert any(value is None for value in summary.values())  # NaN statistics came out null
     capsys.readouterr()
 
-    flat = np.random.default_rng(0).normal(1000, 20, (96, 96)).clip(0, 65535)
-    picture = tmp_path / "flat.png"
-    cv2.imwrite(str(picture), flat.astype(np.uint16))
+    # Three bright posts (b = 10 um at 1.15 um/px): a picture with no post exits 3 and
+    # writes nothing, so it would not exercise the lattice files.
+    rows, cols = np.mgrid[:128, :128]
+    image = np.full((128, 128), 1000.0)
+    for col, row in [(30, 40), (90, 35), (60, 95)]:
+        image += 3000 / (1 + np.exp((np.hypot(cols - col, rows - row) - 8.7) / 0.8))
+    image = np.random.default_rng(0).normal(image, 20).clip(0, 65535)
+    picture = tmp_path / "posts.png"
+    cv2.imwrite(str(picture), image.astype(np.uint16))
     lattice = tmp_path / "posts.json"
     args = ["lattice", str(picture), "--pixel-size", "1.15", "-o", str(lattice), "--json"]
     assert main([*args, "--post-radius-um", "10"]) == 0
