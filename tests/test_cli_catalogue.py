@@ -1831,7 +1831,28 @@ ISSUE_14_OTHERS = [
 
 # One list per helper: add your cases to yours (kept apart so that merges do not collide).
 H15_CASES: list[Case] = []  # table readers, movie formats, tracking defaults (issue 15)
-H16_CASES: list[Case] = []  # post segmentation (issue 16)
+
+
+def _noise_png(inputs: Inputs) -> None:
+    import cv2
+
+    rng = np.random.default_rng(0)
+    noise = (100 + 10 * rng.normal(size=(128, 128))).clip(0, 255).astype(np.uint8)
+    cv2.imwrite(str(inputs.work / "noise.png"), noise)
+
+
+# post segmentation (issue 16; issue 14 item 2: an empty result said so, never silently;
+# the 128^2 movie median whose posts were missed is tests/test_segment_posts.py's
+# test_small_movie_median_posts_are_found_and_an_empty_picture_is_said_so)
+H16_CASES: list[Case] = [
+    Case(
+        "lattice on a picture of noise: no posts, said why, exit 3",
+        argv=("lattice", "{work}/noise.png", "--pixel-size", "1.15", "-o", "{work}/n.parquet"),
+        build=_noise_png,
+        status=3,
+        message="no posts found in {work}/noise.png: the picture shows no two well-separated",
+    ),
+]
 H17_CASES: list[Case] = []  # detection speed, worker processes (issue 17)
 H18_CASES: list[Case] = []  # simulation engine and sweeps (issue 18)
 

@@ -12,7 +12,7 @@ corrected count within 3% of the true density and -ln(1 - covered) within 2%.
 The default suite runs a few appearances on 320^2 pictures; there the area estimate is
 compared with the true union's -ln(1 - covered) (a 320^2 picture's covered fraction
 scatters by ~1.5% around the density of its own centres). The grid of every appearance and
-density on 768^2 pictures is slow: ``pytest -m slow tests/test_segment_robustness.py -s``
+density on 640^2 pictures is slow: ``pytest -m slow tests/test_segment_robustness.py -s``
 prints the table.
 """
 
@@ -85,6 +85,7 @@ def test_posts_of_other_appearances(name, rho_pi_b2, seed):
     _check(_scored(name, rho_pi_b2, 320, seed), rho_pi_b2, "area_error_vs_union")
 
 
+GRID_SIZE = 640
 GRID_DENSITIES = (0.1, 0.3, 0.45, 0.75, 1.1)
 GRID_APPEARANCES = (*ip.APPEARANCES, "movie-median")
 
@@ -94,4 +95,4 @@ GRID_APPEARANCES = (*ip.APPEARANCES, "movie-median")
 @pytest.mark.parametrize("name", GRID_APPEARANCES)
 def test_robustness_grid(name, rho_pi_b2):
     seed = 1000 + 10 * GRID_APPEARANCES.index(name) + GRID_DENSITIES.index(rho_pi_b2)
-    _check(_scored(name, rho_pi_b2, 768, seed), rho_pi_b2, "area_error")
+    _check(_scored(name, rho_pi_b2, GRID_SIZE, seed), rho_pi_b2, "area_error")

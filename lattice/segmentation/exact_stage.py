@@ -4,7 +4,7 @@ the exact picture model (:mod:`~rollers.lattice.segmentation.exact_model`), with
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from rollers.lattice.segmentation.exact_model import (
@@ -15,6 +15,7 @@ from rollers.lattice.segmentation.exact_model import (
     gaussian_kernel,
     picture_model,
 )
+from rollers.lattice.segmentation.hidden import visible_edge_fractions
 from rollers.lattice.segmentation.profile import Profile
 from scipy import ndimage
 from scipy.spatial import cKDTree
@@ -28,6 +29,7 @@ from skimage.feature import peak_local_max
 MIN_PAIR_SEPARATION = 0.05
 FAR_PARTNER_SEPARATION = 0.5  # a far-partner pair must end this far apart (times R)
 FAR_PARTNER_ITERATIONS = 10  # Gauss-Newton steps from the far start (5 from the others)
+SCREEN_VISIBLE_EDGE = 0.25  # removals are judged on discs showing less of their edge
 
 
 @dataclass(frozen=True)
@@ -172,7 +174,9 @@ def _try_additions(coverage, centres, touched, radius, sigma, variance, rules, f
         trial = np.vstack([local, q])
         movable = np.array([*slots, len(local)], dtype=np.int64)
         after = crop.refit(trial, movable)
-        if before - after > rules.split_chi2 * variance:
+        # a new disc that ends on an old one is a split's business (and its rules)
+        apart = np.hypot(*(trial[:-1] - trial[-1]).T).min() >= rules.min_pair_separation * radius
+        if apart and before - after > rules.split_chi2 * variance:
             centres[neighbours] = trial[slots]
             touched[neighbours] = True
             added.append(trial[-1].copy())
@@ -295,7 +299,12 @@ def _remove_weak_exact(coverage, centres, radius, sigma, threshold, judged, prof
     # then judged with their neighbours refitted (which can only lower the cost further)
     screen = np.full(len(centres), np.inf)
     tree = cKDTree(centres)
-    for k in np.flatnonzero(judged):
+    # a disc that shows a quarter of its edge costs hundreds of noise variances to remove
+    # at any usable SNR (each exposed edge pixel ~0.25 coverage^2): not screened further
+    # (a disc beside another shares its edge: always judged)
+    visible = visible_edge_fractions(centres, radius, n_angles=256)
+    close = tree.query(centres, k=2)[0][:, 1] < 0.5 * radius if len(centres) > 1 else visible < 0
+    for k in np.flatnonzero(judged & ((visible < SCREEN_VISIBLE_EDGE) | close)):
         crop = Crop(coverage, centres, tree, centres[k : k + 1], radius, sigma, profile)
         local = centres[crop.members]
         screen[k] = crop.misfit(local[crop.members != k]) - crop.misfit(local)
@@ -363,7 +372,7 @@ def single_post_gains(
     sigma: float,
     variance: float,
     rules: ExactRules,
-    max_posts: int = 48,
+    max_posts: int = 32,
     profile: Profile | None = None,
 ) -> dict[str, np.ndarray]:
     """What the picture's own single posts gain from a false second disc, in variances.
@@ -441,6 +450,38 @@ FALSE_GAIN_MARGIN = 1.5  # the rules stay this far above it
 MIN_SINGLE_POSTS = 20
 
 
+PAIR_MARGIN = 3.0  # a true pair must be able to gain this many times the split threshold
+PAIR_SEPARATIONS = (0.05, 0.065, 0.08, 0.1, 0.125, 0.15, 0.2, 0.25, 0.3)  # times R
+
+
+def resolvable_pair_separation(
+    radius: float, sigma: float, variance: float, needed: float, profile: Profile | None = None
+) -> float:
+    """The closest pair (times ``R``) that this picture can tell from one post.
+
+    A noise-free pair at separation ``d`` (the picture model of two discs, isolated) is
+    fitted with one disc; the misfit left, in noise variances, is the most a true pair at
+    ``d`` can gain from being split (a pair in a cluster shows less edge, and gains
+    less). The smallest ``d`` of ``PAIR_SEPARATIONS`` where it reaches ``needed`` is
+    returned (the largest when none does). Below it a "pair" is as likely the picture's
+    departure from the model as two posts: on a roller movie's median at SNR ~11 the false
+    pairs kept sat 0.07-0.18 R apart.
+    """
+    half = math.ceil(2.0 * radius + 4.0 * sigma + 8.0)
+    shape = (2 * half + 1, 2 * half + 1)
+    origin = np.array([[half + 0.3, half + 0.1]])
+    for d in PAIR_SEPARATIONS:
+        shift = np.array([0.5 * d * radius, 0.0])
+        pair = np.vstack([origin - shift, origin + shift])
+        picture = picture_model(pair, radius, sigma, shape, profile=profile)
+        one = origin.copy()
+        crop = Crop(picture, one, cKDTree(one), one, radius, sigma, profile)
+        left = crop.refit(crop.centres.copy(), np.array([0], dtype=np.int64), iterations=8)
+        if left / variance >= needed:
+            return d
+    return PAIR_SEPARATIONS[-1]
+
+
 def calibrated_rules(
     coverage: np.ndarray,
     centres: np.ndarray,
@@ -460,8 +501,15 @@ def calibrated_rules(
     their z-scores. On a picture the model draws well they stay as given.
     """
     variance = max(noise, 1e-6) ** 2
+    separation = resolvable_pair_separation(
+        radius, sigma, variance, PAIR_MARGIN * rules.split_chi2, profile
+    )
+    rules = replace(rules, min_pair_separation=max(rules.min_pair_separation, separation))
     gains = single_post_gains(coverage, centres, radius, sigma, variance, rules, profile=profile)
-    info = {"single_posts": len(gains["split"])}
+    info = {
+        "single_posts": len(gains["split"]),
+        "min_pair_separation": rules.min_pair_separation,
+    }
     if len(gains["split"]) < MIN_SINGLE_POSTS:
         return rules, info
     false = np.concatenate([gains["split"], gains["add"]])

@@ -135,17 +135,29 @@ def _convolve_same(image: np.ndarray, kernel: np.ndarray) -> np.ndarray:
     return full[half : half + image.shape[0], half : half + image.shape[1]]
 
 
-def split_pairs(coverage, centres, radius, s, threshold) -> tuple[np.ndarray, np.ndarray]:
+def split_pairs(
+    coverage, centres, radius, s, threshold, changed=None
+) -> tuple[np.ndarray, np.ndarray]:
     """Replace each disc that two close discs explain better by that pair (see
-    :func:`lattice.segmentation.fast_kernels.split_gains`); the next refit and removal decide."""
+    :func:`lattice.segmentation.fast_kernels.split_gains`); the next refit and removal decide.
+    ``changed`` (positions of the last round's changes) limits the trials to the discs
+    within ``3 R`` of them (the others were tried on the same picture model); None: all."""
     if len(centres) == 0:
         return centres, np.zeros((0, 2))
     centres = np.ascontiguousarray(centres, dtype=np.float64)
     active = np.ones(len(centres), dtype=np.bool_)
     logfree = model.log_free_map(centres, active, radius, s, *coverage.shape)
+    tried = active.copy()
+    if changed is not None:
+        from scipy.spatial import cKDTree
+
+        reach = 3.0 * radius
+        tried = np.zeros(len(centres), dtype=np.bool_)
+        if len(changed):
+            tried = cKDTree(changed).query(centres, distance_upper_bound=reach)[0] < np.inf
     deltas = np.array([0.35, 0.6, 1.0, 1.5, 2.2]) * (radius / 8.7)
     gains = model.split_gains(
-        centres, active, radius, s, coverage, logfree, deltas, threshold, SPLIT_AXES
+        centres, tried, radius, s, coverage, logfree, deltas, threshold, SPLIT_AXES
     )
     chosen = gains[:, 0] > threshold
     if not chosen.any():

@@ -266,7 +266,10 @@ def _fit_discs(
         # and neighbours that drifted over a hidden post hide it): the refit and the
         # removal of the next round decide
         added = proposals(coverage, centres, radius, s, ADD_FRACTION * threshold)
-        kept, pairs = split_pairs(coverage, centres, radius, s, ADD_FRACTION * threshold)
+        # every disc in the first rounds (the edge width s is fitted from round 2 on),
+        # then only around the last changes
+        near = changed if round_index >= 2 else None
+        kept, pairs = split_pairs(coverage, centres, radius, s, ADD_FRACTION * threshold, near)
         info["added"] += len(added)
         info["removed"] += removed
         info["split"] += len(pairs) // 2

@@ -113,7 +113,7 @@ def run(args: argparse.Namespace) -> int:
     if result.lattice.n == 0:
         # an empty lattice is an answer, not an error, but never a silent one
         print(
-            f"rollers lattice: no posts found in {args.image}: "
+            f"rollers lattice: error: no posts found in {args.image}: "
             f"{result.info.get('empty_reason', 'no post fitted')}; nothing written "
             f"(exit status {EXIT_NO_POSTS}). Check --polarity and --post-radius-um, or the "
             "picture itself.",
