@@ -315,28 +315,36 @@ def write_movie(
     path: Path, n_frames: int, size: int, n_rollers: int, seed: int, bit_depth: int = 16
 ) -> None:
     """A movie drawn here (not by the project's renderer), streamed to a BigTIFF: rollers
-    as the blobs of :func:`blob_frame` (sigma 1.3 px) moving at ~1.1 px per frame
-    (240 um/s at 188 fps and 1.15 um/px) with a slowly turning heading, reflected at the
-    edges."""
+    as Gaussian blobs (sigma 1.3 px, 600 photons peak) on the gradient of
+    :func:`blob_frame`, moving at ~1.1 px per frame (240 um/s at 188 fps and 1.15 um/px)
+    with a slowly turning heading, reflected at the edges. Photon noise in its Gaussian
+    limit (>= 100 photons a pixel) plus read noise, so a 2048^2 frame costs ~0.1 s."""
     import tifffile
 
     rng = np.random.default_rng(seed)
     position = rng.uniform(10, size - 10, (n_rollers, 2))
     heading = rng.uniform(0, 2 * np.pi, n_rollers)
     step = 240.0 / 188.0 / 1.15
-    yy, xx = np.mgrid[0:size, 0:size].astype(np.float64)
-    background = 100 + 150 * xx / size + 80 * yy / size
     gain = GAIN[bit_depth]
+    yy, xx = np.mgrid[0:size, 0:size].astype(np.float32)
+    photons = 100 + 150 * xx / size + 80 * yy / size
+    mean_adu = (gain * photons).astype(np.float32)
+    sigma_adu = np.sqrt(gain**2 * photons + (3 * gain) ** 2).astype(np.float32)
+    top = 2**bit_depth - 1
     with tifffile.TiffWriter(path, bigtiff=True) as tiff:
         for _ in range(n_frames):
-            photons = background.copy()
-            for (y, x), amplitude in zip(position, np.full(n_rollers, 600.0), strict=True):
+            frame = rng.standard_normal((size, size), dtype=np.float32)
+            frame *= sigma_adu
+            frame += mean_adu
+            for y, x in position:
                 rows = slice(max(int(y) - 6, 0), int(y) + 7)
                 cols = slice(max(int(x) - 6, 0), int(x) + 7)
                 r2 = (yy[rows, cols] - y) ** 2 + (xx[rows, cols] - x) ** 2
-                photons[rows, cols] += amplitude * np.exp(-r2 / (2 * 1.3**2))
-            adu = rng.poisson(photons) * gain + rng.normal(0, 3 * gain, photons.shape)
-            frame = np.clip(np.rint(adu), 0, 2**bit_depth - 1)
+                blob = 600 * np.exp(-r2 / (2 * 1.3**2))
+                shot = np.sqrt(gain**2 * blob) * rng.standard_normal(blob.shape)
+                frame[rows, cols] += gain * blob + shot
+            np.clip(frame, 0, top, out=frame)
+            np.rint(frame, out=frame)
             tiff.write(frame.astype(np.uint16), contiguous=True)
             heading += rng.normal(0, 0.1, n_rollers)
             position += step * np.column_stack([np.sin(heading), np.cos(heading)])
@@ -602,6 +610,95 @@ if __name__ == "__main__":
     movie.unlink()
 
 
+def _warm_worker() -> None:
+    from rollers.tracking._worker import warm_up
+
+    warm_up()
+
+
+def cluster_scaling(args, workdir: Path) -> None:
+    """[5] `track_movie(scheduler=...)` on 1 and 2 Dask workers (a separately started
+    ``dask scheduler`` and ``dask worker --nworkers N --nthreads 1`` on 127.0.0.1) against
+    the local run with 1 process; every run's tracks compared with the local ones."""
+    from distributed import Client
+    from rollers.tracking import track_movie
+
+    movie = workdir / "cluster.tif"
+    write_movie(movie, args.frames, args.size, args.rollers, seed=args.seed)
+    minmass = 300 * GAIN[16] * 1.3**2
+    options = {"diameter": 7, "minmass": minmass, "progress": False}
+    dask = str(Path(sys.executable).with_name("dask"))
+    scheduler_file = workdir / "scheduler.json"
+    scheduler_file.unlink(missing_ok=True)
+    common = ["--no-dashboard", "--scheduler-file", str(scheduler_file)]
+    quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL}
+    print(
+        f"\n[5] Dask: {args.frames} frames of {args.size}^2 px, {args.rollers} rollers, "
+        "chunks of 32 frames; wall seconds of track_movie (detection on the cluster, "
+        "linking and writing here)",
+        flush=True,
+    )
+    start = time.perf_counter()
+    local = track_movie(movie, 1.15, 188.0, processes=1, **options)
+    t_local = time.perf_counter() - start
+    print(f"    local, 1 process      : {t_local:6.1f} s ({len(local)} positions)")
+    scheduler = subprocess.Popen(
+        [dask, "scheduler", "--host", "127.0.0.1", "--port", "0", *common], **quiet
+    )
+    try:
+        while not scheduler_file.exists():
+            time.sleep(0.1)
+        address = json.loads(scheduler_file.read_text())["address"]
+        for n_workers in (1, 2):
+            worker = [dask, "worker", "--host", "127.0.0.1", "--nworkers", str(n_workers)]
+            workers = subprocess.Popen([*worker, "--nthreads", "1", *common], **quiet)
+            try:
+                with Client(address, set_as_default=False) as client:
+                    client.wait_for_workers(n_workers, timeout=120)
+                    # Imports and compiled kernels loaded first: a long-running cluster's
+                    # state, not its start-up, is what a movie meets.
+                    client.run(_warm_worker)
+                start = time.perf_counter()
+                remote = track_movie(
+                    movie,
+                    1.15,
+                    188.0,
+                    scheduler=address,
+                    chunk_cache=workdir / f"chunks_{n_workers}",
+                    **options,
+                )
+                seconds = time.perf_counter() - start
+                same = remote.reset_index(drop=True).equals(local.reset_index(drop=True))
+                print(
+                    f"    Dask, {n_workers} worker(s)    : {seconds:6.1f} s "
+                    f"({args.frames / seconds:5.2f} frames/s), tracks identical to local: "
+                    f"{same}",
+                    flush=True,
+                )
+            finally:
+                workers.terminate()
+                workers.wait(timeout=60)
+            if n_workers == 2:
+                # Every chunk cached: what is left is this process's serial part (reading
+                # the chunks, linking, writing), the floor of any cluster's time.
+                start = time.perf_counter()
+                track_movie(
+                    movie,
+                    1.15,
+                    188.0,
+                    scheduler=address,
+                    chunk_cache=workdir / "chunks_2",
+                    **options,
+                )
+                serial = time.perf_counter() - start
+                print(f"    all chunks cached    : {serial:6.1f} s (linking + I/O here)")
+    finally:
+        scheduler.terminate()
+        scheduler.wait(timeout=60)
+    movie.unlink()
+    print(f"    load average now {os.getloadavg()[0]:.1f}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--threads", type=int, default=1, help="threads of every engine (1)")
@@ -613,6 +710,7 @@ def main() -> None:
     parser.add_argument("--detect-only", action="store_true", help="only [1]")
     parser.add_argument("--movie-only", action="store_true", help="only [2] and [3]")
     parser.add_argument("--short-only", action="store_true", help="only [4]: a short movie")
+    parser.add_argument("--cluster-only", action="store_true", help="only [5]: 1 vs 2 Dask workers")
     parser.add_argument("--frames", type=int, default=1000, help="long movie (1000 frames)")
     parser.add_argument("--rollers", type=int, default=100)
     parser.add_argument("--processes", type=int, default=2)
@@ -643,6 +741,9 @@ def main() -> None:
     print(f"load average before: {os.getloadavg()}, threads per engine: {THREADS}", flush=True)
     if args.short_only:
         short_movie(workdir)
+        return
+    if args.cluster_only:
+        cluster_scaling(args, workdir)
         return
     if not args.movie_only:
         detection_table(args.detect_frames, args.size, args.seed, args.base, workdir)

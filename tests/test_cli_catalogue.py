@@ -1853,7 +1853,23 @@ H16_CASES: list[Case] = [
         message="no posts found in {work}/noise.png: the picture shows no two well-separated",
     ),
 ]
-H17_CASES: list[Case] = []  # detection speed, worker processes (issue 17)
+_TRACK = ("track", "{movie}", "--pixel-size", "1.15", "--fps", "100", "-o", "{work}/t.parquet")
+H17_CASES: list[Case] = [  # detection speed, worker processes, Dask (issue 17)
+    Case("track --processes two", (*_TRACK, "--processes", "two"), message="'auto'"),
+    Case("track --precision float16", (*_TRACK, "--precision", "float16"), message="invalid"),
+    Case(
+        "track --scheduler nobody listening",
+        (*_TRACK, "--minmass", "50", "--scheduler", "tcp://127.0.0.1:9"),
+        message="cannot connect",
+    ),
+    Case(
+        "locate precision='half'",
+        call=lambda i: __import__("rollers.tracking", fromlist=["locate"]).locate(
+            np.zeros((32, 32), np.uint16), 7, precision="half"
+        ),
+        message="precision must be one of",
+    ),
+]
 H18_CASES: list[Case] = []  # simulation engine and sweeps (issue 18)
 
 BLOCKS = {

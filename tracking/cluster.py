@@ -47,13 +47,10 @@ class ChunkStore:
     """
 
     def __init__(self, root: str | os.PathLike[str], identity: dict[str, Any]) -> None:
-        text = json.dumps(identity, sort_keys=True, default=str)
-        self.key = hashlib.sha256(text.encode()).hexdigest()[:16]
+        self._identity = json.dumps(identity, sort_keys=True, default=str)
+        self.key = hashlib.sha256(self._identity.encode()).hexdigest()[:16]
         self.folder = Path(root) / self.key
-        self.folder.mkdir(parents=True, exist_ok=True)
-        identity_file = self.folder / "identity.json"
-        if not identity_file.exists():
-            _atomic_write_bytes(identity_file, text.encode())
+        # Made at the first write: a refused run (no scheduler there) leaves nothing.
         for leftover in self.folder.glob(".*.part"):
             leftover.unlink(missing_ok=True)
 
@@ -64,6 +61,9 @@ class ChunkStore:
         return self.path(index).exists()
 
     def write(self, index: int, features: pd.DataFrame) -> None:
+        if not self.folder.exists():
+            self.folder.mkdir(parents=True, exist_ok=True)
+            _atomic_write_bytes(self.folder / "identity.json", self._identity.encode())
         target = self.path(index)
         partial = target.with_name(f".{target.name}.{os.getpid()}.part")
         features.to_parquet(partial, index=False)
