@@ -98,14 +98,33 @@ def _floor_quotient(total, size, inverse):  # pragma: no cover - numba
 
 
 @numba.njit(cache=True, nogil=True)
-def _box_row(column, mean_y, prefix, size_y, half_bx):  # pragma: no cover - numba
-    """Column means of the running column sums (truncated), and their running row sums
-    with the edges repeated (``prefix[j + size_x] - prefix[j]`` is a row box sum)."""
+def _box_row(column, mean_y, scratch, sums, size_y, half_bx):  # pragma: no cover - numba
+    """Column means of the running column sums (truncated), then their row sums over the
+    box with the edges repeated, into ``sums`` (exact integers)."""
     width = column.shape[0]
     inverse_y = 1.0 / size_y
     for j in range(width):
         mean_y[j] = np.int32(_floor_quotient(np.float64(column[j]), size_y, inverse_y))
+    size_x = 2 * half_bx + 1
+    if size_x <= 16:
+        # Small boxes: shifted vector additions (a running sum is one long chain of
+        # dependent additions).
+        edged = scratch[: width + 2 * half_bx]
+        for k in range(half_bx):
+            edged[k] = mean_y[0]
+            edged[half_bx + width + k] = mean_y[width - 1]
+        for j in range(width):
+            edged[half_bx + j] = mean_y[j]
+        for j in range(width):
+            sums[j] = edged[j]
+        for k in range(1, size_x):
+            shifted = edged[k : k + width]
+            for j in range(width):
+                sums[j] += shifted[j]
+        return
+    prefix = scratch
     total = np.int32(0)
+    prefix[0] = 0
     for k in range(half_bx):
         total += mean_y[0]
         prefix[k + 1] = total
@@ -115,6 +134,16 @@ def _box_row(column, mean_y, prefix, size_y, half_bx):  # pragma: no cover - num
     for k in range(half_bx):
         total += mean_y[width - 1]
         prefix[half_bx + width + k + 1] = total
+    for j in range(width):
+        sums[j] = prefix[j + size_x] - prefix[j]
+
+
+@numba.njit(cache=True, nogil=True)
+def _largest(values):  # pragma: no cover - numba
+    peak = 0.0
+    for value in values:
+        peak = max(peak, value)
+    return peak
 
 
 @numba.njit(cache=True, nogil=True)
@@ -147,13 +176,14 @@ def _bandpass_unrolled(image, ky, kx, size_y, size_x, threshold, out):  # pragma
     column = np.zeros(width, np.int32)
     _start_columns(image, column, half_by)
     mean_y = np.empty(width, np.int32)
-    prefix = np.zeros(width + 2 * half_bx + 1, np.int32)
+    scratch = np.zeros(width + 2 * half_bx + 1, np.int32)
+    box_sums = np.empty(width, np.int32)
     # Weights in locals: loads from an array that a store might alias are not hoisted.
     y0, y1, y2, y3, y4 = ky[0], ky[1], ky[2], ky[3], ky[4]
     x0, x1, x2, x3, x4 = kx[0], kx[1], kx[2], kx[3], kx[4]
-    peak = 0.0
+    peaks = np.zeros(width, out.dtype)
     for i in range(height):
-        _box_row(column, mean_y, prefix, size_y, half_bx)
+        _box_row(column, mean_y, scratch, box_sums, size_y, half_bx)
         # Rows outside the frame are zeros (scipy's constant mode): (0 + x) * w = x * w.
         u4 = image[i - 4] if i >= 4 else zeros
         u3 = image[i - 3] if i >= 3 else zeros
@@ -178,13 +208,15 @@ def _bandpass_unrolled(image, ky, kx, size_y, size_x, threshold, out):  # pragma
             acc += (padded[j + 1] + padded[j + 7]) * x1
             acc += (padded[j + 2] + padded[j + 6]) * x2
             acc += (padded[j + 3] + padded[j + 5]) * x3
-            box = _floor_quotient(np.float64(prefix[j + size_x] - prefix[j]), size_x, inverse_x)
+            box = _floor_quotient(np.float64(box_sums[j]), size_x, inverse_x)
             value = acc - _as(box, y0)
             target[j] = value if value >= threshold else 0.0
-        for j in range(width):
-            peak = max(peak, target[j])
+        for j in range(width):  # elementwise (vectorised), reduced once at the end
+            a = peaks[j]
+            b = target[j]
+            peaks[j] = a if a > b else b
         _advance_columns(image, column, i, half_by)
-    return peak
+    return _largest(peaks)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -203,10 +235,11 @@ def _bandpass_general(  # pragma: no cover - numba
     column = np.zeros(width, np.int32)
     _start_columns(image, column, half_by)
     mean_y = np.empty(width, np.int32)
-    prefix = np.zeros(width + 2 * half_bx + 1, np.int32)
-    peak = 0.0
+    scratch = np.zeros(width + 2 * half_bx + 1, np.int32)
+    box_sums = np.empty(width, np.int32)
+    peaks = np.zeros(width, out.dtype)
     for i in range(height):
-        _box_row(column, mean_y, prefix, size_y, half_bx)
+        _box_row(column, mean_y, scratch, box_sums, size_y, half_bx)
         line = padded[half_kx : half_kx + width]
         source = image[i]
         for j in range(width):
@@ -234,13 +267,15 @@ def _bandpass_general(  # pragma: no cover - numba
                 lowpass[j] += (left[j] + right[j]) * weight
         target = out[i]
         for j in range(width):
-            box = _floor_quotient(np.float64(prefix[j + size_x] - prefix[j]), size_x, inverse_x)
+            box = _floor_quotient(np.float64(box_sums[j]), size_x, inverse_x)
             value = lowpass[j] - box
             target[j] = value if value >= threshold else 0.0
-        for j in range(width):
-            peak = max(peak, target[j])
+        for j in range(width):  # elementwise (vectorised), reduced once at the end
+            a = peaks[j]
+            b = target[j]
+            peaks[j] = a if a > b else b
         _advance_columns(image, column, i, half_by)
-    return peak
+    return _largest(peaks)
 
 
 @numba.njit(cache=True, nogil=True)

@@ -645,9 +645,7 @@ def _locate_uint(
             "No maxima survived mass- and size-based filtering.", UserWarning, stacklevel=4
         )
     if characterize and len(results):
-        covered = _buffer("covered", shape, np.uint8)
-        np.greater(image, 0, out=covered.view(bool))
-        covered = cv2.dilate(covered, structure, borderType=cv2.BORDER_CONSTANT, borderValue=0)
+        covered = _disc_dilation(image, structure, shape)
         count, total, squares = _kernels.background_sums(raw_image, covered)
         if count == 0:
             black_level, noise = np.nan, np.nan
@@ -659,6 +657,54 @@ def _locate_uint(
         mass = refined["raw_mass"] - N_binary_mask(tuple(radius), 2) * black_level
         refined["ep"] = np.asarray(_static_error(mass, noise, tuple(radius), tuple(noise_size)))
     return refined
+
+
+def _disc_dilation(image: np.ndarray, structure: np.ndarray, shape) -> np.ndarray:
+    """``binary_dilation(image > 0, structure)`` (uint8 0/1), the disc as a union of
+    centred rectangles: OpenCV dilates by a rectangle in two fast 1-D passes, by a disc
+    in one slow 2-D pass, and the dilation by a union is the union of the dilations."""
+    import cv2
+
+    nonzero = _buffer("nonzero", shape, np.uint8)
+    np.greater(image, 0, out=nonzero.view(bool))
+    covered = _buffer("covered", shape, np.uint8)
+    part = _buffer("part", shape, np.uint8)
+    rectangles = _disc_rectangles(structure.tobytes(), structure.shape)
+    for k, (height, width) in enumerate(rectangles):
+        kernel = np.ones((height, width), np.uint8) if k or len(rectangles) > 1 else structure
+        cv2.dilate(
+            nonzero,
+            kernel,
+            dst=covered if k == 0 else part,
+            borderType=cv2.BORDER_CONSTANT,
+            borderValue=0,
+        )
+        if k:
+            cv2.bitwise_or(covered, part, dst=covered)
+    return covered
+
+
+@functools.lru_cache(maxsize=8)
+def _disc_rectangles(mask_bytes: bytes, shape: tuple[int, int]) -> tuple[tuple[int, int], ...]:
+    """Centred rectangles (height, width) whose union is the symmetric mask."""
+    mask = np.frombuffer(mask_bytes, np.uint8).reshape(shape).astype(bool)
+    centre_y, centre_x = shape[0] // 2, shape[1] // 2
+    half_widths = {}
+    for dy in range(shape[0]):
+        columns = np.flatnonzero(mask[dy])
+        if len(columns):
+            half_widths[abs(dy - centre_y)] = centre_x - columns[0]
+    rectangles = []
+    for width in sorted(set(half_widths.values())):
+        reach = max(dy for dy, w in half_widths.items() if w >= width)
+        rectangles.append((int(2 * reach + 1), int(2 * width + 1)))
+    union = np.zeros(shape, bool)
+    for height, width in rectangles:
+        top, left = centre_y - height // 2, centre_x - width // 2
+        union[top : top + height, left : left + width] = True
+    if not np.array_equal(union, mask):  # not a disc-like mask: no shortcut
+        return (shape,)
+    return tuple(rectangles)
 
 
 def _bandpass_cv(
