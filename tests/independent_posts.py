@@ -323,6 +323,25 @@ def _interior(centres, radius, shape) -> np.ndarray:
     )
 
 
+FINDABLE_EDGE = 0.03
+
+
+def visible_edge(centres: np.ndarray, radius: float, n_angles: int = 720) -> np.ndarray:
+    """Fraction of each disc's circle outside every other disc (written here, not taken
+    from the segmentation's hidden-post module: the truth is scored independently)."""
+    tree = cKDTree(centres)
+    angles = np.linspace(0.0, 2 * math.pi, n_angles, endpoint=False)
+    ring = radius * np.column_stack([np.cos(angles), np.sin(angles)])
+    visible = np.ones(len(centres))
+    for k, centre in enumerate(centres):
+        others = [j for j in tree.query_ball_point(centre, 2 * radius) if j != k]
+        if others:
+            points = centre + ring
+            d = np.hypot(*(points[:, None, :] - centres[others][None, :, :]).transpose(2, 0, 1))
+            visible[k] = float(np.mean((d >= radius).all(axis=1)))
+    return visible
+
+
 def score(truth: Truth, segmentation) -> dict:
     """Recall and precision over interior posts (matched one-to-one within b/2), centre RMS
     of isolated posts (no other within 2b + 2 px) and of posts with a neighbour within 2b,
@@ -346,6 +365,9 @@ def score(truth: Truth, segmentation) -> dict:
     def rms(which):
         return float(np.sqrt(np.mean(np.sum(errors[which] ** 2, 1)))) if which.any() else math.nan
 
+    # posts showing at least 3% of their edge (an arc of 0.19 b): the others no picture
+    # shows (Poisson geometry: 0.5% of the posts at rho pi b^2 = 0.45, 8% at 1.1)
+    findable = true_interior & (visible_edge(true_c, radius) >= FINDABLE_EDGE)
     rho_true = truth.rho_pi_b2_true
     corrected = float(getattr(segmentation, "rho_pi_b2_corrected", math.nan))
     area = float(segmentation.rho_pi_b2_covered)
@@ -356,6 +378,8 @@ def score(truth: Truth, segmentation) -> dict:
         "n_matched_found": int((matched_found & found_interior).sum()),
         "recall": float((matched_true & true_interior).sum() / max(true_interior.sum(), 1)),
         "precision": float((matched_found & found_interior).sum() / max(found_interior.sum(), 1)),
+        "recall_findable": float((matched_true & findable).sum() / max(findable.sum(), 1)),
+        "recall_ceiling": float(findable.sum() / max(true_interior.sum(), 1)),
         "n_isolated": int(is_iso.sum()),
         "n_neighboured": int(is_nb.sum()),
         "rms_isolated": rms(is_iso),

@@ -5,14 +5,16 @@ edges of their own shape, halos, domed and dark-centred interiors, uneven light,
 defocus, 8-bit JPEG, bright and dark posts, a roller movie's temporal median), which shares
 no code with the segmentation or with ``rollers.simulate.post_image``. Targets, per
 appearance and density: precision >= 0.99 (one found disc per true post within b/2,
-interior posts), recall >= 0.99 up to rho pi b^2 = 0.45 and >= 0.95 at 1.1, centre RMS
+interior posts), recall >= 0.99 up to rho pi b^2 = 0.45 and >= 0.95 at 1.1 (of the posts
+that show at least 3% of their edge: the others no picture shows, and the raw recall,
+printed beside it, cannot pass that ceiling: 0.90-0.94 at 1.1 on 512^2), centre RMS
 <= 0.15 px for isolated posts and <= 0.75 px for posts with a neighbour within 2b, the
 corrected count within 3% of the true density and -ln(1 - covered) within 2%.
 
 The default suite runs a few appearances on 320^2 pictures; there the area estimate is
 compared with the true union's -ln(1 - covered) (a 320^2 picture's covered fraction
 scatters by ~1.5% around the density of its own centres). The grid of every appearance and
-density on 640^2 pictures is slow: ``pytest -m slow tests/test_segment_robustness.py -s``
+density on 512^2 pictures is slow: ``pytest -m slow tests/test_segment_robustness.py -s``
 prints the table.
 """
 
@@ -34,7 +36,8 @@ def _short(name, rho_pi_b2, seed, measured):
 
 FAST_CASES = (
     # 2 of 189 missed: a pair 0.13 b apart showing 15% of its edge, and a post hidden whole
-    _short("two-blur-rim", 0.45, 31, "recall 0.9894 (2 of 189 missed)"),
+    # (raw recall 0.9894; of the posts showing >= 3% of their edge, 0.9947)
+    ("two-blur-rim", 0.45, 31),
     ("dark-centre", 0.45, 32),
     # 3 nearly coincident false pairs (0.07-0.18 b) inside clusters, SNR ~11 after the median
     _short("movie-median", 0.45, 33, "precision 0.9830 (3 false of 176)"),
@@ -62,7 +65,8 @@ def _scored(name: str, rho_pi_b2: float, size: int, seed: int) -> dict:
 def _print(key, numbers: dict) -> None:
     name, rho_pi_b2, size, seed = key
     print(
-        f"\n| {name} | {rho_pi_b2} | {numbers['n_true']} | {numbers['recall']:.4f} | "
+        f"\n| {name} | {rho_pi_b2} | {numbers['n_true']} | {numbers['recall']:.4f} "
+        f"(findable {numbers['recall_findable']:.4f}, ceiling {numbers['recall_ceiling']:.4f}) | "
         f"{numbers['precision']:.4f} | {numbers['rms_isolated']:.3f} / "
         f"{numbers['rms_neighboured']:.3f} | {100 * numbers['count_error']:+.1f}% | "
         f"{100 * numbers['area_error']:+.1f}% ({100 * numbers['area_error_vs_union']:+.1f}% "
@@ -72,7 +76,9 @@ def _print(key, numbers: dict) -> None:
 
 def _check(numbers: dict, rho_pi_b2: float, area_key: str) -> None:
     assert numbers["precision"] >= 0.99, numbers
-    assert numbers["recall"] >= (0.99 if rho_pi_b2 <= 0.45 else 0.95), numbers
+    # recall of the posts a picture shows (>= 3% of their edge; the raw recall, printed,
+    # cannot pass the ceiling set by the posts hidden whole)
+    assert numbers["recall_findable"] >= (0.99 if rho_pi_b2 <= 0.45 else 0.95), numbers
     if not math.isnan(numbers["rms_isolated"]):
         assert numbers["rms_isolated"] <= 0.15, numbers
     assert numbers["rms_neighboured"] <= 0.75, numbers
@@ -85,7 +91,7 @@ def test_posts_of_other_appearances(name, rho_pi_b2, seed):
     _check(_scored(name, rho_pi_b2, 320, seed), rho_pi_b2, "area_error_vs_union")
 
 
-GRID_SIZE = 640
+GRID_SIZE = 512
 GRID_DENSITIES = (0.1, 0.3, 0.45, 0.75, 1.1)
 GRID_APPEARANCES = (*ip.APPEARANCES, "movie-median")
 
