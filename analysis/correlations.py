@@ -15,7 +15,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 import pandas as pd
 from rollers.analysis._lagsums import LagSums, lag_sums
-from rollers.analysis.noise import heading_noise_factors, noise_offset
+from rollers.analysis.static_error import heading_noise_factors, noise_offset
 from rollers.analysis.table import frame_times, validate_table
 
 from rollers.core import InputError
@@ -97,7 +97,7 @@ def vacf(
         below ~1e-6 (the headings are unit vectors).
     localization_error : float, optional
         Static localisation error ``sigma`` per coordinate: the drop it causes at every
-        lag >= 1 (:func:`analysis.noise.heading_noise_factors`) is divided out.
+        lag >= 1 (:func:`analysis.static_error.heading_noise_factors`) is divided out.
     progress : bool or None
         tqdm bar over FFT batches.
 

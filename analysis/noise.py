@@ -35,8 +35,9 @@ frames) by a random angle of variance ``2 sigma^2 / |d|^2``, so the heading
 autocorrelation of :func:`analysis.vacf` drops by a constant factor at every lag >= 1
 (a deeper one at lag ``k``, where two displacements share a position), and ``t_half``
 shortens: +12 % in ``D_half`` on SNR-4 movies with 1-frame velocities.
-:func:`heading_noise_factors` gives that factor lag by lag; :func:`analysis.vacf` and
-:func:`analysis.angular_diffusivity` divide it out when given ``localization_error=``.
+:func:`rollers.analysis.static_error.heading_noise_factors` gives that factor lag by lag;
+:func:`analysis.vacf` and :func:`analysis.angular_diffusivity` divide it out when given
+``localization_error=``.
 """
 
 from __future__ import annotations
@@ -46,11 +47,12 @@ import warnings
 
 import numpy as np
 import pandas as pd
+from rollers.analysis.correlations import msd
+from rollers.analysis.static_error import N_COORDINATES
 from rollers.analysis.table import validate_table
 
 from rollers.core import InputError
 
-N_COORDINATES = 2
 _GAUSSIAN_MAD = 0.6744897501960817  # median |z| of a standard normal
 _MOTIONS = ("smooth", "diffusive")
 
@@ -116,8 +118,6 @@ def _from_differences(table: pd.DataFrame, order: int) -> float:
 
 
 def _from_msd_intercept(table: pd.DataFrame, max_lag: int) -> float:
-    from rollers.analysis.correlations import msd  # correlations imports this module
-
     curve = msd(table, max_lag_frames=max_lag)
     curve = curve.loc[curve["lag_frames"] >= 1]
     if len(curve) < 3:
@@ -136,68 +136,6 @@ def _from_msd_intercept(table: pd.DataFrame, max_lag: int) -> float:
         )
         return 0.0
     return math.sqrt(offset / (2 * N_COORDINATES))
-
-
-def noise_offset(sigma: float) -> float:
-    """The constant ``2 d sigma**2`` that static error adds to the MSD at every lag >= 1."""
-    sigma = float(sigma)
-    if not (math.isfinite(sigma) and sigma >= 0):
-        raise InputError(f"localization_error must be a finite number >= 0, got {sigma!r}")
-    return 2 * N_COORDINATES * sigma**2
-
-
-def heading_noise_factors(
-    table: pd.DataFrame, sigma: float, lag_frames: int, n_lags: int
-) -> np.ndarray:
-    """Factor by which static error lowers the heading autocorrelation at each lag.
-
-    A displacement ``d`` over ``lag_frames`` has its heading turned by an error of
-    variance ``2 s`` with ``s = sigma^2 / |d_true|^2`` (first order in the error). Two
-    headings with independent errors then have ``<cos(dtheta_1 - dtheta_2)>`` lowered by
-    ``exp(-2 s)``; at lag ``k = lag_frames`` the two displacements share a position, their
-    errors anticorrelate, and the factor is ``exp(-3 s)``; at lag 0 it is 1.
-    ``|d_true|^2`` is the median measured ``|d|^2`` minus ``4 sigma^2``: per-displacement
-    values would let the error in ``|d|`` itself (Jensen) overcorrect. Valid while ``s``
-    is small (``2 sigma`` well below a typical displacement): a first-order correction,
-    not a deconvolution.
-
-    Parameters
-    ----------
-    table : DataFrame
-        Trajectory table with uniform frames.
-    sigma : float
-        Static localisation error per coordinate (length unit).
-    lag_frames : int
-        Frames over which the velocities are taken.
-    n_lags : int
-        Number of lags (0 .. n_lags - 1) to return.
-
-    Returns
-    -------
-    ndarray
-        ``g[n]`` such that ``VACF_measured(n) = g[n] VACF_true(n)``.
-    """
-    from rollers.analysis._lagsums import heading_rows  # the VACF's own displacements
-
-    offset = noise_offset(sigma)
-    factors = np.ones(n_lags)
-    if offset == 0 or n_lags < 2:
-        return factors
-    dx, dy, valid = heading_rows(table, int(lag_frames))
-    squared = (dx**2 + dy**2)[valid]
-    if len(squared) == 0:
-        return factors
-    true_squared = float(np.median(squared)) - offset
-    if true_squared <= 0:
-        raise InputError(
-            f"localization_error {sigma:g} is as large as the typical displacement over "
-            f"{lag_frames} frame(s): take velocities over more frames"
-        )
-    half_var = sigma**2 / true_squared
-    factors[1:] = math.exp(-2 * half_var)
-    if lag_frames < n_lags:
-        factors[lag_frames] = math.exp(-3 * half_var)
-    return factors
 
 
 def _integer_at_least(value, minimum: int, name: str) -> int:

@@ -5,7 +5,7 @@ the curves (for the figures, :func:`analysis.plots.analysis_figures`); :func:`su
 returns only the JSON-ready numbers.
 
 Defaults that depend on the experiment come from the table, then from the obstacle
-lattice, then from the reference experiment of DESIGN.md section 2 (roller radius
+lattice, then from the reference experiment of docs/design.md section 2 (roller radius
 a = 2.4 um, post radius b = 10 um, interaction range l = 2b); every default taken is
 listed under ``"assumed"`` in the summary.
 """
@@ -28,12 +28,12 @@ from rollers.analysis.noise import localization_error
 from rollers.analysis.table import validate_table
 from tqdm.auto import tqdm
 
-from rollers.core import InputError, __version__, check_positive
+from rollers.core import InputError, __version__, check_positive, reference
 from rollers.core.jsonio import to_jsonable
 
-# Reference experiment (DESIGN.md section 2), in um.
-ROLLER_RADIUS_UM = 2.4
-POST_RADIUS_UM = 10.0
+# Reference experiment (docs/design.md section 2), in um.
+ROLLER_RADIUS_UM = reference.ROLLER_RADIUS_UM
+POST_RADIUS_UM = reference.POST_RADIUS_UM
 
 
 @dataclass
@@ -318,7 +318,7 @@ def _length_default(table, given, name, reference_um, assumed, from_lattice):
     else:
         assumed.append(f"{name}: unknown (pixel size missing); skipped what needs it")
         return None
-    assumed.append(f"{name} = {value:g} {unit} (reference experiment, DESIGN.md section 2)")
+    assumed.append(f"{name} = {value:g} {unit} (reference experiment, docs/design.md section 2)")
     return value
 
 

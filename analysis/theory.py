@@ -1,6 +1,6 @@
 """Exact results for a constant-speed walker with rotational diffusion, no obstacles.
 
-DESIGN.md section 3: the reference curves of the tests and the guides of the figures.
+docs/design.md section 3: the reference curves of the tests and the guides of the figures.
 Continuous time (speed ``v0``, rotational diffusivity ``D``)::
 
     MSD(t)  = 2 v0^2 / D^2 (D t - 1 + exp(-D t))

@@ -1,7 +1,8 @@
 """Benchmark of post segmentation (issue 16): seconds per picture, ours vs a reference commit.
 
 Renders the synthetic bright-field post pictures of the tests (b = 10 um at 1.15 um/px,
-gradient 0.3, vignetting 0.1, SNR 20; ``tests/test_segment_truth.post_picture``) and times
+gradient 0.3, vignetting 0.1, SNR 20; ``rollers.simulate.post_image.poisson_post_picture``)
+and times
 ``segment_posts`` with the given radius on the same pictures, side by side in one run, for
 
 * *ours*: the working tree's ``rollers.lattice.segmentation``;
@@ -101,9 +102,10 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
 
     import numpy as np
+    from rollers.lattice.segmentation.evaluate import match_posts as match
+    from rollers.simulate.post_image import poisson_post_picture as post_picture
 
-    sys.path.insert(0, str(ROOT / "tests"))
-    from test_segment_truth import PIXEL_UM, match, post_picture
+    from rollers.core.reference import PIXEL_SIZE_UM as PIXEL_UM
 
     with tempfile.TemporaryDirectory() as folder:
         reference = None

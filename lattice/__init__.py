@@ -9,6 +9,7 @@ from rollers.lattice.generate import poisson_lattice, poisson_lattice_reduced
 from rollers.lattice.neighbors import CellList
 from rollers.lattice.percolation import (
     MERTENS_MOORE_PHI_C,
+    critical_density,
     largest_free_cluster_fraction,
     percolates,
     percolation_sweep,
@@ -33,6 +34,7 @@ __all__ = [
     "Segmentation",
     "background_from_frames",
     "corrected_rho_pi_b2",
+    "critical_density",
     "hidden_fraction",
     "largest_free_cluster_fraction",
     "load_lattice",

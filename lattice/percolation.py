@@ -3,7 +3,7 @@
 A tracer of radius ``a`` among posts of radius ``b`` moves in the free space of discs of
 radius ``r = b + a`` (``r = b`` for point tracers). Its long-time motion is bounded when
 that free space does not percolate: the overlapping Lorentz gas, localised above
-``phi_c = rho_c pi r^2 = 1.12808737`` (Mertens & Moore 2012; DESIGN.md section 3). The paper
+``phi_c = rho_c pi r^2 = 1.12808737`` (Mertens & Moore 2012; docs/design.md section 3). The paper
 puts the localisation of the rollers beside this threshold (``rho_c pi (b + a)^2 = phi_L``
 gives ``rho_c pi b^2 = 0.73``).
 
@@ -37,7 +37,27 @@ from tqdm.auto import tqdm
 
 from rollers.core import InputError, check_positive
 
-MERTENS_MOORE_PHI_C = 1.12808737  # overlapping discs (and their void) in 2D
+#: Percolation threshold phi_c = rho_c pi r^2 of overlapping discs (and of their void) in
+#: 2-D, the Lorentz-gas threshold phi_L of the paper (Mertens & Moore 2012).
+MERTENS_MOORE_PHI_C = 1.12808737
+
+
+def critical_density(roller_radius: float, post_radius: float) -> float:
+    """Localisation density rho_c pi b^2 of rollers of radius ``a`` among posts of radius ``b``.
+
+    A roller's centre cannot come closer than ``b + a`` to a post centre, so it moves in
+    the void of overlapping discs of radius ``b + a``; that void stops percolating at
+    ``rho_c pi (b + a)^2 = phi_L`` (paper, last section; :data:`MERTENS_MOORE_PHI_C`), i.e.
+    ``rho_c pi b^2 = phi_L (b / (b + a))^2`` (0.73 for a = 2.4 um, b = 10 um).
+
+    Parameters
+    ----------
+    roller_radius, post_radius : float
+        ``a >= 0`` and ``b > 0``, in one length unit.
+    """
+    a = check_positive("roller radius a", roller_radius, allow_zero=True)
+    b = check_positive("post radius b", post_radius)
+    return MERTENS_MOORE_PHI_C * (b / (b + a)) ** 2
 
 
 @dataclass(frozen=True)

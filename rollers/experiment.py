@@ -26,6 +26,7 @@ Example (every length may carry a unit; a bare number is in the unit shown)::
 
     [compare]
     source = "reference"               # or "simulate" (simulated on the spot)
+    fallback = "simulate"              # optional: simulate where the reference cannot serve
 
     [dask]                             # optional: detect the frames on a Dask cluster
     scheduler = "tcp://10.0.0.5:8786"
@@ -79,7 +80,9 @@ _DASK_KEYS = {"scheduler"}
 _CAMERA_KEYS = {"pixel_size", "fps"}
 _SAMPLE_KEYS = {"roller_radius", "post_radius", "interaction_range"}
 _ANALYSIS_KEYS = {"n_bootstrap", "seed", "lag_frames", "correct_localization_error"}
-_COMPARE_KEYS = {"source", "n_particles", "n_realizations", "t_max", "seed"}
+_COMPARE_KEYS = {"source", "fallback", "n_particles", "n_realizations", "t_max", "seed"}
+#: What [compare] fallback may name: the source used where the requested one cannot serve.
+COMPARE_FALLBACKS = ("simulate",)
 _MOVIE_KEYS = {"name", "path", "posts", "frames"} | _CAMERA_KEYS | _SAMPLE_KEYS
 _MOVIE_TABLES = {"detection", "segmentation"}
 # Set from [camera] and [sample] or by the pipeline itself, never as overrides.
@@ -287,8 +290,6 @@ def load_experiment(
     else:
         raise InputError(f"{root}: no such experiment file or folder")
     if detection_signature is None or segmentation_signature is None:
-        from rollers.pipeline.stages import detection_function, segmentation_function
-
         detection_signature = detection_signature or detection_function()
         segmentation_signature = segmentation_signature or segmentation_function()
     parts = [_read_one(file, detection_signature, segmentation_signature) for file in files]
@@ -609,6 +610,11 @@ def _compare(file: Path, raw: Mapping[str, Any]) -> dict[str, Any]:
             f"{file}: compare.source must be one of {list(COMPARE_SOURCES)}, "
             f"got {compare['source']!r}"
         )
+    if compare.get("fallback", COMPARE_FALLBACKS[0]) not in COMPARE_FALLBACKS:
+        raise InputError(
+            f"{file}: compare.fallback must be one of {list(COMPARE_FALLBACKS)}, "
+            f"got {compare['fallback']!r}"
+        )
     for key in ("n_particles", "n_realizations", "seed"):
         value = compare.get(key)
         if value is not None and (not isinstance(value, int) or isinstance(value, bool)):
@@ -644,3 +650,52 @@ def _merge(parts: list[dict[str, Any]], files: list[Path]) -> Experiment:
 def with_acquisitions(experiment: Experiment, acquisitions: list[Acquisition]) -> Experiment:
     """Return ``experiment`` with its acquisitions replaced (e.g. a subset)."""
     return replace(experiment, acquisitions=tuple(acquisitions))
+
+
+# ---------------------------------------------- what [detection] and [segmentation] name
+
+
+def detection_function() -> Callable[..., Any] | set[str]:
+    """What ``[detection]`` may override: tracking.track_movie's keywords, and trackpy.locate's
+    (track_movie forwards its ``**detect_options`` there)."""
+    try:
+        from rollers.tracking import track_movie
+    except ImportError:
+        return _accept_anything
+    names = _Keywords(_keywords(track_movie))
+    names.typed.append(track_movie)
+    try:
+        import trackpy
+
+        names |= _keywords(trackpy.locate)
+        names.typed.append(trackpy.locate)
+    except ImportError:  # pragma: no cover - trackpy is a dependency
+        pass
+    return names
+
+
+class _Keywords(set):
+    """Allowed keyword names, with the functions whose signatures give their types."""
+
+    def __init__(self, names=()):
+        super().__init__(names)
+        self.typed: list[Callable[..., Any]] = []
+
+
+def segmentation_function() -> Callable[..., Any]:
+    """The function whose keywords ``[segmentation]`` overrides (post segmentation)."""
+    try:
+        from rollers.lattice.segmentation import segment_posts
+    except ImportError:
+        return _accept_anything
+    return segment_posts
+
+
+def _keywords(function: Callable[..., Any]) -> set[str]:
+    parameters = inspect.signature(function).parameters.values()
+    kinds = (inspect.Parameter.KEYWORD_ONLY, inspect.Parameter.POSITIONAL_OR_KEYWORD)
+    return {p.name for p in parameters if p.kind in kinds}
+
+
+def _accept_anything(**kwargs: Any) -> None:  # pragma: no cover - placeholder signature
+    """Stand-in while a package's function is missing: any keyword passes validation."""

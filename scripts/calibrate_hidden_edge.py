@@ -17,16 +17,14 @@ from __future__ import annotations
 
 import argparse
 import math
-import sys
-from pathlib import Path
 
 import numpy as np
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-
 from rollers.lattice.segmentation import segment_posts
 from rollers.lattice.segmentation.hidden import hidden_fraction_monte_carlo, visible_edge_fractions
-from test_segment_truth import B_UM, PIXEL_UM, post_picture
+from rollers.simulate.post_image import poisson_post_picture as post_picture
+
+from rollers.core.reference import PIXEL_SIZE_UM as PIXEL_UM
+from rollers.core.reference import POST_RADIUS_UM as B_UM
 
 CANDIDATES = (0.005, 0.01, 0.015, 0.02, 0.03)
 

@@ -1,7 +1,7 @@
 """Make data/demo_tracks.parquet: the small bundled table that `rollers analyze` runs on.
 
 Persistent constant-speed rollers without obstacles, in physical units, like one short
-movie of the reference experiment (DESIGN.md section 2): 188 frames/s, v0 = 240 um/s,
+movie of the reference experiment (docs/design.md section 2): 188 frames/s, v0 = 240 um/s,
 rotational diffusivity D = 1.5 1/s, starting in a 2.4 mm square. The observation window
 (metadata) is the square bounding box of all positions, so that no trajectory is cut by
 it: a window that cuts trajectories biases the long-lag statistics towards the rollers
@@ -10,7 +10,7 @@ the detections are dropped at random, plus 40 runs of 5-40 lost frames, and posi
 carry 0.05 um of localisation noise, so the table has the gaps of real tracking.
 Seeded: the same file every time.
 
-Expected statistics (exact for the walk, DESIGN.md section 3): v0 = 240 um/s,
+Expected statistics (exact for the walk, docs/design.md section 3): v0 = 240 um/s,
 VACF(t) = exp(-D t) so D_half = D / ln 2 = 2.16 1/s and D_fit = 1.5 1/s.
 
 Usage: python scripts/make_demo_table.py [OUT.parquet]

@@ -16,10 +16,10 @@ import matplotlib.pyplot as plt
 import numpy as np
 from reproduce_common import cost_line, parse_args, run_and_collect, save_figure, save_numbers
 from rollers.analysis import local_exponent
+from rollers.lattice.percolation import MERTENS_MOORE_PHI_C
 from rollers.simulate.sweep.studies import alpha_crossing, late_alpha, point_columns, pool_curves
 
 CONTROL = "phi"
-PHI_LORENTZ = 1.12808737  # void percolation of overlapping discs (Mertens & Moore 2012)
 
 
 def main() -> int:
@@ -37,7 +37,7 @@ def main() -> int:
     print(f"Fig. 5: alpha over t in [{t_max / 10:g}, {t_max:g}] against phi = rho pi b^2")
     numbers = {"late_window": [t_max / 10, t_max], "points": []}
     for row in late.sort_values(CONTROL).to_dict("records"):
-        side = "below" if row[CONTROL] < PHI_LORENTZ else "above"
+        side = "below" if row[CONTROL] < MERTENS_MOORE_PHI_C else "above"
         print(
             f"  b = {row['b']:.3f} l, phi = {row[CONTROL]:.3f} ({side} phi_L): alpha_late = "
             f"{row['alpha_late']:.3f} +- {row['alpha_late_err']:.3f}"
@@ -52,7 +52,7 @@ def main() -> int:
         )
     print(
         f"alpha(phi, t) fixed point: phi = {crossing.control_c:.3f} +- "
-        f"{crossing.control_c_err:.3f} (Lorentz phi_L = {PHI_LORENTZ:.3f}), alpha = "
+        f"{crossing.control_c_err:.3f} (Lorentz phi_L = {MERTENS_MOORE_PHI_C:.3f}), alpha = "
         f"{crossing.alpha_c:.3f} +- {crossing.alpha_c_err:.3f} (paper 0.5 +- 0.02)"
     )
     print(cost_line(summaries))

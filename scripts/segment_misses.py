@@ -22,17 +22,16 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import sys
-from pathlib import Path
 
 import numpy as np
+from rollers.lattice.segmentation import exact_model, segment_posts
+from rollers.lattice.segmentation.evaluate import match_posts as match
+from rollers.lattice.segmentation.hidden import visible_edge_fractions
+from rollers.simulate.post_image import poisson_post_picture as post_picture
 from scipy.spatial import cKDTree
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-
-from rollers.lattice.segmentation import exact_model, segment_posts
-from rollers.lattice.segmentation.hidden import visible_edge_fractions
-from test_segment_truth import B_UM, PIXEL_UM, match, post_picture
+from rollers.core.reference import PIXEL_SIZE_UM as PIXEL_UM
+from rollers.core.reference import POST_RADIUS_UM as B_UM
 
 EXPOSED_BINS = (0.0, 0.01, 0.03, 0.10, 1.01)
 GAIN_BINS = (-np.inf, 15.0, 30.0, np.inf)

@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Install the toolkit with its test extras into .venv, lint, and run the default test suite.
+# Install the toolkit with its test extras into .venv, lint (ruff check and ruff format
+# --check), and run the default test suite.
 # Extra arguments go to pytest (e.g. `bash scripts/test.sh -m slow` for the long physics runs).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -15,4 +16,5 @@ if ! command -v chromium >/dev/null 2>&1 && [ "$(id -u)" = 0 ] && command -v apt
 fi
 .venv/bin/python -c "import rollers.analysis, rollers.lattice, rollers.simulate, rollers.tracking, rollers.cli" # install check
 .venv/bin/ruff check .
+.venv/bin/ruff format --check .
 .venv/bin/python -m pytest "$@"

@@ -23,9 +23,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 from rollers.lattice import Lattice
-from rollers.simulate.movie import SimulatedMotion
+from rollers.simulate.simulated_motion import SimulatedMotion
 
 from rollers.core import atomic_output
+from rollers.core import reference as ref
 
 
 @dataclass(frozen=True)
@@ -39,13 +40,13 @@ class SyntheticSettings:
     size_px: int = 200
     n_frames: int = 300
     fps: float = 100.0
-    pixel_size_um: float = 1.15
+    pixel_size_um: float = ref.PIXEL_SIZE_UM
     n_rollers: int = 24
-    v0_um_s: float = 240.0
-    D_rot: float = 1.5
-    post_radius_um: float = 10.0
-    interaction_range_um: float = 20.0
-    roller_radius_um: float = 2.4
+    v0_um_s: float = ref.SPEED_UM_S
+    D_rot: float = ref.ROTATIONAL_DIFFUSIVITY_1_S
+    post_radius_um: float = ref.POST_RADIUS_UM
+    interaction_range_um: float = ref.INTERACTION_RANGE_UM
+    roller_radius_um: float = ref.ROLLER_RADIUS_UM
     B: float = 5.0
     B_hc: float = 100.0
     snr: float = 12.0
@@ -66,7 +67,7 @@ def simulate_movie_tracks(
     The table (um, s) has the positions folded back into the box, with a new particle
     label at each wrap (the camera sees a roller leave on one side and another enter on
     the other), exactly what a tracker can recover from the movie
-    (:func:`rollers.simulate.movie.simulated_motion`).
+    (:func:`rollers.simulate.simulated_motion.simulated_motion`).
     """
     motion = _simulated(settings, rho_pi_b2, seed, pixel_size_um=None)
     return motion.table, motion.lattice
@@ -75,8 +76,8 @@ def simulate_movie_tracks(
 def _simulated(
     settings: SyntheticSettings, rho_pi_b2: float, seed: int, pixel_size_um: float | None
 ) -> SimulatedMotion:
-    """:func:`rollers.simulate.movie.simulated_motion` at ``settings``, labelled as the demo's."""
-    from rollers.simulate.movie import simulated_motion
+    """The demo's :func:`~rollers.simulate.simulated_motion.simulated_motion` at ``settings``."""
+    from rollers.simulate.simulated_motion import simulated_motion
 
     motion = simulated_motion(
         settings.n_rollers,

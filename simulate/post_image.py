@@ -1,6 +1,6 @@
 """Synthetic pictures of a post lattice, with ground truth, for testing segmentation.
 
-A picture of the lithographed posts (DESIGN.md section 2: b = 10 um at ~1.15 um/px, i.e. a
+A picture of the lithographed posts (docs/design.md section 2: b = 10 um at ~1.15 um/px, i.e. a
 post ~17 px across) is rendered as the exact area coverage of each pixel by the union of
 the (freely overlapping) discs, blurred by a Gaussian point-spread function, multiplied by
 an uneven illumination and spoiled by Gaussian noise. The area coverage is sub-pixel
@@ -15,6 +15,7 @@ column j)`` is centred on ``x = j * pixel_size_um, y = i * pixel_size_um`` and c
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -25,6 +26,7 @@ from rollers.lattice.core import Lattice
 from scipy import ndimage
 
 from rollers.core import InputError, check_positive
+from rollers.core.reference import PIXEL_SIZE_UM, POST_RADIUS_UM
 
 SeedLike = int | np.random.Generator | np.random.SeedSequence | None
 
@@ -72,38 +74,12 @@ def image_window_um(shape: tuple[int, int], pixel_size_um: float) -> tuple[float
     return (-0.5 * p, (width - 0.5) * p, -0.5 * p, (height - 0.5) * p)
 
 
-def render_post_image(
-    lattice: Lattice | np.ndarray,
-    shape: tuple[int, int],
-    pixel_size_um: float,
-    *,
-    radius_um: float | None = None,
-    mode: str = "bright-field",
-    background: float = 1000.0,
-    contrast: float = 0.5,
-    psf_sigma_px: float = 1.0,
-    illumination_gradient: float = 0.3,
-    gradient_angle_deg: float = 30.0,
-    vignetting: float = 0.1,
-    noise_sigma: float | None = None,
-    snr: float | None = 20.0,
-    supersample: int = 16,
-    origin_um: tuple[float, float] = (0.0, 0.0),
-    seed: SeedLike = None,
-) -> PostImage:
-    """Render a picture of posts of radius ``b`` at the lattice centres.
+@dataclass(frozen=True)
+class PostStyle:
+    """What a picture of the posts looks like: imaging mode, contrast, optics, noise.
 
-    Parameters
+    Attributes
     ----------
-    lattice : Lattice or ndarray (n, 2)
-        Post centres in um (a Lattice in another unit must be scaled first). Posts may
-        overlap freely and may lie partly or wholly outside the picture.
-    shape : (H, W)
-        Picture size in pixels.
-    pixel_size_um : float
-        Side of a pixel in um, > 0.
-    radius_um : float, optional
-        Post radius b in um; default ``lattice.b``.
     mode : {"bright-field", "fluorescence"}
         Bright-field: posts darker than the background (they scatter light away);
         fluorescence: posts brighter (dyed resin, or a dye-filled post).
@@ -125,36 +101,91 @@ def render_post_image(
     snr : float, optional
         Signal-to-noise ratio, the post-background step over the noise sigma (20 default).
         ``snr=None`` and ``noise_sigma=None`` give a noise-free picture.
+    """
+
+    mode: str = "bright-field"
+    background: float = 1000.0
+    contrast: float = 0.5
+    psf_sigma_px: float = 1.0
+    illumination_gradient: float = 0.3
+    gradient_angle_deg: float = 30.0
+    vignetting: float = 0.1
+    noise_sigma: float | None = None
+    snr: float | None = 20.0
+
+    def __post_init__(self) -> None:
+        if self.mode not in ("bright-field", "fluorescence"):
+            raise InputError(f"mode must be 'bright-field' or 'fluorescence', got {self.mode!r}")
+        if not 0 < self.contrast <= 1:
+            raise InputError(f"contrast must be in (0, 1], got {self.contrast:g}")
+
+    @property
+    def noise(self) -> float:
+        """The noise sigma in counts (0 for a noise-free picture)."""
+        if self.noise_sigma is not None:
+            return check_positive("noise sigma", self.noise_sigma, allow_zero=True)
+        if self.snr is None:
+            return 0.0
+        return self.background * self.contrast / check_positive("snr", self.snr)
+
+
+def render_post_image(
+    lattice: Lattice | np.ndarray,
+    shape: tuple[int, int],
+    pixel_size_um: float,
+    *,
+    radius_um: float | None = None,
+    style: PostStyle | None = None,
+    supersample: int = 16,
+    origin_um: tuple[float, float] = (0.0, 0.0),
+    seed: SeedLike = None,
+    **settings: Any,
+) -> PostImage:
+    """Render a picture of posts of radius ``b`` at the lattice centres.
+
+    Parameters
+    ----------
+    lattice : Lattice or ndarray (n, 2)
+        Post centres in um (a Lattice in another unit must be scaled first). Posts may
+        overlap freely and may lie partly or wholly outside the picture.
+    shape : (H, W)
+        Picture size in pixels.
+    pixel_size_um : float
+        Side of a pixel in um, > 0.
+    radius_um : float, optional
+        Post radius b in um; default ``lattice.b``.
+    style : PostStyle, optional
+        Mode, contrast, blur, illumination and noise (default ``PostStyle()``).
     supersample : int
         Sub-samples per pixel side along edges: 8 or 16.
     origin_um : (x0, y0)
         Position in um of the centre of pixel (0, 0).
     seed : int or Generator, optional
         Seed of the noise.
+    **settings
+        Single fields of :class:`PostStyle` overriding ``style``, for short calls:
+        ``render_post_image(centres, shape, 1.15, mode="fluorescence", snr=None)``.
 
     Returns
     -------
     PostImage
     """
+    style = _style(style, settings)
     check_positive("pixel size", pixel_size_um)
     height, width = _shape_pair(shape)
-    if mode not in ("bright-field", "fluorescence"):
-        raise InputError(f"mode must be 'bright-field' or 'fluorescence', got {mode!r}")
     if supersample not in (8, 16):
         raise InputError(f"supersample must be 8 or 16, got {supersample}")
-    if not 0 < contrast <= 1:
-        raise InputError(f"contrast must be in (0, 1], got {contrast:g}")
     centers_um, radius_um = _centres_and_radius(lattice, radius_um)
     radius_px = radius_um / pixel_size_um
     centers_px = (centers_um - np.asarray(origin_um, dtype=np.float64)) / pixel_size_um
     touching = _touching_image(centers_px, radius_px, height, width)
     centers_px = centers_px[touching]
     coverage = disc_union_coverage(centers_px, radius_px, (height, width), supersample)
-    blurred = ndimage.gaussian_filter(coverage, psf_sigma_px, mode="nearest")
-    sign = -1.0 if mode == "bright-field" else 1.0
-    clean = background * (1.0 + sign * contrast * blurred)
-    clean *= _illumination(height, width, illumination_gradient, gradient_angle_deg, vignetting)
-    sigma = _noise_sigma(noise_sigma, snr, background * contrast)
+    blurred = ndimage.gaussian_filter(coverage, style.psf_sigma_px, mode="nearest")
+    sign = -1.0 if style.mode == "bright-field" else 1.0
+    clean = style.background * (1.0 + sign * style.contrast * blurred)
+    clean *= _illumination((height, width), style)
+    sigma = style.noise
     rng = np.random.default_rng(seed)
     image = clean + (rng.normal(0.0, sigma, clean.shape) if sigma > 0 else 0.0)
     inside = _inside_window(centers_px, height, width)
@@ -162,18 +193,13 @@ def render_post_image(
         "shape": [height, width],
         "pixel_size_um": float(pixel_size_um),
         "radius_um": float(radius_um),
-        "mode": mode,
-        "background": background,
-        "contrast": contrast,
-        "psf_sigma_px": psf_sigma_px,
-        "illumination_gradient": illumination_gradient,
-        "gradient_angle_deg": gradient_angle_deg,
-        "vignetting": vignetting,
+        **dataclasses.asdict(style),
         "noise_sigma": sigma,
         "supersample": supersample,
         "origin_um": list(origin_um),
         "seed": seed if isinstance(seed, int | None) else repr(seed),
     }
+    params.pop("snr")
     window = image_window_um((height, width), pixel_size_um)
     window = (
         window[0] + origin_um[0],
@@ -182,6 +208,46 @@ def render_post_image(
         window[3] + origin_um[1],
     )
     return PostImage(image, coverage, centers_px, radius_px, inside, window, params)
+
+
+def _style(style: PostStyle | None, settings: dict[str, Any]) -> PostStyle:
+    style = style if style is not None else PostStyle()
+    names = {f.name for f in dataclasses.fields(PostStyle)}
+    unknown = set(settings) - names
+    if unknown:
+        raise TypeError(f"unknown setting(s) {sorted(unknown)}: PostStyle has {sorted(names)}")
+    return dataclasses.replace(style, **settings)
+
+
+def poisson_post_picture(
+    rho_pi_b2: float,
+    size_px: int,
+    seed: int,
+    *,
+    pixel_size_um: float = PIXEL_SIZE_UM,
+    b_um: float = POST_RADIUS_UM,
+    **settings: Any,
+) -> PostImage:
+    """A square picture of Poisson posts with its truth, for tests and benchmarks.
+
+    Posts of radius ``b_um`` are drawn uniformly (overlapping freely) at density
+    ``rho_pi_b2`` over the picture and a margin of one post, so that posts cut by the
+    border exist too, and rendered by :func:`render_post_image` (``settings``: fields of
+    :class:`PostStyle`; default bright-field, contrast 0.5, PSF 1 px, gradient 0.3,
+    vignetting 0.1, SNR 20). The reference experiment's scale by default (docs/design.md
+    section 2: b = 10 um at 1.15 um/px).
+    """
+    from rollers.lattice.generate import poisson_lattice
+
+    margin = b_um + 2.0
+    side = size_px * pixel_size_um + 2 * margin
+    lattice = poisson_lattice(
+        rho_pi_b2=rho_pi_b2, box=side, l=2 * b_um, b=b_um, seed=seed, length_unit="um"
+    )
+    centres = lattice.centers - margin
+    return render_post_image(
+        centres, (size_px, size_px), pixel_size_um, radius_um=b_um, seed=seed, **settings
+    )
 
 
 def disc_union_coverage(
@@ -305,21 +371,13 @@ def _inside_window(centres: np.ndarray, height: int, width: int) -> np.ndarray:
     return (x >= -0.5) & (x < width - 0.5) & (y >= -0.5) & (y < height - 0.5)
 
 
-def _illumination(
-    height: int, width: int, gradient: float, angle_deg: float, vignetting: float
-) -> np.ndarray:
+def _illumination(shape: tuple[int, int], style: PostStyle) -> np.ndarray:
     """Linear gradient times a quadratic fall-off: uneven microscope illumination."""
+    height, width = shape
     yy, xx = np.mgrid[0:height, 0:width].astype(np.float64)
     u = (xx - (width - 1) / 2) / max(width - 1, 1)
     v = (yy - (height - 1) / 2) / max(height - 1, 1)
-    angle = math.radians(angle_deg)
+    angle = math.radians(style.gradient_angle_deg)
     along = (u * math.cos(angle) + v * math.sin(angle)) / math.sqrt(2)
+    gradient, vignetting = style.illumination_gradient, style.vignetting
     return (1.0 + gradient * along) * (1.0 - 2.0 * vignetting * (u * u + v * v))
-
-
-def _noise_sigma(noise_sigma: float | None, snr: float | None, step: float) -> float:
-    if noise_sigma is not None:
-        return check_positive("noise sigma", noise_sigma, allow_zero=True)
-    if snr is None:
-        return 0.0
-    return step / check_positive("snr", snr)

@@ -417,7 +417,7 @@ def to_physical_units(table: pd.DataFrame, l_um: float, v0_um_s: float) -> pd.Da
 
     Positions are multiplied by ``l_um`` and times by ``l_um / v0_um_s``; ``theta`` is
     unchanged. ``l_um`` and ``v0_um_s`` join ``attrs["params"]`` so the conversion is
-    recorded (the experiment of DESIGN.md: l ~ 20 um, v0 ~ 225-250 um/s).
+    recorded (the experiment of docs/design.md: l ~ 20 um, v0 ~ 225-250 um/s).
     """
     from rollers.core import check_positive
 

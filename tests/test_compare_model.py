@@ -7,15 +7,17 @@ import numpy as np
 import pandas as pd
 import pytest
 import rollers.simulate.reference_curves as reference_curves
-
-from rollers.compare import (
+from rollers.simulate.matching import (
     ModelMatch,
+    ReferenceUnavailable,
     match_model,
-    overlay_figure,
     reference_model_curves,
     simulated_model_curves,
 )
+
+from rollers.cli import main
 from rollers.core import InputError
+from rollers.pipeline.compare_stage import match_from_summary, overlay_figure
 
 SUMMARY = {
     "v0": 240.0,
@@ -27,7 +29,7 @@ SUMMARY = {
 
 
 def test_match_uses_the_measured_range_and_converts_the_density():
-    match = match_model(SUMMARY, post_radius_um=10.0)
+    match = match_from_summary(SUMMARY, post_radius_um=10.0)
     assert match.l == 21.0 and match.l_source == "radial density"
     assert match.rho_pi_l2 == pytest.approx(0.5 * 2.1**2)
     assert match.b_over_l == pytest.approx(10 / 21)
@@ -37,17 +39,19 @@ def test_match_uses_the_measured_range_and_converts_the_density():
 
 def test_match_falls_back_to_two_b_without_isolated_posts():
     crowded = {**SUMMARY, "assumed": ["radial density: no post is isolated (...); used all"]}
-    match = match_model(crowded, post_radius_um=10.0)
+    match = match_from_summary(crowded, post_radius_um=10.0)
     assert match.l == 20.0 and match.l_source.startswith("2 b")
     inside_core = {**SUMMARY, "radial_range_l": 8.0}
-    assert match_model(inside_core, post_radius_um=10.0).l == 20.0
+    assert match_from_summary(inside_core, post_radius_um=10.0).l == 20.0
 
 
 def test_match_needs_a_speed_and_a_density():
     with pytest.raises(InputError, match="v0"):
-        match_model({**SUMMARY, "v0": None}, 10.0)
+        match_from_summary({**SUMMARY, "v0": None}, 10.0)
     with pytest.raises(InputError, match="density"):
-        match_model({**SUMMARY, "segmentation": {}}, 10.0)
+        match_from_summary({**SUMMARY, "segmentation": {}}, 10.0)
+    with pytest.raises(InputError, match="post radius b"):
+        match_model(v0_um_s=240.0, rho_pi_b2=0.5, b_um=0.0)
 
 
 def test_simulated_model_is_in_the_experiment_units():
@@ -101,7 +105,7 @@ def test_reference_curves_are_rescaled_and_the_nearest_point_chosen(monkeypatch)
 def test_reference_missing_is_a_clear_error(monkeypatch):
     monkeypatch.setattr(reference_curves, "list_references", lambda folder=None: [])
     match = ModelMatch(v0=240.0, l=20.0, b=10.0, rho_pi_b2=0.5, rho_pi_l2=2.0, b_over_l=0.5)
-    with pytest.raises(InputError, match="--compare simulate"):
+    with pytest.raises(ReferenceUnavailable, match="no bundled reference curves"):
         reference_model_curves(match)
 
 
@@ -118,3 +122,23 @@ def test_overlay_figure_has_four_panels():
     assert len(figure.axes) == 4
     assert math.isclose(figure.axes[3].lines[-1].get_xdata()[0], 240.0)
     json.dumps(match.__dict__)  # the match is stored in compare.json
+
+
+@pytest.mark.parametrize(
+    ("command", "flag"), [("compare", "--source simulate"), ("run", "--compare simulate")]
+)
+def test_unavailable_reference_is_a_one_line_error_naming_the_commands_flags(
+    command, flag, monkeypatch, tmp_path, capsys
+):
+    import rollers.pipeline.runner as runner
+
+    def unavailable(*args, **kwargs):
+        raise ReferenceUnavailable("movie 'm', compare: no bundled reference curves here")
+
+    monkeypatch.setattr(runner, "run_experiment", unavailable)
+    monkeypatch.setattr("rollers.commands.compare.load_experiment", lambda path: None)
+    monkeypatch.setattr("rollers.commands.run.load_experiment", lambda path: None)
+    assert main([command, str(tmp_path / "x.toml"), "--out", str(tmp_path / "out")]) == 2
+    (line,) = capsys.readouterr().err.strip().splitlines()
+    assert line.startswith(f"rollers {command}: error: movie 'm', compare: no bundled")
+    assert flag in line and "--fallback-simulate" in line

@@ -8,7 +8,8 @@ import pytest
 import tifffile
 from rollers.analysis import make_table
 from rollers.lattice import Lattice
-from rollers.simulate.movie import movie_lattice, render_movie, roller_motion
+from rollers.simulate.movie import render_movie
+from rollers.simulate.roller_motion import movie_lattice, roller_motion
 from rollers.tracking import open_movie
 
 from rollers.cli import main
@@ -246,7 +247,7 @@ def test_cli_synth(tmp_path):
 
 
 def test_simulated_motion_folds_the_periodic_box_into_the_field():
-    from rollers.simulate.movie import simulated_motion
+    from rollers.simulate.simulated_motion import simulated_motion
 
     motion = simulated_motion(6, 200, field_um=120.0, pixel_size_um=1.0, seed=5)
     table = motion.table

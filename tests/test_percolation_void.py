@@ -8,6 +8,7 @@ from rollers.lattice.core import Lattice
 from rollers.lattice.generate import poisson_lattice
 from rollers.lattice.percolation import (
     MERTENS_MOORE_PHI_C,
+    critical_density,
     largest_free_cluster_fraction,
     percolates,
     percolation_sweep,
@@ -58,6 +59,29 @@ def test_threshold_precise():
     error = samples["phi_c"].std() / math.sqrt(len(samples))
     print(f"phi_c = {phi_c:.4f} +- {error:.4f} (Mertens & Moore {MERTENS_MOORE_PHI_C})")
     assert abs(phi_c - MERTENS_MOORE_PHI_C) < max(0.01, 3 * error)
+
+
+def test_critical_density_is_where_a_roller_stops_percolating():
+    """rho_c pi b^2 = phi_L (b/(b+a))^2 (0.73 for the reference a = 2.4 um, b = 10 um, as
+    the paper says), checked against the Voronoi percolation of the roller's centre: 20%
+    below it a roller of radius a crosses a 60 b box, 20% above it does not (~1000 posts:
+    the finite-size width of the threshold is ~8%)."""
+    a, b = 2.4, 10.0
+    rho_c = critical_density(a, b)
+    assert rho_c == pytest.approx(0.73, abs=0.005)
+    crossings = {}
+    for factor in (0.8, 1.2):
+        lattices = [
+            poisson_lattice(
+                rho_pi_b2=factor * rho_c, box=60 * b, l=2 * b, b=b, seed=s, length_unit="um"
+            )
+            for s in range(10)
+        ]
+        crossings[factor] = sum(percolates(x, tracer_radius=a, direction="x") for x in lattices)
+    assert crossings == {0.8: 10, 1.2: 0}
+    assert critical_density(0.0, b) == MERTENS_MOORE_PHI_C
+    with pytest.raises(InputError, match="post radius"):
+        critical_density(a, 0.0)
 
 
 def test_percolates_below_and_not_above_threshold():

@@ -54,7 +54,9 @@ def test_demo_recovers_the_known_parameters(demo_run):
         assert measured["rho_pi_b2"]["value"] == pytest.approx(movie["rho_pi_b2"], rel=0.15)
         alphas.append(measured["alpha"]["value"])
     assert alphas == sorted(alphas, reverse=True)  # alpha falls as the density rises
-    assert results["all"]["rho_c_pi_b2"]["value"] == pytest.approx(0.73, abs=0.01)
+    # rho_c pi b^2 in the report is a formula of the TOML's a and b, not a measurement:
+    # critical_density is tested against the percolation of the roller's centre instead
+    # (test_percolation_void.py).
 
 
 def test_demo_report_has_every_figure(demo_run):

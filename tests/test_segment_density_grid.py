@@ -16,7 +16,11 @@ import math
 
 import pytest
 from rollers.lattice.segmentation import segment_posts
-from test_segment_truth import B_UM, PIXEL_UM, post_picture, score
+from rollers.lattice.segmentation.evaluate import segmentation_score as score
+from rollers.simulate.post_image import poisson_post_picture as post_picture
+
+from rollers.core.reference import PIXEL_SIZE_UM as PIXEL_UM
+from rollers.core.reference import POST_RADIUS_UM as B_UM
 
 DENSITIES = (0.1, 0.3, 0.45, 0.75, 0.89, 1.1)
 SIZE = 1024

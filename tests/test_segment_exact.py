@@ -4,11 +4,16 @@ import numpy as np
 import pytest
 from rollers.lattice.segmentation import exact_model as exact
 from rollers.lattice.segmentation import exact_stage, segment_posts
+from rollers.lattice.segmentation.evaluate import match_posts as match
 from rollers.lattice.segmentation.exact_stage import ExactRules
 from rollers.simulate.post_image import disc_union_coverage, render_post_image
 from scipy import ndimage
 from scipy.spatial import cKDTree
-from test_segment_truth import B_UM, PIXEL_UM, R_PX, match
+
+from rollers.core.reference import PIXEL_SIZE_UM as PIXEL_UM
+from rollers.core.reference import POST_RADIUS_UM as B_UM
+
+R_PX = B_UM / PIXEL_UM
 
 
 def test_stamped_and_cell_list_renderings_agree():
@@ -168,7 +173,7 @@ def test_a_missing_disc_mostly_under_others_is_added_back():
 
 
 def test_progress_bar_is_shown_only_when_asked(capsys):
-    from test_segment_truth import post_picture
+    from rollers.simulate.post_image import poisson_post_picture as post_picture
 
     picture = post_picture(0.3, 96, seed=3)
     segment_posts(picture.image, PIXEL_UM, B_UM, progress=True)

@@ -14,7 +14,10 @@ from rollers.lattice.segmentation.hidden import (
     hidden_fraction_monte_carlo,
     visible_edge_fractions,
 )
-from test_segment_truth import B_UM, PIXEL_UM, post_picture
+from rollers.simulate.post_image import poisson_post_picture as post_picture
+
+from rollers.core.reference import PIXEL_SIZE_UM as PIXEL_UM
+from rollers.core.reference import POST_RADIUS_UM as B_UM
 
 
 def test_visible_edge_of_a_pair_is_the_exposed_arc():

@@ -6,10 +6,15 @@ import numpy as np
 import pytest
 from rollers.lattice.core import load_lattice
 from rollers.lattice.segmentation import background_from_frames, flatten_illumination, segment_posts
-from test_segment_truth import B_UM, PIXEL_UM, R_PX, post_picture, score
+from rollers.lattice.segmentation.evaluate import segmentation_score as score
+from rollers.simulate.post_image import poisson_post_picture as post_picture
 
 from rollers.cli import main
 from rollers.core import InputError
+from rollers.core.reference import PIXEL_SIZE_UM as PIXEL_UM
+from rollers.core.reference import POST_RADIUS_UM as B_UM
+
+R_PX = B_UM / PIXEL_UM
 
 
 @pytest.fixture(scope="module")

@@ -1,4 +1,4 @@
-"""Free flight and noise-only motion against exact results (DESIGN.md section 3)."""
+"""Free flight and noise-only motion against exact results (docs/design.md section 3)."""
 
 import numpy as np
 from rollers.analysis import msd_per_particle, vacf_per_particle
@@ -38,7 +38,7 @@ def _discrete_walk(n, a, c):
 
 def test_noise_only_msd_and_vacf_match_exact_discrete_walk():
     # noise_dt = dt_out: between kicks the flight is straight and exact, so the sampled
-    # positions are exactly the discrete walk of DESIGN.md
+    # positions are exactly the discrete walk of docs/design.md
     dt, D = 0.1, 1.0
     params = SimParams(
         rho_pi_l2=0.0, D=D, n_particles=400, t_max=20.0, dt_out=dt, noise_dt=dt, seed=11

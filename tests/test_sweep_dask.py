@@ -1,7 +1,7 @@
 """Sweeps on Dask: an interrupted sweep resumes without recomputing, and an external
 scheduler on loopback gives the same results as the default local cluster.
 
-The task is a cheap seeded persistent random walk (exact MSD known, DESIGN.md section 3)
+The task is a cheap seeded persistent random walk (exact MSD known, docs/design.md section 3)
 that logs its start and end into a file, so that the tests can count how often each task
 ran. Worker processes import it from this module (tests/ is put on PYTHONPATH).
 """

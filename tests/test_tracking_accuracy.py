@@ -113,11 +113,82 @@ def test_disc_fit_refinement_beats_the_centroid_at_snr10(snr10):
     minmass = tracks.attrs["params"]["detection"]["minmass"]
     fitted, centroid = _scores(path, truth, minmass, refine="disc")
     assert fitted.recall >= 0.99 and fitted.precision >= 0.99, fitted
-    # 0.0997 px against the centroid's 0.115 px (2-D), 4% above the Cramer-Rao bound of
-    # 0.096 px: the goal of 0.1 px is met by 0.3% only (tracking/refine.py, steps 1-3).
+    # 0.0997 px against the centroid's 0.115 px (2-D); how close to the best possible is
+    # the statement of the next test, over several movies.
     assert fitted.rms_distance_px <= 0.92 * centroid.rms_distance_px, (fitted, centroid)
-    assert fitted.rms_error_px <= 0.075, fitted
-    assert fitted.rms_distance_px <= 0.1, fitted
+
+
+CRB_SEEDS = (101, 102, 103, 104)
+
+
+def test_disc_fit_is_within_12_percent_of_the_cramer_rao_bound_over_seeds(tmp_path_factory):
+    """The disc fit's error per coordinate against the Cramer-Rao bound, on 4 movies.
+
+    The bound. A roller at rest images as ``mu_k = B + S erfc((r_k - R) / (sqrt(2) s)) / 2``
+    photo-electrons in pixel ``k`` (``r_k`` its distance to the centre ``(x0, y0)``, ``R``
+    the radius, ``s`` the edge blur), recorded with Poisson shot noise and Gaussian read
+    noise ``sigma_r``: each count has variance ``mu_k + sigma_r^2``. In the Gaussian
+    approximation of that noise the Fisher information of ``theta = (x0, y0, S, B, R, s)``
+    is ``I_ij = sum_k (d mu_k / d theta_i)(d mu_k / d theta_j) / (mu_k + sigma_r^2)``, and
+    no unbiased estimator of ``x0`` has a variance below ``(I^-1)_00`` (the four nuisance
+    parameters are fitted too). Averaged over the sub-pixel phase of the centre and over
+    the rollers' log-normal brightness, this is
+    :func:`rollers.tracking.evaluate.disc_localization_bound`: 0.068 px per coordinate at
+    SNR 10 for the reference experiment's rollers (2.09 px radius, 0.6 px edge).
+
+    The statement. The disc fit (``refine="disc"``) is a least-squares fit of that model,
+    asymptotically efficient; on movies with motion blur (exposure half a frame, ~0.5 px
+    of travel) the model is slightly wrong, so the fit sits a few per cent above the
+    bound (measured 1.04-1.09 per movie). Pooled over 4 movies of ~12 rollers x 48
+    frames (~1800 matched positions, so the RMS is known to ~1.2%), its RMS error per
+    coordinate must be within 12% of the bound, and no movie may beat the bound by more
+    than 3 standard errors of its RMS (that would mean the truth or the metric is wrong).
+    """
+    from rollers.tracking import suggest_minmass
+    from rollers.tracking.evaluate import disc_localization_bound
+
+    size, n_frames = 160, 48
+    bound = disc_localization_bound(10.0)
+    squared_sum, count, ratios = 0.0, 0, []
+    for seed in CRB_SEEDS:
+        motion = simulated_motion(
+            12,
+            n_frames,
+            fps=FPS,
+            field_um=size * PIXEL_UM,
+            rho_pi_b2=0.45,
+            pixel_size_um=PIXEL_UM,
+            seed=seed,
+        )
+        path = tmp_path_factory.mktemp(f"crb{seed}") / "movie.tif"
+        truth = render_movie(
+            motion.table,
+            motion.posts,
+            path,
+            pixel_size_um=PIXEL_UM,
+            fps=FPS,
+            shape=(size, size),
+            snr=10.0,
+            seed=seed + 50,
+            progress=False,
+        )
+        probe = locate_frames(
+            path, diameter=7, minmass=0, frames=range(0, n_frames, 8), progress=False
+        )
+        found = locate_frames(
+            path, diameter=7, minmass=suggest_minmass(probe), refine="disc", progress=False
+        )
+        score = detection_score(
+            found, truth, (size, size), margin_px=MARGIN_PX, resolvable_px=SEPARATION_PX
+        )
+        assert score.recall >= 0.98 and score.n_matched >= 300, score
+        ratio = score.rms_error_px / bound
+        assert ratio >= 1 - 3 / np.sqrt(4 * score.n_matched), (seed, ratio, score)
+        ratios.append(ratio)
+        squared_sum += 2 * score.n_matched * score.rms_error_px**2
+        count += 2 * score.n_matched
+    pooled = np.sqrt(squared_sum / count) / bound
+    assert pooled <= 1.12, (pooled, ratios)
 
 
 def test_detection_recall_precision_at_snr4(snr4):

@@ -16,13 +16,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from rollers.tracking.picture import decode_picture, to_grey
 
 from rollers.core import InputError
 
 TIFF_SUFFIXES = (".tif", ".tiff")
 VIDEO_SUFFIXES = (".avi", ".mp4", ".mov", ".mkv")
 FRAME_SUFFIXES = (".png", ".tif", ".tiff")
-_LUMA = np.array([0.299, 0.587, 0.114])
 
 
 class Movie:
@@ -130,18 +130,6 @@ def open_movie(path: str | os.PathLike[str] | np.ndarray) -> Movie:
 def natural_key(name: str) -> list[Any]:
     """Sort key that orders embedded numbers by value (``frame2`` before ``frame10``)."""
     return [int(part) if part.isdigit() else part.lower() for part in re.split(r"(\d+)", name)]
-
-
-def to_grey(frame: np.ndarray, *, name: str = "frame") -> np.ndarray:
-    """Return ``frame`` as a 2-D grey image (RGB/RGBA luma, channel-last), dtype kept."""
-    if frame.ndim == 2:
-        return frame
-    if frame.ndim == 3 and frame.shape[-1] in (3, 4):
-        grey = frame[..., :3].astype(np.float64) @ _LUMA
-        if np.issubdtype(frame.dtype, np.integer):
-            return np.rint(grey).astype(frame.dtype)
-        return grey.astype(frame.dtype)
-    raise InputError(f"{name}: expected a 2-D grey or RGB(A) frame, got shape {frame.shape}")
 
 
 def _check_length(path: str, n_frames: int) -> int:
@@ -308,8 +296,6 @@ class FolderMovie(Movie):
         self.dtype = _check_dtype(self.files[0], first.dtype)
 
     def _load(self, index: int) -> np.ndarray:
-        from rollers.tracking.picture import decode_picture
-
         name = self.files[index]
         frame = decode_picture(name, what="image", label=f"{name} (frame {index})")
         return to_grey(frame, name=f"{name} (frame {index})")

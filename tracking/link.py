@@ -1,7 +1,7 @@
 """Linking features into trajectories (trackpy.link) and conversion to physical units.
 
 The search range follows from the expected displacement per frame, ``v0 / fps`` in pixels
-(about 1.1 px for the reference experiment, DESIGN.md section 2); ``memory`` bridges brief
+(about 1.1 px for the reference experiment, docs/design.md section 2); ``memory`` bridges brief
 losses (a roller crossing a bright post edge, a dim frame); a velocity predictor
 (trackpy.predict.NearestVelocityPredict) keeps fast rollers at low frame rates linked with a
 small search range. Stubs are removed with :func:`trackpy.filter_stubs`; the result is the

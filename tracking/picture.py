@@ -4,7 +4,7 @@
 pictures) and the folder-of-frames movies all read a picture here, so that a file gives
 the same array whichever command reads it: TIFF through tifffile (every bit depth,
 first page), everything else through OpenCV with the bit depth kept; colour is turned into
-grey with the luma weights of :func:`rollers.tracking.io.to_grey`.
+grey with the luma weights of :func:`to_grey` (movie frames too).
 """
 
 from __future__ import annotations
@@ -19,6 +19,20 @@ from rollers.core import InputError
 TIFF_SUFFIXES = (".tif", ".tiff")
 #: Picture formats read by OpenCV (besides TIFF).
 PICTURE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp")
+#: ITU-R BT.601 luma weights of R, G, B.
+_LUMA = np.array([0.299, 0.587, 0.114])
+
+
+def to_grey(frame: np.ndarray, *, name: str = "frame") -> np.ndarray:
+    """Return ``frame`` as a 2-D grey image (RGB/RGBA luma, channel-last), dtype kept."""
+    if frame.ndim == 2:
+        return frame
+    if frame.ndim == 3 and frame.shape[-1] in (3, 4):
+        grey = frame[..., :3].astype(np.float64) @ _LUMA
+        if np.issubdtype(frame.dtype, np.integer):
+            return np.rint(grey).astype(frame.dtype)
+        return grey.astype(frame.dtype)
+    raise InputError(f"{name}: expected a 2-D grey or RGB(A) frame, got shape {frame.shape}")
 
 
 def decode_picture(
@@ -83,8 +97,6 @@ def _check_complete(name: str, label: str, what: str) -> None:
 
 def read_picture(path: str | os.PathLike[str], *, what: str = "picture") -> np.ndarray:
     """A still picture as a 2-D float64 grey image (colour converted with luma weights)."""
-    from rollers.tracking.io import to_grey
-
     name = os.fspath(path)
     image = decode_picture(name, what=what)
     return np.asarray(to_grey(image, name=name), dtype=np.float64)

@@ -1,7 +1,7 @@
 """Posts that no picture can show: the count correction of :func:`lattice.segment_posts`.
 
 Posts are placed uniformly at random and overlap freely (paper, "Experimental setup";
-DESIGN.md section 2), so some are covered almost entirely by their neighbours. A post
+docs/design.md section 2), so some are covered almost entirely by their neighbours. A post
 whose circumference lies almost wholly inside other posts leaves no edge in the picture
 and is missed by every segmentation, which biases the count low (~4% at
 rho pi b^2 = 0.89, ~8% at 1.1). For Poisson discs the expected fraction ``h(phi)`` of

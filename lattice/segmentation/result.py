@@ -10,7 +10,7 @@ import numpy as np
 from rollers.lattice.core import Lattice
 from rollers.lattice.segmentation import hidden as hidden_posts
 
-DEFAULT_INTERACTION_FACTOR = 2.0  # l ~ 2b (DESIGN.md section 2)
+DEFAULT_INTERACTION_FACTOR = 2.0  # l ~ 2b (docs/design.md section 2)
 
 
 @dataclass(frozen=True)

@@ -1,6 +1,6 @@
 """Segment a picture of the post lattice into individual posts with sub-pixel centres.
 
-The obstacle density is the control parameter of every experiment (DESIGN.md section 2,
+The obstacle density is the control parameter of every experiment (docs/design.md section 2,
 rho pi b^2 from 0 to 1.1; paper Figs. 1, 2 and 5). Posts are lithographed at random and
 overlap freely, so one blob of the thresholded picture may hold many posts, some of them
 mostly hidden under others. The pipeline:
@@ -93,7 +93,7 @@ def segment_posts(
         picks the minority class, or the majority when the minority has the cusps of
         free space between overlapping posts (a dense lattice; see ``_choose_polarity``).
     interaction_range_um : float, optional
-        ``l`` of the returned Lattice; default ``2 b`` (DESIGN.md section 2).
+        ``l`` of the returned Lattice; default ``2 b`` (docs/design.md section 2).
     background_degree : int
         Degree of the polynomial illumination surfaces (0-5).
     min_exposed_fraction : float

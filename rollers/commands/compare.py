@@ -7,6 +7,7 @@ import json
 import shlex
 import sys
 
+from rollers.core import InputError
 from rollers.experiment import COMPARE_SOURCES, load_experiment
 
 
@@ -21,8 +22,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "model (B l/v0 = 5 plus a hard core of radius b, as in the paper) over the "
             "experiment: MSD, alpha(t), VACF and speed PDF in the experiment's units. The "
             "model curves come from the bundled reference curves, or are simulated on the "
-            "spot with --source simulate. Tracking and analysis are cached as for 'rollers "
-            "run' (same DIR). Prints the comparison table, then the report's path."
+            "spot with --source simulate; when the requested source cannot serve, the "
+            "command fails (exit 2) unless --fallback-simulate is given. Tracking and "
+            "analysis are cached as for 'rollers run' (same DIR). Prints the comparison "
+            "table, then the report's path."
         ),
     )
     parser.add_argument("experiment", help="experiment TOML file, or a folder of TOML files")
@@ -34,23 +37,42 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="bundled reference curves or a simulation on the spot "
         "(default: the experiment's [compare] source)",
     )
+    parser.add_argument(
+        "--fallback-simulate",
+        action="store_true",
+        help="simulate the model on the spot where the bundled reference curves are "
+        "missing (default: that is an error)",
+    )
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
     parser.set_defaults(func=compare_command)
 
 
 def compare_command(args: argparse.Namespace) -> int:
     """Run the pipeline up to the comparison (cached) and print measured vs model."""
+    from rollers.pipeline.compare_stage import compare_warnings, with_fallback
     from rollers.pipeline.runner import check_out_dir, run_experiment
+    from rollers.simulate.matching import ReferenceUnavailable
 
     out = check_out_dir(args.out)
-    experiment = load_experiment(args.experiment)
-    result = run_experiment(
-        experiment,
-        out,
-        compare_source=args.source,
-        progress=not args.quiet,
-        command="rollers " + " ".join(shlex.quote(a) for a in sys.argv[1:]),
-    )
+    experiment = with_fallback(load_experiment(args.experiment), args.fallback_simulate)
+    try:
+        result = run_experiment(
+            experiment,
+            out,
+            compare_source=args.source,
+            progress=not args.quiet,
+            command="rollers " + " ".join(shlex.quote(a) for a in sys.argv[1:]),
+        )
+    except ReferenceUnavailable as error:
+        raise InputError(
+            f"{error}; use --source simulate for the model simulated on the spot, or "
+            "--fallback-simulate to simulate where the bundled curves are missing"
+        ) from None
+    for movie, text in compare_warnings(result.stages):
+        print(
+            f"rollers compare: warning: movie '{movie}': {text} (--source simulate)",
+            file=sys.stderr,
+        )
     print(comparison_table(result.stages))
     print(result.report.resolve())
     return 0

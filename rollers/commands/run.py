@@ -6,6 +6,7 @@ import argparse
 import shlex
 import sys
 
+from rollers.core import InputError
 from rollers.experiment import COMPARE_SOURCES, load_experiment
 
 
@@ -33,6 +34,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "spot ('simulate'); default: the experiment's [compare] source",
     )
     parser.add_argument(
+        "--fallback-simulate",
+        action="store_true",
+        help="simulate the model on the spot where the bundled reference curves are "
+        "missing (default: that is an error)",
+    )
+    parser.add_argument(
         "--no-compare", action="store_true", help="skip the comparison with the model"
     )
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
@@ -47,19 +54,32 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run_command(args: argparse.Namespace) -> int:
     """Check everything, run the pipeline and print the report's path."""
+    from rollers.pipeline.compare_stage import compare_warnings, with_fallback
     from rollers.pipeline.runner import check_out_dir, run_experiment
+    from rollers.simulate.matching import ReferenceUnavailable
 
     out = check_out_dir(args.out)
-    experiment = load_experiment(args.experiment)
-    result = run_experiment(
-        experiment,
-        out,
-        compare_source=args.compare,
-        skip_compare=args.no_compare,
-        progress=not args.quiet,
-        command="rollers " + " ".join(shlex.quote(a) for a in sys.argv[1:]),
-        scheduler=args.scheduler,
-    )
+    experiment = with_fallback(load_experiment(args.experiment), args.fallback_simulate)
+    try:
+        result = run_experiment(
+            experiment,
+            out,
+            compare_source=args.compare,
+            skip_compare=args.no_compare,
+            progress=not args.quiet,
+            command="rollers " + " ".join(shlex.quote(a) for a in sys.argv[1:]),
+            scheduler=args.scheduler,
+        )
+    except ReferenceUnavailable as error:
+        raise InputError(
+            f"{error}; use --compare simulate for the model simulated on the spot, "
+            "--fallback-simulate to simulate where the bundled curves are missing, or "
+            "--no-compare"
+        ) from None
+    for movie, text in compare_warnings(result.stages):
+        print(
+            f"rollers run: warning: movie '{movie}': {text} (--compare simulate)", file=sys.stderr
+        )
     computed = len(result.computed)
     print(
         f"{computed} stage(s) computed, {len(result.stages) - computed} from cache; "

@@ -14,6 +14,7 @@ from rollers.core import (
     check_output_path,
     check_positive,
 )
+from rollers.core import reference as ref
 
 # Bytes per pixel held while a frame is rendered (signal, expected counts, noise, ADU).
 _RENDER_BYTES_PER_PX = 40
@@ -35,23 +36,25 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--truth", help="truth table (.parquet); default OUTPUT.truth.parquet")
     parser.add_argument("--table", help="trajectory table (.parquet, um and s) to render")
     parser.add_argument("--lattice", help="post lattice file (.parquet/.json, um)")
-    parser.add_argument("--pixel-size", type=float, default=1.15, metavar="UM")
-    parser.add_argument("--fps", type=float, default=188.0)
+    parser.add_argument("--pixel-size", type=float, default=ref.PIXEL_SIZE_UM, metavar="UM")
+    parser.add_argument("--fps", type=float, default=ref.FPS)
     parser.add_argument(
         "--shape", type=int, nargs=2, default=(512, 512), metavar=("HEIGHT", "WIDTH")
     )
     parser.add_argument("--frames", type=int, default=200, help="frames to simulate (200)")
     parser.add_argument("--rollers", type=int, default=30, help="rollers to simulate (30)")
-    parser.add_argument("--v0", type=float, default=240.0, metavar="UM_S")
-    parser.add_argument("--D", type=float, default=1.5, dest="D_rot", help="1/s")
+    parser.add_argument("--v0", type=float, default=ref.SPEED_UM_S, metavar="UM_S")
+    parser.add_argument(
+        "--D", type=float, default=ref.ROTATIONAL_DIFFUSIVITY_1_S, dest="D_rot", help="1/s"
+    )
     parser.add_argument(
         "--rho-pi-b2",
         type=float,
         default=0.45,
         help="post density when no --lattice (0.45; 0 for none)",
     )
-    parser.add_argument("--post-radius", type=float, default=10.0, metavar="UM")
-    parser.add_argument("--roller-radius", type=float, default=2.4, metavar="UM")
+    parser.add_argument("--post-radius", type=float, default=ref.POST_RADIUS_UM, metavar="UM")
+    parser.add_argument("--roller-radius", type=float, default=ref.ROLLER_RADIUS_UM, metavar="UM")
     parser.add_argument("--bit-depth", type=int, choices=(8, 12, 16), default=16)
     parser.add_argument(
         "--snr", type=float, default=10.0, help="peak roller signal / background noise std (10)"
@@ -71,7 +74,8 @@ def run(args: argparse.Namespace) -> int:
     """Run ``rollers synth``."""
     from rollers.analysis import read_table, write_table
     from rollers.lattice import load_lattice
-    from rollers.simulate.movie import movie_lattice, render_movie, roller_motion
+    from rollers.simulate.movie import render_movie
+    from rollers.simulate.roller_motion import movie_lattice, roller_motion
 
     _check_sizes(args)
     height, width = args.shape
@@ -164,7 +168,7 @@ def _check_sizes(args: argparse.Namespace) -> None:
                 f"--rollers {args.rollers}: the field ({field_um2:.4g} um^2) holds at most "
                 f"~{fits // 2} rollers of radius {args.roller_radius:g} um"
             )
-    from rollers.simulate.movie import MOVIE_SUFFIXES
+    from rollers.simulate.camera import MOVIE_SUFFIXES
 
     if Path(args.output).suffix.lower() not in MOVIE_SUFFIXES:
         raise InputError(f"-o {args.output}: the movie must end in one of {list(MOVIE_SUFFIXES)}")

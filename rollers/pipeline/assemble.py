@@ -17,11 +17,9 @@ from typing import Any
 
 import pandas as pd
 
+from rollers.lattice.percolation import MERTENS_MOORE_PHI_C, critical_density
 from rollers.pipeline.analysis_adapter import obstacle_density, read_curve, read_numbers
 from rollers.report import Number, ReportContent, ReportFigure, figure_png, write_report
-
-#: Void-percolation threshold of overlapping discs, phi_L = rho_L pi r^2 (Mertens & Moore 2012).
-PHI_LORENTZ = 1.12808737
 
 SINGLE_MOVIE_FIGURES = (
     (
@@ -37,11 +35,6 @@ SINGLE_MOVIE_FIGURES = (
         "the dashed line is the interaction range l where it plateaus.",
     ),
 )
-
-
-def critical_density(a: float, b: float) -> float:
-    """rho_c pi b^2 of the hard-core model: rho_c pi (b + a)^2 = phi_L (paper, last section)."""
-    return PHI_LORENTZ * (b / (b + a)) ** 2
 
 
 def assemble_report(
@@ -86,7 +79,7 @@ def assemble_report(
             rho_c,
             None,
             "",
-            f"phi_L (b/(b+a))^2 with phi_L = {PHI_LORENTZ}, a = {a:g}, b = {b:g}",
+            f"phi_L (b/(b+a))^2 with phi_L = {MERTENS_MOORE_PHI_C}, a = {a:g}, b = {b:g}",
         )
     )
     content.figures.extend(_across_figures(per_movie, summaries, rho_c, content.numbers))

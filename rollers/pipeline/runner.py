@@ -266,8 +266,8 @@ class _NamingCache:
     def run(self, spec: StageSpec, compute: Callable[[Path], Any]) -> StageResult:
         try:
             return self.cache.run(spec, compute)
-        except InputError as error:
-            raise InputError(f"movie '{self.movie}', {spec.stage}: {error}") from None
+        except InputError as error:  # the same kind (ReferenceUnavailable...), named
+            raise type(error)(f"movie '{self.movie}', {spec.stage}: {error}") from None
 
 
 class _Logger:

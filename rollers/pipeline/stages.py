@@ -53,7 +53,7 @@ def stage_versions() -> dict[str, str]:
         "track": (here / "stages.py",),
         "segment": (here / "stages.py",),
         "analyze": (here / "analysis_adapter.py",),
-        "compare": (here.parent / "compare.py",),
+        "compare": (here / "compare_stage.py",),
     }
     versions = {}
     for stage, number in VERSIONS.items():
@@ -128,52 +128,6 @@ def _quiet_tifffile() -> Iterator[None]:
         yield
     finally:
         logger.setLevel(level)
-
-
-def detection_function() -> Callable[..., Any] | set[str]:
-    """What ``[detection]`` may override: tracking.track_movie's keywords, and trackpy.locate's
-    (track_movie forwards its ``**detect_options`` there)."""
-    try:
-        from rollers.tracking import track_movie
-    except ImportError:
-        return _accept_anything
-    names = _Keywords(_keywords(track_movie))
-    names.typed.append(track_movie)
-    try:
-        import trackpy
-
-        names |= _keywords(trackpy.locate)
-        names.typed.append(trackpy.locate)
-    except ImportError:  # pragma: no cover - trackpy is a dependency
-        pass
-    return names
-
-
-class _Keywords(set):
-    """Allowed keyword names, with the functions whose signatures give their types."""
-
-    def __init__(self, names=()):
-        super().__init__(names)
-        self.typed: list[Callable[..., Any]] = []
-
-
-def segmentation_function() -> Callable[..., Any]:
-    """The function whose keywords ``[segmentation]`` overrides (post segmentation)."""
-    try:
-        from rollers.lattice.segmentation import segment_posts
-    except ImportError:
-        return _accept_anything
-    return segment_posts
-
-
-def _keywords(function: Callable[..., Any]) -> set[str]:
-    parameters = inspect.signature(function).parameters.values()
-    kinds = (inspect.Parameter.KEYWORD_ONLY, inspect.Parameter.POSITIONAL_OR_KEYWORD)
-    return {p.name for p in parameters if p.kind in kinds}
-
-
-def _accept_anything(**kwargs: Any) -> None:  # pragma: no cover - placeholder signature
-    """Stand-in while a package's function is missing: any keyword passes validation."""
 
 
 def call_with_supported(function: Callable[..., Any], *args: Any, **kwargs: Any) -> Any:
@@ -335,8 +289,8 @@ def compare_acquisition(
     settings: Mapping[str, Any],
     progress: bool = True,
 ) -> dict[str, Any]:
-    """The matching simulation (rollers.compare) written beside the experiment's curves."""
-    from rollers.compare import compare_to_folder
+    """The matched model (rollers.pipeline.compare_stage) beside the experiment's curves."""
+    from rollers.pipeline.compare_stage import compare_to_folder
 
     return compare_to_folder(analyze_folder, folder, settings=settings, progress=progress)
 

@@ -1,33 +1,23 @@
-"""Helpers shared by the segmentation tests (no tests here): synthetic post pictures with
-their truth, and one-to-one matching of found posts to true ones."""
+"""Segmentation scored against a known truth (synthetic post pictures).
+
+Used by the tests, the segmentation benchmark and the diagnostic scripts; handy for anyone
+checking the segmentation on pictures rendered by
+:func:`rollers.simulate.post_image.render_post_image` (or any picture whose posts are
+known). The truth is read duck-typed (``centers_px``, ``inside``, ``radius_px``,
+``image``, ``covered_fraction``: a :class:`rollers.simulate.post_image.PostImage`), so this
+module imports nothing of :mod:`rollers.simulate`.
+"""
 
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
-from rollers.lattice.generate import poisson_lattice
-from rollers.simulate.post_image import PostImage, render_post_image
 from scipy.spatial import cKDTree
 
-PIXEL_UM = 1.15  # DESIGN.md section 2
-B_UM = 10.0
-R_PX = B_UM / PIXEL_UM
 
-
-def post_picture(rho_pi_b2: float, size: int, seed: int, **render) -> PostImage:
-    """Poisson posts over the picture and a margin of one post, rendered with defaults
-    (bright-field, contrast 0.5, PSF 1 px, gradient 0.3, vignetting 0.1, SNR 20)."""
-    margin = B_UM + 2.0
-    side = size * PIXEL_UM + 2 * margin
-    lattice = poisson_lattice(
-        rho_pi_b2=rho_pi_b2, box=side, l=2 * B_UM, b=B_UM, seed=seed, length_unit="um"
-    )
-    centres = lattice.centers - margin
-    return render_post_image(centres, (size, size), PIXEL_UM, radius_um=B_UM, seed=seed, **render)
-
-
-def match(truth: np.ndarray, found: np.ndarray, cutoff: float) -> np.ndarray:
+def match_posts(truth: np.ndarray, found: np.ndarray, cutoff: float) -> np.ndarray:
     """One-to-one pairs (truth index, found index) closer than ``cutoff``, nearest first."""
     if len(truth) == 0 or len(found) == 0:
         return np.zeros((0, 2), dtype=int)
@@ -42,13 +32,19 @@ def match(truth: np.ndarray, found: np.ndarray, cutoff: float) -> np.ndarray:
     return np.array(pairs, dtype=int).reshape(-1, 2)
 
 
-def score(picture: PostImage, segmentation) -> dict:
-    """Recall, precision, centre errors (isolated / overlapping) and densities vs truth."""
+def segmentation_score(picture: Any, segmentation: Any) -> dict[str, Any]:
+    """Recall, precision, centre errors (isolated / overlapping) and densities vs truth.
+
+    Posts are matched one to one within half a radius (:func:`match_posts`); recall and
+    precision count posts whose centre is inside the picture; "isolated" posts have no
+    neighbour within ``2 b + 2`` px and clear the border, "overlapping" ones a neighbour
+    closer than ``2 b``. Lengths in px, except ``b_um``.
+    """
     radius = picture.radius_px
     truth_all, found_all = picture.centers_px, segmentation.centers_px
     truth_in = np.flatnonzero(picture.inside)
     found_in = np.flatnonzero(segmentation.inside)
-    pairs = match(truth_all, found_all, 0.5 * radius)
+    pairs = match_posts(truth_all, found_all, 0.5 * radius)
     matched_truth = set(pairs[:, 0].tolist())
     matched_found = set(pairs[:, 1].tolist())
     recall = np.mean([i in matched_truth for i in truth_in]) if len(truth_in) else 1.0
