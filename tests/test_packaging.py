@@ -43,11 +43,20 @@ def _subpackages() -> set[str]:
     return found
 
 
+def _folder_of(package: str) -> Path:
+    mapped = max((p for p in SETUPTOOLS["package-dir"] if package.startswith(p)), key=len)
+    rest = package[len(mapped) :].lstrip(".").split(".") if package != mapped else []
+    return ROOT / SETUPTOOLS["package-dir"][mapped] / Path(*rest)
+
+
 def test_every_subpackage_is_in_the_packages_list():
     listed = set(SETUPTOOLS["packages"])
     found = _subpackages()
     assert found - listed == set(), "add these to [tool.setuptools] packages in pyproject.toml"
-    assert listed - found == set(), "listed packages without a folder"
+    # Besides the packages, only data folders (no Python) may be listed.
+    for package in listed - found:
+        folder = _folder_of(package)
+        assert folder.is_dir() and not list(folder.glob("*.py")), package
 
 
 def _setuptools_version() -> tuple[int, ...]:
@@ -99,6 +108,8 @@ def test_the_wheel_holds_rollers_only_with_every_package_and_the_data(wheel):
     assert top == {"rollers"}
     folders = {os.path.dirname(n) for n in names if n.endswith("/__init__.py")}
     assert {f.replace("/", ".") for f in folders} == _subpackages()
+    demo = sorted(p.name for p in (ROOT / "data" / "demo").iterdir() if p.is_file())
+    assert {f"rollers/data/demo/{name}" for name in demo} <= set(names)
     assert {f"rollers/data/reference/{s}.parquet" for s in ("fig3", "fig4", "fig5")} <= set(names)
     assert "rollers/data/demo/experiment.toml" in names
 

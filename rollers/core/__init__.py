@@ -1,6 +1,10 @@
 """Shared plumbing of the roller toolkit: atomic file writes and argument checks.
 
 Every other package may import this one; it imports none of them. It holds no physics.
+Imported on their own (``from rollers.core.jsonio import write_json``):
+:mod:`rollers.core.jsonio` (strict JSON: NaN becomes null),
+:mod:`rollers.core.parquet` (a DataFrame with JSON metadata), :mod:`rollers.core.reference`
+(the reference experiment's numbers), :mod:`rollers.core.lazy` (lazy re-exports).
 """
 
 from rollers import __version__
