@@ -51,13 +51,3 @@ def init_worker() -> None:
 
     cv2.setNumThreads(1)
     die_with_parent()
-
-
-def warm_up() -> None:
-    """Compile (or load from numba's cache) the kernels of the fast engine."""
-    import numpy as np
-    from rollers.tracking.detect import locate
-
-    frame = np.zeros((32, 32), np.uint16)
-    frame[14:19, 14:19] = 100
-    locate(frame, 5, engine="fast")
