@@ -13,7 +13,6 @@ densities, speed, model parameters) beside them. The bundled demo (``data/demo``
 
 from __future__ import annotations
 
-import json
 import math
 import os
 import sys
@@ -27,6 +26,7 @@ from rollers.simulate.simulated_motion import SimulatedMotion
 
 from rollers.core import atomic_output
 from rollers.core import reference as ref
+from rollers.core.jsonio import write_json
 
 
 @dataclass(frozen=True)
@@ -193,6 +193,5 @@ def write_experiment(
     path = folder / "experiment.toml"
     with atomic_output(path) as tmp:
         tmp.write_text("\n".join(toml) + "\n")
-    with atomic_output(folder / "truth.json") as tmp:
-        tmp.write_text(json.dumps({"settings": asdict(settings), "movies": truths}, indent=1))
+    write_json(folder / "truth.json", {"settings": asdict(settings), "movies": truths})
     return path

@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 from pathlib import Path
 
 from rollers.core import InputError, atomic_folder, check_output_path, check_positive
+from rollers.core.jsonio import dumps_json
 
 HELP = "statistics and figures of one trajectory table (speed, VACF, D, MSD, alpha, l_c/L)"
 
@@ -155,9 +155,7 @@ def run(args: argparse.Namespace) -> int:
     if args.obstacles:
         summary["obstacles_file"] = os.fspath(args.obstacles)
     # Render everything in memory first: nothing is written unless all of it succeeded.
-    files: dict[str, bytes] = {
-        "summary.json": (json.dumps(summary, indent=2, allow_nan=False) + "\n").encode()
-    }
+    files: dict[str, bytes] = {"summary.json": (dumps_json(summary, indent=2) + "\n").encode()}
     if not args.no_figures:
         from rollers.analysis.plots import analysis_figures, png_bytes
 

@@ -11,7 +11,6 @@ computes exactly the missing tasks.
 from __future__ import annotations
 
 import contextlib
-import json
 import os
 import time
 from collections.abc import Callable, Iterator, Mapping
@@ -31,7 +30,8 @@ from rollers.simulate.sweep.config import (
 from rollers.simulate.sweep.results import is_finished, result_path, write_result
 from tqdm.auto import tqdm
 
-from rollers.core import InputError, atomic_output, check_output_path, folder_lock
+from rollers.core import InputError, check_output_path, folder_lock
+from rollers.core.jsonio import write_json
 
 LOCK_NAME = ".sweep.lock"
 JOURNAL_NAME = "journal.log"
@@ -305,8 +305,7 @@ def _write_manifest(folder: Path, cfg: SweepConfig, tasks: list[SweepTask]) -> N
         "config_text": cfg.text,
         "tasks": [{"task_id": t.task_id, "params": t.params} for t in tasks],
     }
-    with atomic_output(folder / f"sweep-{cfg.name}.json") as tmp:
-        tmp.write_text(json.dumps(manifest, indent=1), encoding="utf-8")
+    write_json(folder / f"sweep-{cfg.name}.json", manifest)
 
 
 def _task_name(task: str | TaskFunction) -> str:
