@@ -148,13 +148,18 @@ def case_frames(bits: int, n_blobs: int, n_frames: int, size: int, seed: int) ->
     return [blob_frame(rng, size, n_blobs, bits) for _ in range(n_frames)]
 
 
-def _timed(function, frames: list) -> tuple[float, float, list]:
-    """(wall ms, CPU ms) per frame of ``function`` over ``frames``, after one warm-up call."""
+def _timed(function, frames: list, rounds: int = 3) -> tuple[float, float, list]:
+    """(wall ms, CPU ms) per frame of ``function`` over ``frames``, after one warm-up call:
+    the best of ``rounds`` passes (on a shared machine the other jobs only ever add)."""
     function(frames[0])
-    wall, cpu = time.perf_counter(), time.process_time()
-    results = [function(f) for f in frames]
+    best_wall = best_cpu = np.inf
+    for _ in range(rounds):
+        wall, cpu = time.perf_counter(), time.process_time()
+        results = [function(f) for f in frames]
+        best_wall = min(best_wall, time.perf_counter() - wall)
+        best_cpu = min(best_cpu, time.process_time() - cpu)
     n = len(frames)
-    return (time.perf_counter() - wall) * 1e3 / n, (time.process_time() - cpu) * 1e3 / n, results
+    return best_wall * 1e3 / n, best_cpu * 1e3 / n, results
 
 
 def _agreement(theirs: list, ours: list, tolerance: float = 0.01) -> dict:
@@ -254,7 +259,8 @@ def detection_table(n_frames: int, size: int, seed: int, base: str, workdir: Pat
     cv2.setNumThreads(THREADS)
     before = _run_base(base, n_frames, size, seed, workdir) if base else None
     print(
-        f"\n[1] detection per core: {n_frames} frames of {size}^2 px per case, diameter 7, "
+        f"\n[1] detection per core: {n_frames} frames of {size}^2 px per case (best of 3 "
+        "passes), diameter 7, "
         f"minmass 300 x gain (8-bit 60, 12-bit 300, 16-bit 14400); threads: {_thread_report()}"
     )
     print(
@@ -571,7 +577,7 @@ def write_short_movie(path: Path, n_frames: int = 300, seed: int = 5) -> None:
                 r2 = (yy[rows, cols] - y) ** 2 + (xx[rows, cols] - x) ** 2
                 image[rows, cols] -= 120 * np.exp(-r2 / (2 * 2.5**2))
             noisy = np.clip(image + rng.normal(0, 6, image.shape), 0, 255)
-            tiff.write(noisy.astype(np.uint8), photometric="minisblack")
+            tiff.write(noisy.astype(np.uint8), photometric="minisblack", contiguous=True)
             position += rng.normal(0, 1.0, position.shape)
             position = np.clip(position, 10, (height - 11, width - 11))
 
@@ -597,16 +603,32 @@ if __name__ == "__main__":
         "\n[4] short movie (300 frames of 424 x 640 px, 8-bit, dark beads; diameter 11, "
         "minmass 20, invert, search range 5), each a fresh process, 3 rounds alternating"
     )
-    times: dict[str, list[float]] = {"rollers track": [], "trackpy batch + link": []}
+    import resource
+
+    def children_cpu() -> float:
+        usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+        return usage.ru_utime + usage.ru_stime
+
+    names = ("rollers track", "trackpy batch + link")
+    times: dict[str, list[float]] = {name: [] for name in names}
+    cpu: dict[str, list[float]] = {name: [] for name in names}
     for _ in range(3):
-        for name, command in (("rollers track", ours), ("trackpy batch + link", theirs)):
-            start = time.perf_counter()
+        for name, command in zip(names, (ours, theirs), strict=True):
+            start, start_cpu = time.perf_counter(), children_cpu()
             subprocess.run(command, check=True, capture_output=True)
             times[name].append(time.perf_counter() - start)
-    for name, values in times.items():
-        print(f"    {name:22s}: " + ", ".join(f"{v:5.1f}" for v in values) + " s")
-    ratio = np.median(times["trackpy batch + link"]) / np.median(times["rollers track"])
-    print(f"    median ratio trackpy / ours: {ratio:.1f}x")
+            cpu[name].append(children_cpu() - start_cpu)
+    for name in names:
+        print(
+            f"    {name:22s}: wall "
+            + ", ".join(f"{v:5.1f}" for v in times[name])
+            + " s; CPU "
+            + ", ".join(f"{v:5.1f}" for v in cpu[name])
+            + " s (whole process, start-up included)"
+        )
+    wall = np.median(times[names[1]]) / np.median(times[names[0]])
+    used = np.median(cpu[names[1]]) / np.median(cpu[names[0]])
+    print(f"    median ratio trackpy / ours: {wall:.1f}x wall, {used:.1f}x CPU")
     movie.unlink()
 
 
