@@ -262,21 +262,26 @@ MOVIE_POSTS = Appearance(
 
 
 def render_movie_median(
-    rho_pi_b2: float, size: int, seed: int, n_frames: int = 41, n_rollers: int | None = None
+    rho_pi_b2: float,
+    size: int,
+    seed: int,
+    n_frames: int = 41,
+    n_rollers: int | None = None,
+    posts: Appearance = MOVIE_POSTS,
 ) -> Truth:
     """The temporal median of a movie of bright rollers over faint, tanh-edged bright posts
     (Poisson noise: each frame shows the posts at an SNR of ~2.4; the median lifts it to ~12,
-    and leaves faint traces of the rollers)."""
+    and leaves faint traces of the rollers). ``posts``: their edge, width and contrast."""
     shape = (size, size)
     centres = poisson_centres(rho_pi_b2, shape, R_PX, seed)
-    signal, covered = post_brightness(centres, R_PX, shape, MOVIE_POSTS)
+    signal, covered = post_brightness(centres, R_PX, shape, posts)
     rng = np.random.default_rng(seed + 104729)
     n_rollers = n_rollers or max(4, size * size // 3000)
     position = rng.uniform(0, size, (n_rollers, 2))
     velocity = rng.normal(0, 2.5, (n_rollers, 2))
     background = 400.0
-    illumination = _illumination(shape, MOVIE_POSTS)
-    step = MOVIE_POSTS.contrast * background
+    illumination = _illumination(shape, posts)
+    step = posts.contrast * background
     yy, xx = np.mgrid[0:size, 0:size]
     frames = []
     for _ in range(n_frames):
@@ -291,7 +296,7 @@ def render_movie_median(
         frames.append(rng.poisson(clean).astype(np.float32))
         position = (position + velocity) % size
     image = np.median(np.stack(frames), axis=0).astype(np.float64)
-    return Truth(image, centres, R_PX, _inside(centres, shape), covered, MOVIE_POSTS)
+    return Truth(image, centres, R_PX, _inside(centres, shape), covered, posts)
 
 
 # ----------------------------------------------------------------------------- scoring

@@ -11,11 +11,11 @@ printed beside it, cannot pass that ceiling: 0.90-0.94 at 1.1 on 512^2), centre 
 <= 0.15 px for isolated posts and <= 0.75 px for posts with a neighbour within 2b, the
 corrected count within 3% of the true density and -ln(1 - covered) within 2%.
 
-The default suite runs a few appearances on 320^2 pictures; there the area estimate is
-compared with the true union's -ln(1 - covered) (a 320^2 picture's covered fraction
-scatters by ~1.5% around the density of its own centres). The grid of every appearance and
-density on 512^2 pictures is slow: ``pytest -m slow tests/test_segment_robustness.py -s``
-prints the table.
+The area estimate is compared with the true union's -ln(1 - covered): a 512^2 picture's
+covered fraction scatters by ~1.5% around the density of its own centres, which is no
+error of the segmentation (the table prints both). The default suite runs a few
+appearances on 320^2 pictures; the grid of every appearance and density on 512^2 pictures
+is slow: ``pytest -m slow tests/test_segment_robustness.py -s`` prints the table.
 """
 
 from __future__ import annotations
@@ -68,7 +68,9 @@ def _print(key, numbers: dict) -> None:
         f"\n| {name} | {rho_pi_b2} | {numbers['n_true']} | {numbers['recall']:.4f} "
         f"(findable {numbers['recall_findable']:.4f}, ceiling {numbers['recall_ceiling']:.4f}) | "
         f"{numbers['precision']:.4f} | {numbers['rms_isolated']:.3f} / "
-        f"{numbers['rms_neighboured']:.3f} | {100 * numbers['count_error']:+.1f}% | "
+        f"{numbers['rms_neighboured']:.3f} | {numbers['n_found']} found, raw count "
+        f"{100 * (numbers['rho_pi_b2_count'] / numbers['rho_pi_b2_true'] - 1):+.1f}%, "
+        f"corrected {100 * numbers['count_error']:+.1f}% | "
         f"{100 * numbers['area_error']:+.1f}% ({100 * numbers['area_error_vs_union']:+.1f}% "
         f"vs union) | {size}^2 seed {seed}"
     )
@@ -101,4 +103,52 @@ GRID_APPEARANCES = (*ip.APPEARANCES, "movie-median")
 @pytest.mark.parametrize("name", GRID_APPEARANCES)
 def test_robustness_grid(name, rho_pi_b2):
     seed = 1000 + 10 * GRID_APPEARANCES.index(name) + GRID_DENSITIES.index(rho_pi_b2)
-    _check(_scored(name, rho_pi_b2, GRID_SIZE, seed), rho_pi_b2, "area_error")
+    # the area against the true union (a 512^2 picture's covered fraction scatters by ~1.5%
+    # around its own density): the segmentation's error; the table prints both
+    _check(_scored(name, rho_pi_b2, GRID_SIZE, seed), rho_pi_b2, "area_error_vs_union")
+
+
+# The four pictures of issue 16's table, drawn fresh: other seeds and other renderer
+# settings than the issue's (and than the grid's), 1024^2 (the movie median 512^2).
+ISSUE_ROWS = {
+    "bright-field-0.44": (
+        ip.with_settings("gaussian-blur", edge_width=1.2, gradient=0.4, snr=18.0),
+        0.44,
+        1024,
+        2101,
+    ),
+    "bright-field-1.11": (
+        ip.with_settings("gaussian-blur", edge_width=0.9, vignetting=0.2),
+        1.11,
+        1024,
+        2102,
+    ),
+    "fluorescence-rim-halo-dome-0.45": (
+        ip.with_settings(
+            "fluorescence-rim-halo-dome", second_width=2.2, second_weight=0.4, halo=0.1, dome=0.15
+        ),
+        0.45,
+        1024,
+        2103,
+    ),
+    "movie-median-0.417": (
+        ip.with_settings(ip.MOVIE_POSTS, edge_width=1.0, contrast=0.13),
+        0.417,
+        512,
+        2104,
+    ),
+}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("row", list(ISSUE_ROWS))
+def test_issue_rows_on_fresh_pictures(row):
+    appearance, rho_pi_b2, size, seed = ISSUE_ROWS[row]
+    if row.startswith("movie-median"):
+        truth = ip.render_movie_median(rho_pi_b2, size, seed, n_frames=51, posts=appearance)
+    else:
+        truth = ip.render(appearance, rho_pi_b2, size, seed)
+    result = segment_posts(truth.image, ip.PIXEL_UM, ip.B_UM, progress=False)
+    numbers = ip.score(truth, result)
+    _print((row, rho_pi_b2, size, seed), numbers)
+    _check(numbers, rho_pi_b2, "area_error_vs_union")

@@ -1,9 +1,9 @@
-"""Posts that no picture can show: the count correction of :func:`lattice.segment_posts`.
+"""Posts that no picture can show: the count correction of :func:`.segment_posts`.
 
 Posts are placed uniformly at random and overlap freely (paper, "Experimental setup";
 docs/design.md section 2), so some are covered almost entirely by their neighbours. A post
 whose circumference lies almost wholly inside other posts leaves no edge in the picture
-and is missed by every segmentation, which biases the count low (~4% at
+and is missed by every segmentation, which biases the count low (~4.5% at
 rho pi b^2 = 0.89, ~8% at 1.1). For Poisson discs the expected fraction ``h(phi)`` of
 posts with less than ``MIN_VISIBLE_EDGE`` of their circumference outside every other post
 depends on ``phi = rho pi b^2`` alone; it is tabulated here from a seeded Monte Carlo
@@ -17,19 +17,15 @@ Assumptions, to state beside every corrected number:
 
 * the posts are Poisson (uniform, independent) discs of one radius ``b``;
 * the segmentation's count (false posts included: they offset part of the misses) equals
-  the number of posts with at least ``MIN_VISIBLE_EDGE`` = 1% of their circumference
-  exposed (an arc of ~0.06 b). Calibrated on synthetic pictures (1024^2 px, b = 8.7 px,
-  PSF 1 px, SNR 20, seeds 1075/1076, 1089/1090, 1110/1111, which the tests do not use;
-  ``scripts/calibrate_hidden_edge.py``):
-  with that limit the corrected density comes within 0.7% of the truth on each of them at
-  rho pi b^2 = 0.75, 0.89 and 1.1 (-0.5% to +0.7%; 0.5% gives 0.8%, 3%, the limit before
-  the exact stage's rules went from 30 to 20 noise variances, +4.0%), and on the 9
-  pictures of tests/test_segment_density_grid.py at 0.75-1.1 within -1.1% to +0.6%
-  (the exact stage as of its residual-structure screen and far partners). Few posts
-  with 1-3% of their edge exposed are found; the false posts of dense pictures make up
-  for them. A picture that is sharper or less noisy resolves smaller slivers, a worse one
-  fewer; whatever else the segmentation misses or adds stays in the corrected count as an
-  error;
+  the number of posts with at least ``MIN_VISIBLE_EDGE`` = 3% of their circumference
+  exposed (an arc of ~0.19 b). The segmentation keeps no disc that shows less of its own
+  edge among the other discs found (:func:`~rollers.lattice.segmentation.segment_posts`),
+  so the limit is its rule, not a constant tuned to its thresholds: on pictures drawn by
+  another model (tests/test_segment_robustness.py) it finds 94-99% of the posts above the
+  limit at rho pi b^2 = 1.1. The limit was 1%, calibrated on synthetic pictures against
+  an exact stage that kept buried discs (``scripts/calibrate_hidden_edge.py`` checks
+  either on calibration pictures). Whatever else the segmentation misses or adds stays in
+  the corrected count as an error;
 * bulk geometry: posts near the picture's border are treated like the others.
 """
 
@@ -40,17 +36,17 @@ import math
 import numpy as np
 from scipy.spatial import cKDTree
 
-MIN_VISIBLE_EDGE = 0.01  # fraction of a post's circumference below which it counts as unseen
+MIN_VISIBLE_EDGE = 0.03  # fraction of a post's circumference below which it counts as unseen
 TABLE_RHO_PI_B2 = np.round(np.arange(0.0, 1.601, 0.05), 2)
 # h(phi) = hidden_fraction_monte_carlo(phi, MIN_VISIBLE_EDGE, n_posts=200_000, seed=2026)
 # fmt: off
 TABLE_HIDDEN = np.array(
     [
-        0.00000, 0.00000, 0.00001, 0.00006, 0.00021, 0.00045, 0.00088, 0.00156,
-        0.00245, 0.00348, 0.00501, 0.00669, 0.00895, 0.01180, 0.01487, 0.01835,
-        0.02227, 0.02705, 0.03218, 0.03806, 0.04440, 0.05121, 0.05850, 0.06656,
-        0.07505, 0.08393, 0.09405, 0.10439, 0.11505, 0.12668, 0.13861, 0.15124,
-        0.16390,
+        0.00000, 0.00000, 0.00002, 0.00013, 0.00037, 0.00076, 0.00147, 0.00250,
+        0.00375, 0.00541, 0.00748, 0.01005, 0.01341, 0.01714, 0.02142, 0.02613,
+        0.03205, 0.03838, 0.04548, 0.05280, 0.06130, 0.07046, 0.08004, 0.09029,
+        0.10104, 0.11288, 0.12485, 0.13773, 0.15100, 0.16479, 0.17900, 0.19390,
+        0.20862,
     ]
 )
 # fmt: on

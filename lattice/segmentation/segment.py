@@ -43,6 +43,7 @@ from typing import Any
 import numpy as np
 from rollers.lattice.segmentation import exact_model, exact_stage
 from rollers.lattice.segmentation import fast_kernels as model
+from rollers.lattice.segmentation import hidden as hidden_posts
 from rollers.lattice.segmentation.fast_fit import (
     ADD_FRACTION,
     proposals,
@@ -341,6 +342,14 @@ def _fit_discs(
             break
     bar.update(bar.total - bar.n)
     bar.close()
+    # a disc that shows less than MIN_VISIBLE_EDGE of its circle outside the others is no
+    # post the picture shows (buried discs that explain a sliver of noise, at high
+    # density mostly false: 16 of 32 false discs at rho pi b^2 = 1.1); the count
+    # correction counts the posts hidden below that same limit
+    shown = hidden_posts.visible_edge_fractions(centres, radius)
+    buried = shown < hidden_posts.MIN_VISIBLE_EDGE
+    info["buried_dropped"] = int(buried.sum())
+    centres = centres[~buried]
     active = np.ones(len(centres), dtype=np.bool_)
     logfree = model.log_free_map(centres, active, radius, s, *coverage.shape)
     steps, weights = model.radius_steps(centres, active, radius, s, coverage, logfree)
