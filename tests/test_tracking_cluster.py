@@ -23,7 +23,7 @@ from rollers.tracking import track_movie
 
 from rollers.core import InputError
 from rollers.experiment import load_experiment
-from rollers.pipeline.runner import Stages, _on_cluster
+from rollers.pipeline.runner import Stages, _on_cluster, run_experiment
 
 psutil = pytest.importorskip("psutil")
 pytest.importorskip("distributed")
@@ -205,3 +205,49 @@ def test_experiment_dask_key_reaches_the_track_stage(tmp_path):
 def test_unreachable_scheduler_is_one_line_error(movie):
     with pytest.raises(InputError, match="cannot connect"):
         track_movie(movie, 1.15, 188.0, scheduler="tcp://127.0.0.1:1", **DETECT)
+
+
+def _light_segment(acquisition, folder, progress=True):
+    (folder / "lattice.parquet").write_text("posts")
+    return {}
+
+
+def _light_analyze(acquisition, track_folder, segment_folder, folder, settings, progress=True):
+    (folder / "summary.json").write_text("{}")
+    return {}
+
+
+def _light_report(experiment, per_movie, out, records, command="", progress=True):
+    (Path(out) / "report.html").write_text("<html></html>")
+    (Path(out) / "summary.json").write_text("{}")
+    return Path(out) / "report.html", Path(out) / "summary.json"
+
+
+def test_run_spreads_the_movies_of_an_experiment_over_the_cluster(movie, cluster, tmp_path):
+    """``run_experiment(scheduler=...)``: both movies' frames detected on the workers, each
+    movie's tracks those of the local run (the other stages are light stand-ins)."""
+
+    second = _write_movie(tmp_path / "second.tif", n_frames=40, n_blobs=8)
+    body = (
+        '[camera]\npixel_size = "1.15 um/px"\nfps = 188\n[sample]\n'
+        'roller_radius = "2.4 um"\npost_radius = "10 um"\n'
+    )
+    for path in (movie, second):
+        body += f'[[movie]]\npath = "{path}"\n[movie.detection]\ndiameter = 7\nminmass = 800\n'
+    (tmp_path / "e.toml").write_text(body)
+    experiment = load_experiment(tmp_path / "e.toml")
+    stages = Stages(segment=_light_segment, analyze=_light_analyze, report=_light_report)
+    tracks = {}
+    for where, scheduler in (("local", None), ("cluster", cluster["address"])):
+        out = tmp_path / where
+        run_experiment(
+            experiment, out, skip_compare=True, progress=False, stages=stages, scheduler=scheduler
+        )
+        tracks[where] = {p.parent.name: pd.read_parquet(p) for p in out.rglob("tracks.parquet")}
+    assert len(tracks["local"]) == 2
+    assert sorted(tracks["cluster"]) == sorted(tracks["local"])
+    for key, local in tracks["local"].items():
+        assert len(local) > 200
+        pd.testing.assert_frame_equal(tracks["cluster"][key], local)
+    chunk_files = _chunks(tmp_path / "cluster" / "cache" / "chunks")
+    assert len(chunk_files) == 4  # 64 + 40 frames in chunks of 32: detected on the cluster
