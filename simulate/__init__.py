@@ -14,23 +14,29 @@ from typing import TYPE_CHECKING
 from rollers.core.lazy import lazy_exports
 
 if TYPE_CHECKING:
+    from rollers.simulate.multitau import TimeAveragedMSD
     from rollers.simulate.params import ENGINES, SimParams
     from rollers.simulate.run import (
+        Ensemble,
         Trajectories,
         initial_states,
         realization_setup,
         simulate,
+        simulate_ensemble,
         simulate_trajectories,
         to_physical_units,
     )
 
 __all__ = [
     "ENGINES",
+    "Ensemble",
     "SimParams",
+    "TimeAveragedMSD",
     "Trajectories",
     "initial_states",
     "realization_setup",
     "simulate",
+    "simulate_ensemble",
     "simulate_trajectories",
     "to_physical_units",
 ]
@@ -39,11 +45,14 @@ __getattr__, __dir__ = lazy_exports(
     __name__,
     {
         "ENGINES": "params",
+        "Ensemble": "run",
         "SimParams": "params",
+        "TimeAveragedMSD": "multitau",
         "Trajectories": "run",
         "initial_states": "run",
         "realization_setup": "run",
         "simulate": "run",
+        "simulate_ensemble": "run",
         "simulate_trajectories": "run",
         "to_physical_units": "run",
     },

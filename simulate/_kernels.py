@@ -40,6 +40,7 @@ import numba
 import numpy as np
 from rollers.lattice.neighbors import neighbors_within
 from rollers.simulate._rng import standard_normal
+from rollers.simulate.multitau import Correlator, push
 
 SKIN = 0.6  # Verlet-list skin (in l): candidates are obstacles within 1 + SKIN
 H_MAX = 0.5 * SKIN  # longest RK step; the list is rebuilt after moving SKIN / 2
@@ -97,12 +98,14 @@ class Starts(NamedTuple):
 class Output(NamedTuple):
     """Output times and buffers: ``states[p, k] = (x, y, theta)`` at ``times[k]``,
     ``written[p]`` output points done (progress), ``stats[p]`` = (steps, rejected,
-    events, flights)."""
+    events, flights), and the time-averaged MSD accumulated at multiples of ``msd.dt``
+    (:mod:`simulate.multitau`)."""
 
     times: np.ndarray
     states: np.ndarray
     written: np.ndarray
     stats: np.ndarray
+    msd: Correlator
 
 
 class FastControl(NamedTuple):
@@ -523,6 +526,9 @@ def fast_particle(p, starts, obstacles, model, control, output):
     next_kick = noise_dt if D > 0.0 else math.inf
     t = 0.0
     io = 0
+    msd = output.msd
+    n_sample = 0
+    next_sample = 0.0 if msd.dt < math.inf else math.inf
     n = _build_list(x, y, False, 0, obstacles, b2, v)
     list_x, list_y = x, y
     n_active = _fill_active(in_l, n, act)
@@ -531,8 +537,12 @@ def fast_particle(p, starts, obstacles, model, control, output):
     w1_valid = False
     while io < n_out:
         t_out = times[io]
-        t_stop = min(t_out, next_kick)
+        t_stop = min(t_out, next_kick, next_sample)
         if t >= t_stop:
+            if t >= next_sample:
+                push(msd, p, x, y)
+                n_sample += 1
+                next_sample = n_sample * msd.dt
             if t >= t_out:
                 out[p, io, 0] = x
                 out[p, io, 1] = y
@@ -635,8 +645,17 @@ def reference_particle(p, starts, obstacles, model, control, output):
     n_out = times.shape[0]
     t = 0.0
     io = 0
+    msd = output.msd
+    n_sample = 0
+    next_sample = 0.0 if msd.dt < math.inf else math.inf
     while io < n_out:
         t_out = times[io]
+        if t >= next_sample:
+            push(msd, p, x, y)
+            n_sample += 1
+            next_sample = n_sample * msd.dt
+            continue
+        t_stop = min(t_out, next_sample)
         if t >= t_out:
             out[p, io, 0] = x
             out[p, io, 1] = y
@@ -657,16 +676,16 @@ def reference_particle(p, starts, obstacles, model, control, output):
                 strength = bl + bb if d2 < b2 else bl
                 w += strength * (s * dx - c * dy) / d
         dt = base / abs(alignment) if abs(alignment) > 1.0 else base
-        last = t + dt >= t_out
+        last = t + dt >= t_stop
         if last:
-            dt = t_out - t
+            dt = t_stop - t
         dth = dt * w
         if D > 0.0:
             dth += math.sqrt(2.0 * D * dt) * standard_normal(rng)
         x += dt * c
         y += dt * s
         th += dth
-        t = t_out if last else t + dt
+        t = t_stop if last else t + dt
         stats[p, 0] += 1
 
 

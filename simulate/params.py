@@ -74,6 +74,12 @@ class SimParams:
     dt_scale : float
         Multiplier of the reference engine's step ``1e-3 / B min[1, 1/|sum_j u_j.v|]``
         (1 = the paper's scheme; smaller values for dt -> 0 extrapolation).
+    msd_dt : float or None
+        Sampling step (``l / v0``) of the time-origin-averaged MSD accumulated inside the
+        engine (:mod:`simulate.multitau`, returned by :func:`simulate.simulate_ensemble`);
+        None: not accumulated. Its lags start at ``msd_dt``.
+    msd_points : int
+        Positions kept per level of that multiple-tau correlator (even, >= 4).
 
     Notes
     -----
@@ -99,6 +105,8 @@ class SimParams:
     tol: float = 1e-9
     noise_dt: float = 0.01
     dt_scale: float = 1.0
+    msd_dt: float | None = None
+    msd_points: int = 16
 
     def __post_init__(self) -> None:
         self._check_types()
@@ -129,6 +137,13 @@ class SimParams:
         check_positive("tol", self.tol)
         check_positive("noise_dt", self.noise_dt)
         check_positive("dt_scale", self.dt_scale)
+        if self.msd_dt is not None:
+            check_positive("msd_dt", self.msd_dt)
+            if self.msd_dt > self.t_max:
+                raise InputError(f"msd_dt = {self.msd_dt:g} exceeds t_max = {self.t_max:g}")
+        points = _check_count("msd_points", self.msd_points)
+        if points < 4 or points % 2:
+            raise InputError(f"msd_points must be an even integer >= 4, got {points}")
         if self.placement == "outside" and self._free_fraction() < 1e-6:
             raise InputError(
                 f"placement 'outside': the free area fraction {self._free_fraction():.2g} "

@@ -7,6 +7,7 @@ used for controlled set-ups (single obstacle, channels, tilings, benchmarks).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import threading
@@ -21,6 +22,7 @@ from rollers.analysis.table import make_table
 from rollers.lattice import Lattice, poisson_lattice
 from rollers.lattice.neighbors import build_cells
 from rollers.simulate import _kernels
+from rollers.simulate.multitau import DEFAULT_POINTS, TimeAveragedMSD, new_correlator
 from rollers.simulate.params import ENGINES, SimParams
 from scipy.spatial import cKDTree
 from tqdm.auto import tqdm
@@ -41,6 +43,9 @@ class Trajectories:
         Work done: ``steps`` (accepted integration steps), ``rejected``, ``events``
         (boundary crossings and disc entries), ``flights`` (exact straight flights),
         ``seconds`` (wall time of the kernel).
+    msd : TimeAveragedMSD or None
+        The time-origin-averaged MSD accumulated while running (``msd_dt`` given), in the
+        lattice's length unit squared.
     """
 
     t: np.ndarray
@@ -48,6 +53,7 @@ class Trajectories:
     y: np.ndarray
     theta: np.ndarray
     stats: dict[str, Any] = field(default_factory=dict)
+    msd: TimeAveragedMSD | None = None
 
 
 def simulate_trajectories(
@@ -66,6 +72,8 @@ def simulate_trajectories(
     dt_scale: float = 1.0,
     progress: bool = False,
     threads: int | None = None,
+    msd_dt: float | None = None,
+    msd_points: int = DEFAULT_POINTS,
 ) -> Trajectories:
     """Integrate paper eqs. 1-2 for rollers started at given states among given obstacles.
 
@@ -97,6 +105,12 @@ def simulate_trajectories(
         Show a tqdm bar (output points written, over all particles).
     threads : int, optional
         numba threads (default: all cores).
+    msd_dt : float, optional
+        Also accumulate the time-origin-averaged MSD (:mod:`simulate.multitau`) from
+        positions sampled every ``msd_dt`` (l/v0) up to ``times[-1]``, in memory
+        ~ ``msd_points`` x log2(duration / msd_dt) per roller.
+    msd_points : int
+        Positions kept per level of the multiple-tau correlator (even, >= 4).
 
     Returns
     -------
@@ -130,11 +144,13 @@ def simulate_trajectories(
     )
     obstacles = _kernels.Obstacles(centers, lx, ly, nx, ny, cstart, cobst)
     model = _kernels.Model(float(B), float(B_hc), b, float(D))
+    correlator = new_correlator(n_p, msd_dt, float(times[-1]), int(msd_points))
     output = _kernels.Output(
         times,
         np.zeros((n_p, times.shape[0], 3)),
         np.zeros(n_p, dtype=np.int64),
         np.zeros((n_p, 4), dtype=np.int64),
+        correlator,
     )
     serial = threads == 1  # one core: skip the thread pool (and its spin-waits) entirely
     if engine == "fast":
@@ -159,9 +175,25 @@ def simulate_trajectories(
         "flights": int(counters[:, 3].sum()),
         "seconds": seconds,
     }
+    msd = None if msd_dt is None else TimeAveragedMSD.from_correlator(correlator, 1.0 / scale)
     return Trajectories(
-        t=times, x=out[:, :, 0] / scale, y=out[:, :, 1] / scale, theta=out[:, :, 2], stats=stats
+        t=times,
+        x=out[:, :, 0] / scale,
+        y=out[:, :, 1] / scale,
+        theta=out[:, :, 2],
+        stats=stats,
+        msd=msd,
     )
+
+
+@dataclass(frozen=True)
+class Ensemble:
+    """Output of :func:`simulate_ensemble`: the trajectory table and, when
+    ``params.msd_dt`` is set, the time-origin-averaged MSD of every roller (groups = the
+    disorder realisations), both in reduced units (l, l/v0)."""
+
+    table: pd.DataFrame
+    msd: TimeAveragedMSD | None
 
 
 def simulate(
@@ -194,6 +226,18 @@ def simulate(
     Realisation ``r`` draws its obstacles, starts and noise from child ``r`` of
     ``numpy.random.SeedSequence(seed)``; particle labels are ``r * n_particles + i``.
     """
+    return simulate_ensemble(params, engine, progress, threads).table
+
+
+def simulate_ensemble(
+    params: SimParams, engine: str = "fast", progress: bool = True, threads: int | None = None
+) -> Ensemble:
+    """:func:`simulate`, also returning the time-origin-averaged MSD accumulated in the
+    engine when ``params.msd_dt`` is set (:mod:`simulate.multitau`).
+
+    The same runs give both estimators: the table's log- or uniformly sampled positions
+    (:func:`analysis.msd_from_origin`) and the correlator's average over time origins.
+    """
     if not isinstance(params, SimParams):
         raise InputError(f"params must be a SimParams, got {type(params).__name__}")
     if engine not in ENGINES:
@@ -202,7 +246,7 @@ def simulate(
         raise InputError(f"threads must be a positive integer, got {threads!r}")
     check_memory(params)
     times = params.output_times()
-    frames = []
+    frames, averages = [], []
     bar = tqdm(
         total=params.n_realizations,
         desc="realisations",
@@ -226,12 +270,17 @@ def simulate(
             dt_scale=params.dt_scale,
             progress=progress and params.n_realizations == 1,
             threads=threads,
+            msd_dt=params.msd_dt,
+            msd_points=params.msd_points,
         )
         frames.append(_frame(traj, realization, params.n_particles))
+        if traj.msd is not None:
+            groups = np.full(params.n_particles, realization, dtype=np.int64)
+            averages.append(dataclasses.replace(traj.msd, groups=groups))
         bar.update(1)
     bar.close()
     data = pd.concat(frames, ignore_index=True)
-    return make_table(
+    table = make_table(
         data,
         length_unit="l",
         time_unit="l/v0",
@@ -240,6 +289,7 @@ def simulate(
         source="simulate",
         params={**params.to_dict(), "engine": engine, "version": __version__},
     )
+    return Ensemble(table, TimeAveragedMSD.concat(averages) if averages else None)
 
 
 # Bytes per output row (particle, frame, x, y, t, theta, realization and the copies made

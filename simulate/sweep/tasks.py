@@ -22,6 +22,10 @@ from rollers.core import InputError
 ANALYSIS_KEY = "analysis"
 ENGINE_KEY = "engine"
 DEFAULT_BLOCKS = 8
+#: Column telling the two MSD estimators apart when the engine also accumulated the
+#: time-origin-averaged MSD (``msd_dt`` set): 0 from the origin, 1 over time origins
+#: (numeric, as sweep result columns must be).
+ESTIMATOR = "time_averaged"
 
 
 def simulate_and_analyse(params: Mapping[str, Any]) -> tuple[pd.DataFrame, dict[str, Any]]:
@@ -41,20 +45,30 @@ def simulate_and_analyse(params: Mapping[str, Any]) -> tuple[pd.DataFrame, dict[
     -------
     curves : DataFrame
         ``t``, ``msd``, ``msd_sem``, ``alpha``, ``alpha_sem``, ``n`` (see
-        :func:`analyse_table`), in reduced units (length l, time l/v0).
+        :func:`analyse_table`), in reduced units (length l, time l/v0). With ``msd_dt``
+        set, the curves of both estimators, told apart by the column :data:`ESTIMATOR`
+        (0: from the origin; 1: over time origins, :func:`analyse_time_average`).
     summary : dict
         Sizes, late-time alpha and MSD, and the simulation's wall time.
     """
     import time
 
-    from rollers.simulate import simulate
+    from rollers.simulate import simulate_ensemble
 
     sim_params, engine, options = _split_params(params)
     started = time.perf_counter()
     # One numba thread: the sweep parallelises over tasks (one per worker process).
-    table = simulate(sim_params, engine=engine, progress=False, threads=1)
+    ensemble = simulate_ensemble(sim_params, engine=engine, progress=False, threads=1)
     simulation_s = time.perf_counter() - started
-    curves, summary = analyse_table(table, **options)
+    curves, summary = analyse_table(ensemble.table, **options)
+    if ensemble.msd is not None:
+        averaged, averaged_summary = analyse_time_average(ensemble.msd, **options)
+        curves = pd.concat(
+            [curves.assign(**{ESTIMATOR: 0}), averaged.assign(**{ESTIMATOR: 1})],
+            ignore_index=True,
+        )
+        summary["alpha_last_time_average"] = averaged_summary["alpha_last"]
+        summary["msd_last_time_average"] = averaged_summary["msd_last"]
     summary["simulation_s"] = simulation_s
     summary["engine"] = engine
     return curves, summary
@@ -162,6 +176,61 @@ def analyse_table(
         }
     )
     return curves, _summary(table, curves, len(sums), kind)
+
+
+def analyse_time_average(
+    msd: Any, *, n_blocks: int = DEFAULT_BLOCKS
+) -> tuple[pd.DataFrame, dict[str, Any]]:
+    """The engine's time-origin-averaged MSD and its local exponent, with jackknife errors.
+
+    Each roller's average over time origins (:class:`simulate.multitau.TimeAveragedMSD`)
+    is one sample; the blocks of the jackknife are the disorder realisations when there
+    are at least two, otherwise ``n_blocks`` groups of rollers (as :func:`analyse_table`).
+
+    Returns
+    -------
+    curves : DataFrame
+        ``t`` (the lags), ``msd``, ``msd_sem``, ``alpha``, ``alpha_sem``, ``n`` (rollers).
+    summary : dict
+        ``n_blocks``, ``error_blocks``, ``t_last``, ``msd_last``, ``alpha_last`` (mean
+        alpha over the last decade of lags).
+    """
+    from rollers.analysis import local_exponent
+
+    per_particle = msd.per_particle()
+    groups = np.asarray(msd.groups)
+    if len(np.unique(groups)) >= 2:
+        labels, kind = groups, "realizations"
+    else:
+        labels = np.arange(len(groups)) % max(1, min(int(n_blocks), len(groups)))
+        kind = "particles"
+    blocks = np.unique(labels)
+    sums = np.array([per_particle[labels == b].sum(axis=0) for b in blocks])
+    counts = np.array([np.full(len(msd.lag), float((labels == b).sum())) for b in blocks])
+    times = np.asarray(msd.lag, dtype=float)
+    msd_mean = sums.sum(axis=0) / counts.sum(axis=0)
+    alpha = np.asarray(local_exponent(times, msd_mean), dtype=float)
+    msd_sem, alpha_sem = _jackknife(times, sums, counts, local_exponent)
+    curves = pd.DataFrame(
+        {
+            "t": times,
+            "msd": msd_mean,
+            "msd_sem": msd_sem,
+            "alpha": alpha,
+            "alpha_sem": alpha_sem,
+            "n": counts.sum(axis=0),
+        }
+    )
+    late = alpha[times >= times[-1] / 10]
+    late = late[np.isfinite(late)]
+    summary = {
+        "n_blocks": len(blocks),
+        "error_blocks": kind,
+        "t_last": float(times[-1]),
+        "msd_last": float(msd_mean[-1]),
+        "alpha_last": float(late.mean()) if len(late) else float("nan"),
+    }
+    return curves, summary
 
 
 def _block_labels(table: pd.DataFrame, n_blocks: int) -> tuple[np.ndarray, str]:
