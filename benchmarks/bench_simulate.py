@@ -4,7 +4,8 @@ fast engine of commit 14002d7 (the baseline), side by side in one run.
 For each set-up (B l/v0 = 100 at rho pi l^2 = 1.17; B l/v0 = 5 with a hard core b = 0.5 l
 at rho pi l^2 = 2.05; B l/v0 = 5 at rho pi l^2 = 5.5 and 7.8, rollers started anywhere as
 in paper Fig. 4) every engine runs the same lattice and the same starts on one core over a
-short horizon. Accuracy is the distance of the final positions to a converged run (this
+short horizon, after a warm-up that brings the rollers to the stationary state (``--warmup``).
+Accuracy is the distance of the final positions to a converged run (this
 engine at tol = 1e-13, checked against tol = 1e-12). Each engine runs at tolerances from
 1e-12 to 1e-2 (accuracy front); the baseline runs in a subprocess from the checkout of
 commit 14002d7 (``--base``, default /work/base, pre-rename imports ``simulate._kernels``).
@@ -140,9 +141,18 @@ def _run_base(base: Path, lattice, xy, theta, times, model: dict) -> list[dict] 
         ]
 
 
-def compare(name: str, model: dict, n_particles: int, horizon: float, base: Path) -> dict:
+def compare(
+    name: str, model: dict, n_particles: int, horizon: float, base: Path, warmup: float
+) -> dict:
     params = SimParams(**model, box=50.0, n_particles=n_particles, t_max=horizon, dt_out=horizon)
     lattice, start_xy, start_theta, _ = realization_setup(params, 0)
+    if warmup > 0:
+        # Start from the stationary state: rollers dropped anywhere first rattle through
+        # the transient of deep starts inside many discs, which long runs never see again.
+        warm = simulate_trajectories(
+            lattice, start_xy, start_theta, [0.0, warmup], B=params.B, threads=1, tol=1e-12
+        )
+        start_xy, start_theta = np.c_[warm.x[:, -1], warm.y[:, -1]], warm.theta[:, -1]
     times = params.output_times()
     work = n_particles * horizon
 
@@ -173,7 +183,10 @@ def compare(name: str, model: dict, n_particles: int, horizon: float, base: Path
             }
         )
     old = _run_base(base, lattice, start_xy, start_theta, times, model)
-    print(f"\n{name}: {n_particles} rollers x {horizon:g} l/v0, box 50 l, one core (CPU time)")
+    print(
+        f"\n{name}: {n_particles} rollers x {horizon:g} l/v0 after {warmup:g} l/v0 of warm-up, "
+        "box 50 l, one core (CPU time)"
+    )
     print(f"  converged run (tol 1e-13) vs tol 1e-12: median |dr| = {check[0]:.1e} l")
     ref_err = _errors(final(ref), converged)
     print(
@@ -271,6 +284,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--particles", type=int, default=32)
     parser.add_argument("--horizon", type=float, default=5.0)
+    parser.add_argument(
+        "--warmup", type=float, default=30.0, help="l/v0 run before the timed horizon"
+    )
     parser.add_argument("--setups", choices=sorted(GROUPS), default="all")
     parser.add_argument("--base", type=Path, default=Path("/work/base"))
     parser.add_argument("--json", type=Path, default=None, help="write the summary here")
@@ -278,7 +294,7 @@ def main() -> None:
     parser.add_argument("--full", action="store_true", help="run the paper study for real")
     args = parser.parse_args()
     summaries = [
-        compare(name, SETUPS[name], args.particles, args.horizon, args.base)
+        compare(name, SETUPS[name], args.particles, args.horizon, args.base, args.warmup)
         for name in GROUPS[args.setups]
     ]
     if args.json:

@@ -18,6 +18,7 @@ import matplotlib.pyplot as plt
 import pandas as pd
 from rollers.simulate.reference_curves import write_reference
 from rollers.simulate.sweep import collect_results, expand_tasks, load_config, run_sweep
+from rollers.simulate.sweep.studies import ESTIMATOR, combine_estimators, select_estimator
 
 from rollers.core import InputError, atomic_output
 
@@ -38,8 +39,24 @@ def parse_args(study: str, doc: str) -> argparse.Namespace:
         action="store_true",
         help="also pool the sweep into data/reference/<sweep name>.parquet",
     )
+    parser.add_argument(
+        "--bootstrap", type=int, default=100, help="resamples of the seeds (Fig. 3 errors)"
+    )
     parser.add_argument("--no-progress", action="store_true")
     return parser.parse_args()
+
+
+def estimators(curves: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame, str]:
+    """(curves analysed, curves plotted, name of the estimator).
+
+    With the engine's time-origin average (sweeps run with ``msd_dt``) the fixed points
+    and late exponents use it; the plotted curves take the MSD from the origin below
+    ``msd_dt`` (the ballistic flight) and the time average above. Older sweeps have only
+    the MSD from the origin.
+    """
+    if ESTIMATOR in curves:
+        return select_estimator(curves), combine_estimators(curves), "time-origin average"
+    return curves, curves, "MSD from the origin"
 
 
 def run_and_collect(args: argparse.Namespace) -> tuple[Any, pd.DataFrame, pd.DataFrame, Path]:

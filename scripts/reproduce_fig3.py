@@ -15,6 +15,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 from reproduce_common import (
     cost_line,
+    estimators,
     parse_args,
     require,
     run_and_collect,
@@ -26,7 +27,7 @@ from rollers.simulate.sweep.studies import (
     NU,
     alpha_at,
     alpha_crossing,
-    best_collapse_exponent,
+    collapse_bootstrap,
     pool_curves,
     scaled_msd,
 )
@@ -46,35 +47,44 @@ def crossing_times(t_max: float) -> list[float]:
 
 def main() -> int:
     args = parse_args("fig3", __doc__)
-    config, curves, summaries, out = run_and_collect(args)
+    config, raw, summaries, out = run_and_collect(args)
+    curves, plotted, estimator = estimators(raw)
     require(curves[CONTROL].nunique() >= 3, f"{config.name}: Fig. 3 needs >= 3 densities")
-    pooled = pool_curves(curves)
+    pooled = pool_curves(plotted)
     times = crossing_times(float(curves["t"].max()))
     crossing = alpha_crossing(curves, CONTROL, times)
     exponent_theory = 2 * (NU - BETA / 2) / crossing.alpha_c
-    exponent, _ = best_collapse_exponent(
-        pooled, CONTROL, crossing.control_c, crossing.alpha_c, 10.0
-    )
+    exponent_theory_err = exponent_theory * crossing.alpha_c_err / crossing.alpha_c
+    boot = collapse_bootstrap(curves, CONTROL, times, 10.0, n_resamples=args.bootstrap)
+    exponent = boot.exponent
     numbers = {
+        "estimator": estimator,
         "rho_c_pi_l2": crossing.control_c,
         "rho_c_pi_l2_err": crossing.control_c_err,
         "alpha_c": crossing.alpha_c,
         "alpha_c_err": crossing.alpha_c_err,
+        "rho_c_pi_l2_err_bootstrap": boot.control_c_err,
+        "alpha_c_err_bootstrap": boot.alpha_c_err,
         "collapse_exponent_best": exponent,
+        "collapse_exponent_best_err": boot.exponent_err,
         "collapse_exponent_hyperscaling": exponent_theory,
+        "collapse_exponent_hyperscaling_err": exponent_theory_err,
+        "bootstrap_resamples": len(boot.samples),
         "crossing_times": times,
         "pairs": crossing.pairs.to_dict(orient="records"),
         "n_tasks": len(summaries),
         "task_time_s": float(summaries["wall_time_s"].sum()),
     }
+    print(f"Fig. 3 ({estimator}), errors: jackknife over seeds [bootstrap]")
     print(
-        f"Fig. 3: rho_c pi l^2 = {crossing.control_c:.3f} +- {crossing.control_c_err:.3f} "
-        f"(paper 1.17), alpha_c = {crossing.alpha_c:.3f} +- {crossing.alpha_c_err:.3f} "
-        f"(paper 0.60 +- 0.02)"
+        f"  rho_c pi l^2 = {crossing.control_c:.3f} +- {crossing.control_c_err:.3f} "
+        f"[{boot.control_c_err:.3f}] (paper 1.17), alpha_c = {crossing.alpha_c:.3f} +- "
+        f"{crossing.alpha_c_err:.3f} [{boot.alpha_c_err:.3f}] (paper 0.60 +- 0.02)"
     )
     print(
-        f"collapse exponent: best {exponent:.2f} (paper 4.5), hyperscaling with this "
-        f"alpha_c {exponent_theory:.2f} (paper 4.2)"
+        f"  collapse exponent: best {exponent:.2f} +- {boot.exponent_err:.2f} (bootstrap, "
+        f"{len(boot.samples)} resamples; paper 4.5), hyperscaling 2(nu - beta/2)/alpha_c = "
+        f"{exponent_theory:.2f} +- {exponent_theory_err:.2f} (theory 4.2 with alpha_c = 0.6)"
     )
     print(cost_line(summaries))
     save_numbers(out, "fig3", numbers)

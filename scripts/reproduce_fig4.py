@@ -13,22 +13,33 @@ from __future__ import annotations
 
 import matplotlib.pyplot as plt
 import numpy as np
-from reproduce_common import cost_line, parse_args, run_and_collect, save_figure, save_numbers
+from reproduce_common import (
+    cost_line,
+    estimators,
+    parse_args,
+    run_and_collect,
+    save_figure,
+    save_numbers,
+)
 from rollers.analysis import local_exponent
-from rollers.simulate.sweep.studies import late_alpha, pool_curves
+from rollers.simulate.sweep.studies import alpha_at, late_alpha, pool_curves
 
 CONTROL = "rho_pi_l2"
 
 
 def main() -> int:
     args = parse_args("fig4", __doc__)
-    _config, curves, summaries, out = run_and_collect(args)
-    pooled = pool_curves(curves)
+    _config, raw, summaries, out = run_and_collect(args)
+    curves, plotted, estimator = estimators(raw)
+    pooled = pool_curves(plotted)
     t_max = float(curves["t"].max())
     late = late_alpha(curves, t_max / 10)
     dips = pooled[pooled["t"] >= 1.0].groupby(CONTROL)["alpha"].min()
-    numbers = {"late_window": [t_max / 10, t_max], "points": []}
-    print(f"Fig. 4 (B l/v0 = 5): alpha over t in [{t_max / 10:g}, {t_max:g}] (paper: -> 1)")
+    numbers = {"estimator": estimator, "late_window": [t_max / 10, t_max], "points": []}
+    print(
+        f"Fig. 4 (B l/v0 = 5, {estimator}): alpha over t in [{t_max / 10:g}, {t_max:g}] "
+        "(paper: -> 1)"
+    )
     for row in late.to_dict("records"):
         rho = row[CONTROL]
         print(
@@ -43,12 +54,47 @@ def main() -> int:
                 "alpha_min": float(dips[rho]),
             }
         )
+    numbers["alpha_t"] = _alpha_by_time(curves, t_max)
     print(cost_line(summaries))
     numbers["n_tasks"] = len(summaries)
     numbers["task_time_s"] = float(summaries["wall_time_s"].sum())
     save_numbers(out, "fig4", numbers)
     print(f"figure -> {save_figure(_figure(pooled), out, 'fig4')}")
     return 0
+
+
+def _alpha_by_time(curves, t_max):
+    """Half-decade alpha(t) fits of the seed-pooled MSD with jackknife errors over seeds."""
+    # centres whose half-decade window lies inside the data (no extrapolation)
+    times = [
+        float(t)
+        for t in 10.0 ** np.arange(1.0, np.log10(t_max) + 1e-9, 0.5)
+        if t <= t_max / 10**0.25
+    ]
+    by = [c for c in curves.columns if c == CONTROL]
+    rows = []
+    print("  alpha(t), half-decade fits (jackknife over seeds):")
+    for rho, group in curves.groupby(CONTROL):
+        values = alpha_at(pool_curves(group, by), CONTROL, times).iloc[0].to_numpy()
+        seeds = sorted(group["seed"].unique())
+        loo = np.array(
+            [
+                alpha_at(pool_curves(group[group["seed"] != s], by), CONTROL, times)
+                .iloc[0]
+                .to_numpy()
+                for s in seeds
+            ]
+        )
+        n = len(seeds)
+        errors = np.sqrt((n - 1) / n * ((loo - loo.mean(0)) ** 2).sum(0))
+        text = ", ".join(
+            f"{t:.0e}: {a:.2f}+-{e:.2f}" for t, a, e in zip(times, values, errors, strict=True)
+        )
+        print(f"    rho pi l^2 = {rho:g}: {text}")
+        rows.append(
+            {CONTROL: rho, "t": times, "alpha": values.tolist(), "alpha_err": errors.tolist()}
+        )
+    return rows
 
 
 def _figure(pooled):

@@ -14,7 +14,14 @@ from __future__ import annotations
 
 import matplotlib.pyplot as plt
 import numpy as np
-from reproduce_common import cost_line, parse_args, run_and_collect, save_figure, save_numbers
+from reproduce_common import (
+    cost_line,
+    estimators,
+    parse_args,
+    run_and_collect,
+    save_figure,
+    save_numbers,
+)
 from rollers.analysis import local_exponent
 from rollers.lattice.percolation import MERTENS_MOORE_PHI_C
 from rollers.simulate.sweep.studies import alpha_crossing, late_alpha, point_columns, pool_curves
@@ -24,18 +31,23 @@ CONTROL = "phi"
 
 def main() -> int:
     args = parse_args("fig5", __doc__)
-    _config, curves, summaries, out = run_and_collect(args)
-    curves[CONTROL] = curves["rho_pi_l2"] * curves["b"] ** 2
+    _config, raw, summaries, out = run_and_collect(args)
+    curves, plotted, estimator = estimators(raw)
+    for table in (curves, plotted):
+        table[CONTROL] = table["rho_pi_l2"] * table["b"] ** 2
     by = point_columns(curves)
-    pooled = pool_curves(curves, by)
+    pooled = pool_curves(plotted, by)
     t_max = float(curves["t"].max())
     late = late_alpha(curves, t_max / 10, by)
     # Half-decade times from 100 l/v0 (past the ballistic and first-cage transient, as
     # for Fig. 3) up to t_max / 2.
     times = [float(t) for t in 10.0 ** np.arange(2.0, np.log10(t_max / 2) + 1e-9, 0.5)]
     crossing = alpha_crossing(curves, CONTROL, times, by)
-    print(f"Fig. 5: alpha over t in [{t_max / 10:g}, {t_max:g}] against phi = rho pi b^2")
-    numbers = {"late_window": [t_max / 10, t_max], "points": []}
+    print(
+        f"Fig. 5 ({estimator}): alpha over t in [{t_max / 10:g}, {t_max:g}] against "
+        "phi = rho pi b^2"
+    )
+    numbers = {"estimator": estimator, "late_window": [t_max / 10, t_max], "points": []}
     for row in late.sort_values(CONTROL).to_dict("records"):
         side = "below" if row[CONTROL] < MERTENS_MOORE_PHI_C else "above"
         print(

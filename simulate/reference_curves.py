@@ -19,7 +19,7 @@ from typing import Any
 import pandas as pd
 from rollers.simulate.sweep.config import SweepConfig, expand_tasks, load_config
 from rollers.simulate.sweep.results import collect_results
-from rollers.simulate.sweep.studies import point_columns, pool_curves
+from rollers.simulate.sweep.studies import combine_estimators, point_columns, pool_curves
 
 from rollers.core import InputError, __version__, check_positive, data_path
 from rollers.core.parquet import read_parquet, write_parquet
@@ -52,6 +52,9 @@ def write_reference(
     cfg = load_config(config)
     task_ids = [t.task_id for t in expand_tasks(cfg)]
     curves, summaries = collect_results(sweep_dir, task_ids)
+    time_averaged = "msd_dt" in cfg.params
+    # One curve per point: from the origin below msd_dt, averaged over time origins above.
+    curves = combine_estimators(curves)
     by = point_columns(curves)
     pooled = pool_curves(curves, by)
     meta = {
@@ -65,6 +68,12 @@ def write_reference(
         "task_wall_time_s": float(summaries["wall_time_s"].sum()),
         "length_unit": "l",
         "time_unit": "l/v0",
+        "estimator": (
+            f"MSD from the origin below t = {cfg.params['msd_dt']:g}, averaged over time "
+            "origins (multiple-tau correlator in the engine) from there on"
+            if time_averaged
+            else "MSD from the origin"
+        ),
         "version": __version__,
     }
     path = Path(dest) if dest is not None else REFERENCE_DIR / f"{cfg.name}.parquet"

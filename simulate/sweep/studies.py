@@ -19,6 +19,8 @@ from rollers.core import InputError
 
 SEED = "seed"
 CURVE_COLUMNS = ("t", "msd", "msd_sem", "alpha", "alpha_sem", "n")
+#: Column of task curves telling the MSD estimators apart (see simulate.sweep.tasks).
+ESTIMATOR = "time_averaged"
 # Percolation exponents of 2D continuum percolation (paper Fig. 3c).
 NU = 4.0 / 3.0
 BETA = 5.0 / 36.0
@@ -28,6 +30,42 @@ def point_columns(curves: pd.DataFrame) -> list[str]:
     """Parameter columns that define a parameter point (every scalar parameter but seed)."""
     skip = {*CURVE_COLUMNS, "task_id", SEED}
     return [c for c in curves.columns if c not in skip]
+
+
+def select_estimator(curves: pd.DataFrame, time_averaged: bool = True) -> pd.DataFrame:
+    """The task curves of one MSD estimator, without the estimator column.
+
+    Tasks run with ``msd_dt`` carry two curves: the MSD from the origin (0) and the MSD
+    averaged over time origins by the engine's correlator (1, :mod:`simulate.multitau`).
+    Curves without the column are from-origin curves.
+    """
+    if ESTIMATOR not in curves:
+        if time_averaged:
+            raise InputError(
+                "these sweep results have no time-averaged MSD (run the sweep with msd_dt)"
+            )
+        return curves
+    chosen = curves[curves[ESTIMATOR] == int(time_averaged)]
+    return chosen.drop(columns=ESTIMATOR).reset_index(drop=True)
+
+
+def combine_estimators(curves: pd.DataFrame, t_switch: float | None = None) -> pd.DataFrame:
+    """One curve per task: the MSD from the origin below ``t_switch``, the time-origin
+    average from there on (default: from the first time-averaged lag, ``msd_dt``).
+
+    The time average is the better estimator wherever it exists (many origins per
+    roller); below its first lag only the log-sampled output from the origin resolves
+    the ballistic flight. Curves without a time average are returned unchanged.
+    """
+    if ESTIMATOR not in curves:
+        return curves
+    averaged = select_estimator(curves, True)
+    origin = select_estimator(curves, False)
+    if t_switch is None:
+        t_switch = float(averaged["t"].min())
+    parts = [origin[origin["t"] < t_switch], averaged[averaged["t"] >= t_switch]]
+    combined = pd.concat(parts, ignore_index=True)
+    return combined.sort_values(["task_id", "t"], kind="stable").reset_index(drop=True)
 
 
 def pool_curves(curves: pd.DataFrame, by: Sequence[str] | None = None) -> pd.DataFrame:
@@ -298,6 +336,83 @@ def best_collapse_exponent(
         {s: collapse_spread(pooled, control, control_c, alpha_c, s, t_min) for s in exponents}
     )
     return float(spread.idxmin()), spread
+
+
+@dataclass(frozen=True)
+class CollapseBootstrap:
+    """The Fig. 3 numbers with errors from a bootstrap over disorder realisations.
+
+    Attributes
+    ----------
+    exponent : float
+        Best collapse exponent of the full data (:func:`best_collapse_exponent` at the
+        full data's crossing).
+    exponent_err : float
+        Standard deviation of the best exponent over bootstrap resamples (each resample
+        redraws, point by point, the seeds with replacement, then locates the crossing and
+        the best exponent again).
+    control_c_err, alpha_c_err : float
+        Bootstrap standard deviations of the crossing.
+    samples : DataFrame
+        ``control_c``, ``alpha_c``, ``exponent`` of every resample.
+    """
+
+    exponent: float
+    exponent_err: float
+    control_c_err: float
+    alpha_c_err: float
+    samples: pd.DataFrame
+
+
+def collapse_bootstrap(
+    curves: pd.DataFrame,
+    control: str,
+    times: Sequence[float],
+    t_min: float,
+    n_resamples: int = 100,
+    seed: int = 0,
+    by: Sequence[str] | None = None,
+    window: float = 0.5,
+    n_near: int | None = 4,
+) -> CollapseBootstrap:
+    """Bootstrap over seeds of the crossing and the best collapse exponent (Fig. 3b, c).
+
+    The collapse exponent comes from a minimum of a spread over an exponent scan; a
+    leave-one-out jackknife is not reliable for such a non-smooth statistic, so the
+    seeds of each parameter point are resampled with replacement instead.
+    """
+    by = list(point_columns(curves) if by is None else by)
+    rng = np.random.default_rng(seed)
+    pooled = pool_curves(curves, by)
+    full = _crossing_estimate(curves, control, sorted(times), by, window, n_near)
+    exponent, _ = best_collapse_exponent(pooled, control, full[0], full[1], t_min)
+    tasks = curves[["task_id", *by]].drop_duplicates()
+    groups = [g["task_id"].to_numpy() for _, g in tasks.groupby(by, sort=True, dropna=False)]
+    indexed = curves.set_index("task_id")
+    rows = []
+    for replicate in range(int(n_resamples)):
+        chosen = [rng.choice(ids, size=len(ids), replace=True) for ids in groups]
+        parts = []
+        for ids in chosen:
+            for copy, task in enumerate(ids):
+                part = indexed.loc[[task]].reset_index()
+                part["task_id"] = f"{task}-{replicate}-{copy}"
+                parts.append(part)
+        sample = pd.concat(parts, ignore_index=True)
+        c_c, a_c, _ = _crossing_estimate(sample, control, sorted(times), by, window, n_near)
+        if not (np.isfinite(c_c) and np.isfinite(a_c)):
+            continue
+        best, _ = best_collapse_exponent(pool_curves(sample, by), control, c_c, a_c, t_min)
+        rows.append({"control_c": c_c, "alpha_c": a_c, "exponent": best})
+    samples = pd.DataFrame(rows, columns=["control_c", "alpha_c", "exponent"])
+    sd = samples.std(ddof=1)
+    return CollapseBootstrap(
+        float(exponent),
+        float(sd["exponent"]),
+        float(sd["control_c"]),
+        float(sd["alpha_c"]),
+        samples,
+    )
 
 
 def late_alpha(

@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
+from rollers.simulate.sweep.studies import ESTIMATOR as _ESTIMATOR
 
 from rollers.core import InputError
 
@@ -25,7 +26,7 @@ DEFAULT_BLOCKS = 8
 #: Column telling the two MSD estimators apart when the engine also accumulated the
 #: time-origin-averaged MSD (``msd_dt`` set): 0 from the origin, 1 over time origins
 #: (numeric, as sweep result columns must be).
-ESTIMATOR = "time_averaged"
+ESTIMATOR = _ESTIMATOR
 
 
 def simulate_and_analyse(params: Mapping[str, Any]) -> tuple[pd.DataFrame, dict[str, Any]]:
