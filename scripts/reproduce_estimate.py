@@ -4,9 +4,11 @@
         configs/fig3.toml --control rho_pi_l2 [--workers 2]
 
 The cost of a task of the fast engine grows as (rollers x duration): each reduced task's
-measured wall time per roller per unit time, averaged over its point's seeds, is applied
-to every full task at the nearest value of the control parameter. Prints the total task
-time and the wall time on ``--workers`` processes.
+measured time per roller per unit time, averaged over its point's seeds, is applied to
+every full task at the nearest value of the control parameter. The time is the worker's
+CPU time of the simulation when the results record it (``simulation_cpu_s``; on a
+shared machine the wall time also counts waiting for a core), else the task's wall time.
+Prints the total task time and the wall time on ``--workers`` dedicated cores.
 """
 
 from __future__ import annotations
@@ -27,7 +29,10 @@ def main() -> int:
     args = parser.parse_args()
     reduced = load_config(args.reduced_config)
     _, summaries = collect_results(args.reduced_out, [t.task_id for t in expand_tasks(reduced)])
-    summaries["unit_cost"] = summaries["wall_time_s"] / (
+    cpu = "summary.simulation_cpu_s"
+    measured = summaries[cpu] if cpu in summaries else summaries["wall_time_s"]
+    print(f"task cost from {'CPU' if cpu in summaries else 'wall'} times")
+    summaries["unit_cost"] = measured / (
         summaries["n_particles"] * summaries["n_realizations"] * summaries["t_max"]
     )
     unit = summaries.groupby(args.control)["unit_cost"].mean()

@@ -71,6 +71,7 @@ def exactness(D: float, t_max: float) -> dict:
     alpha = local_exponent(t, averaged["msd"].to_numpy(), window=0.2)
     alpha_exact = local_exponent(t, exact, window=0.2)
     ok = np.isfinite(alpha) & np.isfinite(alpha_exact)
+    early = ok & (t <= t_max / 10)  # lags with at least ~10 independent origins per roller
     continuous = np.abs(abp_msd(t, 1.0, D) / exact - 1).max()
     alpha_continuous = np.abs(abp_alpha(D * t[ok]) - alpha_exact[ok]).max()
     result = {
@@ -81,6 +82,9 @@ def exactness(D: float, t_max: float) -> dict:
         "max_abs_z": float(np.abs(z).max()),
         "rms_z": float(np.sqrt(np.mean(z**2))),
         "max_alpha_deviation": float(np.abs(alpha[ok] - alpha_exact[ok]).max()),
+        "max_alpha_deviation_to_t_max_over_10": float(
+            np.abs(alpha[early] - alpha_exact[early]).max()
+        ),
         "discrete_vs_continuous_msd": float(continuous),
         "discrete_vs_continuous_alpha": float(alpha_continuous),
     }
@@ -88,7 +92,8 @@ def exactness(D: float, t_max: float) -> dict:
         f"exactness (free walker, D l/v0 = {D:g}, {per.shape[0]} rollers to t = {t_max:g}): "
         f"{len(t)} lags, max |MSD - exact| = {result['max_abs_z']:.2f} standard errors "
         f"(rms {result['rms_z']:.2f}), max |alpha - exact| = "
-        f"{result['max_alpha_deviation']:.3f}; discrete vs continuous formula: "
+        f"{result['max_alpha_deviation_to_t_max_over_10']:.3f} up to t_max / 10, "
+        f"{result['max_alpha_deviation']:.3f} over all lags; discrete vs continuous formula: "
         f"{continuous:.1e} (MSD), {alpha_continuous:.1e} (alpha)"
     )
     return result

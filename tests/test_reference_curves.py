@@ -15,11 +15,21 @@ from rollers.simulate.reference_curves import (
     write_reference,
 )
 from rollers.simulate.sweep import expand_tasks, load_config, result_path, write_result
+from rollers.simulate.sweep.studies import combine_estimators
 from rollers.simulate.sweep.tasks import simulate_and_analyse
 
 from rollers.core import InputError
 
-BUNDLED = ("fig3_reduced", "fig4_reduced", "fig5_reduced", "fig3", "fig4", "fig5")
+BUNDLED = (
+    "fig3_reduced",
+    "fig4_reduced",
+    "fig5_reduced",
+    "fig3",
+    "fig4",
+    "fig4_long",
+    "fig5",
+    "hardcore",
+)
 CHECK_TIMES = (1.0, 3.0, 10.0, 30.0, 100.0)
 Z_MAX = 4.0  # |difference| / combined standard error at every checked time
 
@@ -124,9 +134,15 @@ def test_regenerated_point_agrees_with_bundled_curve(study):
     params = {**load_config(REFERENCE_DIR.parents[1] / "configs" / f"{study}.toml").params}
     params.update({k: (v.item() if hasattr(v, "item") else v) for k, v in point.items()})
     # New disorder (seed), more realisations of fewer rollers (same expected MSD, honest
-    # realisation-to-realisation errors), stopped at t = 100: MSD(t <= 100) is unchanged.
+    # realisation-to-realisation errors), stopped early: MSD(t <= 100) is unchanged.
     params.update({"seed": 9001, "n_realizations": 8, "n_particles": 16, "t_max": 100.0})
+    if "msd_dt" in params:
+        # the bundle holds the time-origin average from msd_dt on: compare like with like,
+        # over a run long enough to give t = 100 many origins
+        params["t_max"] = 400.0
     fresh, _ = simulate_and_analyse(params)
+    if "time_averaged" in fresh:
+        fresh = combine_estimators(fresh.assign(task_id="fresh")).drop(columns="task_id")
     for t in CHECK_TIMES:
         new = fresh.iloc[np.argmin(abs(np.log(fresh["t"] / t)))]
         old = reference.iloc[np.argmin(abs(np.log(reference["t"].to_numpy() / t)))]

@@ -50,17 +50,20 @@ def simulate_and_analyse(params: Mapping[str, Any]) -> tuple[pd.DataFrame, dict[
         set, the curves of both estimators, told apart by the column :data:`ESTIMATOR`
         (0: from the origin; 1: over time origins, :func:`analyse_time_average`).
     summary : dict
-        Sizes, late-time alpha and MSD, and the simulation's wall time.
+        Sizes, late-time alpha and MSD, and the simulation's wall and CPU times
+        (``simulation_s``, ``simulation_cpu_s``).
     """
     import time
 
     from rollers.simulate import simulate_ensemble
 
     sim_params, engine, options = _split_params(params)
-    started = time.perf_counter()
+    started, started_cpu = time.perf_counter(), time.process_time()
     # One numba thread: the sweep parallelises over tasks (one per worker process).
     ensemble = simulate_ensemble(sim_params, engine=engine, progress=False, threads=1)
     simulation_s = time.perf_counter() - started
+    # CPU time of this worker: on a shared machine the wall time also counts the waits
+    simulation_cpu_s = time.process_time() - started_cpu
     curves, summary = analyse_table(ensemble.table, **options)
     if ensemble.msd is not None:
         averaged, averaged_summary = analyse_time_average(ensemble.msd, **options)
@@ -71,6 +74,7 @@ def simulate_and_analyse(params: Mapping[str, Any]) -> tuple[pd.DataFrame, dict[
         summary["alpha_last_time_average"] = averaged_summary["alpha_last"]
         summary["msd_last_time_average"] = averaged_summary["msd_last"]
     summary["simulation_s"] = simulation_s
+    summary["simulation_cpu_s"] = simulation_cpu_s
     summary["engine"] = engine
     return curves, summary
 
