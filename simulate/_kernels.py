@@ -40,7 +40,7 @@ import numba
 import numpy as np
 from rollers.lattice.neighbors import neighbors_within
 from rollers.simulate._rng import standard_normal
-from rollers.simulate.multitau import Correlator, push
+from rollers.simulate.multitau import push
 
 SKIN = 0.6  # Verlet-list skin (in l): candidates are obstacles within 1 + SKIN
 H_MAX = 0.5 * SKIN  # longest RK step; the list is rebuilt after moving SKIN / 2
@@ -98,14 +98,14 @@ class Starts(NamedTuple):
 class Output(NamedTuple):
     """Output times and buffers: ``states[p, k] = (x, y, theta)`` at ``times[k]``,
     ``written[p]`` output points done (progress), ``stats[p]`` = (steps, rejected,
-    events, flights), and the time-averaged MSD accumulated at multiples of ``msd.dt``
-    (:mod:`simulate.multitau`)."""
+    events, flights). The time-averaged MSD is accumulated beside it, in a
+    :class:`simulate.multitau.Correlator` (a separate argument: numba's parallel
+    lowering takes flat tuples only)."""
 
     times: np.ndarray
     states: np.ndarray
     written: np.ndarray
     stats: np.ndarray
-    msd: Correlator
 
 
 class FastControl(NamedTuple):
@@ -509,7 +509,7 @@ def _kappa(in_l, in_b, n, bl, bb):
 
 
 @numba.njit(cache=True, nogil=True)
-def fast_particle(p, starts, obstacles, model, control, output):
+def fast_particle(p, starts, obstacles, model, control, output, msd):
     """Fast engine for one particle; writes ``output.states[p, k]`` at ``output.times[k]``."""
     x, y, th = starts.x[p], starts.y[p], starts.theta[p]
     rng = starts.rng[p]
@@ -526,7 +526,6 @@ def fast_particle(p, starts, obstacles, model, control, output):
     next_kick = noise_dt if D > 0.0 else math.inf
     t = 0.0
     io = 0
-    msd = output.msd
     n_sample = 0
     next_sample = 0.0 if msd.dt < math.inf else math.inf
     n = _build_list(x, y, False, 0, obstacles, b2, v)
@@ -631,7 +630,7 @@ def fast_particle(p, starts, obstacles, model, control, output):
 
 
 @numba.njit(cache=True, nogil=True)
-def reference_particle(p, starts, obstacles, model, control, output):
+def reference_particle(p, starts, obstacles, model, control, output, msd):
     """The paper's forward Euler (appendix "Simulations") for one particle."""
     x, y, th = starts.x[p], starts.y[p], starts.theta[p]
     rng = starts.rng[p]
@@ -645,7 +644,6 @@ def reference_particle(p, starts, obstacles, model, control, output):
     n_out = times.shape[0]
     t = 0.0
     io = 0
-    msd = output.msd
     n_sample = 0
     next_sample = 0.0 if msd.dt < math.inf else math.inf
     while io < n_out:
@@ -705,16 +703,16 @@ def _serial_and_parallel(driver):
     return numba.njit(parallel=True, **options)(driver), numba.njit(**options)(serial)
 
 
-def _run_fast(starts, obstacles, model, control, output):
+def _run_fast(starts, obstacles, model, control, output, msd):
     """Fast engine over all particles (``numba.prange``)."""
     for p in numba.prange(starts.x.shape[0]):
-        fast_particle(p, starts, obstacles, model, control, output)
+        fast_particle(p, starts, obstacles, model, control, output, msd)
 
 
-def _run_reference(starts, obstacles, model, control, output):
+def _run_reference(starts, obstacles, model, control, output, msd):
     """Reference engine over all particles (``numba.prange``)."""
     for p in numba.prange(starts.x.shape[0]):
-        reference_particle(p, starts, obstacles, model, control, output)
+        reference_particle(p, starts, obstacles, model, control, output, msd)
 
 
 run_fast, run_fast_serial = _serial_and_parallel(_run_fast)

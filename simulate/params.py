@@ -152,14 +152,20 @@ class SimParams:
 
     def _check_types(self) -> None:
         # check_positive would read "10" as 10 and keep the string: refuse it here.
-        optional = ("b", "dt_out", "points_per_decade")
+        optional = ("b", "dt_out", "points_per_decade", "msd_dt")
         for item in dataclasses.fields(self):
             value = getattr(self, item.name)
             if value is None and item.name in optional:
                 continue
             if item.name == "placement":
                 expected, ok = "a string", isinstance(value, str)
-            elif item.name in ("n_particles", "n_realizations", "points_per_decade", "seed"):
+            elif item.name in (
+                "n_particles",
+                "n_realizations",
+                "points_per_decade",
+                "seed",
+                "msd_points",
+            ):
                 expected = "an integer"
                 ok = isinstance(value, numbers.Integral) and not isinstance(value, bool)
             else:

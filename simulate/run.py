@@ -150,7 +150,6 @@ def simulate_trajectories(
         np.zeros((n_p, times.shape[0], 3)),
         np.zeros(n_p, dtype=np.int64),
         np.zeros((n_p, 4), dtype=np.int64),
-        correlator,
     )
     serial = threads == 1  # one core: skip the thread pool (and its spin-waits) entirely
     if engine == "fast":
@@ -161,7 +160,7 @@ def simulate_trajectories(
         control = _kernels.ReferenceControl(float(dt_scale), cap)
     seconds = _run_with_progress(
         kernel,
-        (starts, obstacles, model, control, output),
+        (starts, obstacles, model, control, output, correlator),
         output.written,
         n_p * times.shape[0],
         progress,
