@@ -179,8 +179,8 @@ def write_experiment(
         f'post_radius = "{settings.post_radius_um} um"',
         "",
         "[compare]",
-        # The bundled curves cover rho pi b^2 = 0.6-1.5 only: simulate the matched model.
-        'source = "simulate"',
+        # The bundled study "hardcore" covers rho pi b^2 = 0.05-1.4 at l = 2 b.
+        'source = "reference"',
     ]
     for truth in truths:
         toml += [

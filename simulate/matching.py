@@ -5,7 +5,7 @@ range ``l`` (the radial-density plateau, paper Fig. 1a), the matching model is `
 5`` finite-range repulsion plus a hard core of radius ``b`` with ``B_hc l/v0 = 100`` (paper
 Fig. 5), at the reduced density ``rho pi l^2`` and hard core ``b / l``
 (:func:`match_model`). Its curves come from the bundled reference curves
-(:func:`reference_model_curves`: study ``fig5``, MSD and alpha(t) rescaled to the
+(:func:`reference_model_curves`: study ``hardcore``, MSD and alpha(t) rescaled to the
 experiment's ``l`` and ``v0``) or from a simulation run on the spot
 (:func:`simulated_model_curves`: MSD, alpha(t), VACF and speed PDF through the same
 :mod:`rollers.analysis` functions as the experiment), in the experiment's units (um, s).
@@ -26,8 +26,9 @@ from rollers.core.jsonio import to_jsonable
 #: The paper's model of the experiment (Fig. 5): B l/v0 = 5 plus a hard core.
 B_EXPERIMENT = 5.0
 B_HARD_CORE = 100.0
-#: Bundled studies of that model (paper Fig. 5: b varied at rho pi l^2 = 2.05), best first.
-REFERENCE_STUDIES = ("fig5", "fig5_reduced")
+#: Bundled studies of that model, best first: ``hardcore`` (b = l/2, the experiment's
+#: l = 2 b, over rho pi b^2 = 0.05-1.4), then paper Fig. 5 (b varied at rho pi l^2 = 2.05).
+REFERENCE_STUDIES = ("hardcore", "fig5", "fig5_reduced")
 #: Relative mismatch of the hard-core density beyond which the match is flagged.
 REFERENCE_TOLERANCE = 0.2
 

@@ -138,8 +138,8 @@ def test_regenerated_point_agrees_with_bundled_curve(study):
     params.update({"seed": 9001, "n_realizations": 8, "n_particles": 16, "t_max": 100.0})
     if "msd_dt" in params:
         # the bundle holds the time-origin average from msd_dt on: compare like with like,
-        # over a run long enough to give t = 100 many origins
-        params["t_max"] = 400.0
+        # over a run long enough that the origins of the start's transient weigh little
+        params.update({"n_particles": 8, "t_max": 2000.0})
     fresh, _ = simulate_and_analyse(params)
     if "time_averaged" in fresh:
         fresh = combine_estimators(fresh.assign(task_id="fresh")).drop(columns="task_id")

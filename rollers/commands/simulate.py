@@ -97,6 +97,9 @@ def params_from_args(args: argparse.Namespace) -> SimParams:
         "tol": args.tol,
         "noise_dt": args.noise_dt,
         "dt_scale": args.dt_scale,
+        # the time-origin-averaged MSD is not part of a trajectory table: sweeps only
+        "msd_dt": None,
+        "msd_points": _DEFAULTS.msd_points,
     }
     assert set(values) == {f.name for f in dataclasses.fields(SimParams)}
     return SimParams(**values)
