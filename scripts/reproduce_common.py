@@ -15,10 +15,17 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
+import numpy as np
 import pandas as pd
 from rollers.simulate.reference_curves import write_reference
 from rollers.simulate.sweep import collect_results, expand_tasks, load_config, run_sweep
-from rollers.simulate.sweep.studies import ESTIMATOR, combine_estimators, select_estimator
+from rollers.simulate.sweep.studies import (
+    ESTIMATOR,
+    alpha_at,
+    combine_estimators,
+    pool_curves,
+    select_estimator,
+)
 
 from rollers.core import InputError, atomic_output
 
@@ -42,18 +49,35 @@ def parse_args(study: str, doc: str) -> argparse.Namespace:
     parser.add_argument(
         "--bootstrap", type=int, default=100, help="resamples of the seeds (Fig. 3 errors)"
     )
+    parser.add_argument(
+        "--from-origin",
+        action="store_true",
+        help="analyse the MSD from the origin even where the time average exists "
+        "(writes <name>_origin_numbers.json and <name>_origin.png)",
+    )
     parser.add_argument("--no-progress", action="store_true")
     return parser.parse_args()
 
 
-def estimators(curves: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame, str]:
+def output_name(study: str, args: argparse.Namespace) -> str:
+    """Name of the numbers and figure files: ``study``, ``study_origin`` with --from-origin."""
+    return f"{study}_origin" if args.from_origin else study
+
+
+def estimators(
+    curves: pd.DataFrame, from_origin: bool = False
+) -> tuple[pd.DataFrame, pd.DataFrame, str]:
     """(curves analysed, curves plotted, name of the estimator).
 
     With the engine's time-origin average (sweeps run with ``msd_dt``) the fixed points
     and late exponents use it; the plotted curves take the MSD from the origin below
     ``msd_dt`` (the ballistic flight) and the time average above. Older sweeps have only
-    the MSD from the origin.
+    the MSD from the origin. ``from_origin`` analyses and plots the MSD from the origin
+    of every sweep (the comparison of the two estimators on the same runs).
     """
+    if ESTIMATOR in curves and from_origin:
+        origin = select_estimator(curves, time_averaged=False)
+        return origin, origin, "MSD from the origin"
     if ESTIMATOR in curves:
         return select_estimator(curves), combine_estimators(curves), "time-origin average"
     return curves, curves, "MSD from the origin"
@@ -87,10 +111,56 @@ def run_and_collect(args: argparse.Namespace) -> tuple[Any, pd.DataFrame, pd.Dat
 def cost_line(summaries: pd.DataFrame) -> str:
     """Task-time statistics: what a full run costs on this machine."""
     total = summaries["wall_time_s"].sum()
-    return (
+    line = (
         f"task time: {len(summaries)} tasks, {total:.0f} s in all, "
         f"{summaries['wall_time_s'].mean():.1f} s mean, {summaries['wall_time_s'].max():.1f} s max"
     )
+    cpu_column = "summary.simulation_cpu_s"
+    if cpu_column in summaries:
+        # Wall time counts the waits of a shared machine; CPU time is what the run costs.
+        cpu = summaries[cpu_column].dropna()
+        line += (
+            f"; simulation CPU time {cpu.sum():.0f} s over {len(cpu)} tasks that record it "
+            f"({cpu.mean():.1f} s mean)"
+        )
+    return line
+
+
+def alpha_table(
+    curves: pd.DataFrame, control: str, times: list[float], by: list[str] | None = None
+) -> pd.DataFrame:
+    """alpha(control, t) of the pooled MSD at ``times`` with leave-one-seed-out errors.
+
+    The numbers the fixed point is located from (half-decade fits, as in
+    ``studies.alpha_crossing``), one row per control value: columns ``alpha@t`` and
+    ``err@t``.
+    """
+    value = alpha_at(pool_curves(curves, by), control, times)
+    seeds = sorted(curves["seed"].unique())
+    loo = np.stack(
+        [
+            alpha_at(pool_curves(curves[curves["seed"] != s], by), control, times)
+            .reindex(value.index)
+            .to_numpy()
+            for s in seeds
+        ]
+    )
+    n = len(seeds)
+    err = np.sqrt((n - 1) / n * ((loo - loo.mean(axis=0)) ** 2).sum(axis=0))
+    table = pd.DataFrame(index=value.index)
+    for j, t in enumerate(times):
+        table[f"alpha@{t:.4g}"] = value[t]
+        table[f"err@{t:.4g}"] = err[:, j]
+    return table
+
+
+def print_alpha_table(table: pd.DataFrame, control: str) -> None:
+    """Print :func:`alpha_table` as 'control: alpha +- err' per time."""
+    times = [c.split("@")[1] for c in table.columns if c.startswith("alpha@")]
+    print(f"  alpha({control}, t), half-decade fits (jackknife over seeds), t = {times}")
+    for index, row in table.iterrows():
+        cells = "  ".join(f"{row[f'alpha@{t}']:.3f} +- {row[f'err@{t}']:.3f}" for t in times)
+        print(f"    {control} = {index:.4g}: {cells}")
 
 
 def save_numbers(out: Path, name: str, numbers: dict[str, Any]) -> Path:

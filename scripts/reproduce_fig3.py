@@ -14,9 +14,12 @@ from __future__ import annotations
 import matplotlib.pyplot as plt
 import numpy as np
 from reproduce_common import (
+    alpha_table,
     cost_line,
     estimators,
+    output_name,
     parse_args,
+    print_alpha_table,
     require,
     run_and_collect,
     save_figure,
@@ -48,7 +51,7 @@ def crossing_times(t_max: float) -> list[float]:
 def main() -> int:
     args = parse_args("fig3", __doc__)
     config, raw, summaries, out = run_and_collect(args)
-    curves, plotted, estimator = estimators(raw)
+    curves, plotted, estimator = estimators(raw, args.from_origin)
     require(curves[CONTROL].nunique() >= 3, f"{config.name}: Fig. 3 needs >= 3 densities")
     pooled = pool_curves(plotted)
     times = crossing_times(float(curves["t"].max()))
@@ -70,6 +73,7 @@ def main() -> int:
         "collapse_exponent_hyperscaling": exponent_theory,
         "collapse_exponent_hyperscaling_err": exponent_theory_err,
         "bootstrap_resamples": len(boot.samples),
+        "bootstrap_undefined": boot.n_undefined,
         "crossing_times": times,
         "pairs": crossing.pairs.to_dict(orient="records"),
         "n_tasks": len(summaries),
@@ -83,12 +87,17 @@ def main() -> int:
     )
     print(
         f"  collapse exponent: best {exponent:.2f} +- {boot.exponent_err:.2f} (bootstrap, "
-        f"{len(boot.samples)} resamples; paper 4.5), hyperscaling 2(nu - beta/2)/alpha_c = "
+        f"{len(boot.samples)} resamples, {boot.n_undefined} undefined left out; paper 4.5), "
+        "hyperscaling 2(nu - beta/2)/alpha_c = "
         f"{exponent_theory:.2f} +- {exponent_theory_err:.2f} (theory 4.2 with alpha_c = 0.6)"
     )
+    table = alpha_table(curves, CONTROL, times)
+    print_alpha_table(table, CONTROL)
+    numbers["alpha_table"] = table.reset_index(names=CONTROL).to_dict(orient="records")
     print(cost_line(summaries))
-    save_numbers(out, "fig3", numbers)
-    print(f"figure -> {save_figure(_figure(pooled, times, crossing, exponent), out, 'fig3')}")
+    save_numbers(out, output_name("fig3", args), numbers)
+    figure = _figure(pooled, times, crossing, exponent)
+    print(f"figure -> {save_figure(figure, out, output_name('fig3', args))}")
     return 0
 
 

@@ -16,6 +16,7 @@ import numpy as np
 from reproduce_common import (
     cost_line,
     estimators,
+    output_name,
     parse_args,
     run_and_collect,
     save_figure,
@@ -30,7 +31,7 @@ CONTROL = "rho_pi_l2"
 def main() -> int:
     args = parse_args("fig4", __doc__)
     _config, raw, summaries, out = run_and_collect(args)
-    curves, plotted, estimator = estimators(raw)
+    curves, plotted, estimator = estimators(raw, args.from_origin)
     pooled = pool_curves(plotted)
     t_max = float(curves["t"].max())
     late = late_alpha(curves, t_max / 10)
@@ -58,8 +59,8 @@ def main() -> int:
     print(cost_line(summaries))
     numbers["n_tasks"] = len(summaries)
     numbers["task_time_s"] = float(summaries["wall_time_s"].sum())
-    save_numbers(out, "fig4", numbers)
-    print(f"figure -> {save_figure(_figure(pooled), out, 'fig4')}")
+    save_numbers(out, output_name("fig4", args), numbers)
+    print(f"figure -> {save_figure(_figure(pooled), out, output_name('fig4', args))}")
     return 0
 
 

@@ -15,9 +15,12 @@ from __future__ import annotations
 import matplotlib.pyplot as plt
 import numpy as np
 from reproduce_common import (
+    alpha_table,
     cost_line,
     estimators,
+    output_name,
     parse_args,
+    print_alpha_table,
     run_and_collect,
     save_figure,
     save_numbers,
@@ -32,7 +35,7 @@ CONTROL = "phi"
 def main() -> int:
     args = parse_args("fig5", __doc__)
     _config, raw, summaries, out = run_and_collect(args)
-    curves, plotted, estimator = estimators(raw)
+    curves, plotted, estimator = estimators(raw, args.from_origin)
     for table in (curves, plotted):
         table[CONTROL] = table["rho_pi_l2"] * table["b"] ** 2
     by = point_columns(curves)
@@ -67,7 +70,10 @@ def main() -> int:
         f"{crossing.control_c_err:.3f} (Lorentz phi_L = {MERTENS_MOORE_PHI_C:.3f}), alpha = "
         f"{crossing.alpha_c:.3f} +- {crossing.alpha_c_err:.3f} (paper 0.5 +- 0.02)"
     )
+    table = alpha_table(curves, CONTROL, times, by)
+    print_alpha_table(table, CONTROL)
     print(cost_line(summaries))
+    numbers["alpha_table"] = table.reset_index(names=CONTROL).to_dict(orient="records")
     numbers.update(
         {
             "phi_crossing": crossing.control_c,
@@ -78,8 +84,8 @@ def main() -> int:
             "task_time_s": float(summaries["wall_time_s"].sum()),
         }
     )
-    save_numbers(out, "fig5", numbers)
-    print(f"figure -> {save_figure(_figure(pooled), out, 'fig5')}")
+    save_numbers(out, output_name("fig5", args), numbers)
+    print(f"figure -> {save_figure(_figure(pooled), out, output_name('fig5', args))}")
     return 0
 
 

@@ -235,8 +235,10 @@ def test_missing_reference_fails_in_one_line_unless_a_fallback_is_asked_for(
     """Last test of the module: it deletes the bundled reference curves of the model."""
     tmp_path = workdir
     reference = demo_folder.parent / "reference"
-    for path in reference.glob("fig5*.parquet"):
-        path.unlink()
+    from rollers.simulate.matching import REFERENCE_STUDIES
+
+    for study in REFERENCE_STUDIES:  # every study the compare stage may match against
+        (reference / f"{study}.parquet").unlink()
     cheap = ['source = "reference"', "n_particles = 20", "n_realizations = 1"]
     toml = _experiment(tmp_path, demo_folder, cheap)
     command = ["rollers", "compare", str(toml), "--out", "out", "--quiet"]

@@ -11,6 +11,8 @@ from rollers.simulate.sweep.studies import (
     pool_curves,
 )
 
+from rollers.core import InputError
+
 T = np.logspace(-1, 4, 101)
 RHO_C, ALPHA_C, EXPONENT = 1.17, 0.6, 4.5
 
@@ -99,3 +101,13 @@ def test_late_alpha_heads_to_one_below_and_zero_above():
         assert late.loc[rho, "alpha_late"] == pytest.approx(expected, abs=0.02)
     assert late.loc[0.9, "alpha_late"] > 0.85 and late.loc[1.45, "alpha_late"] < 0.15
     assert (late["alpha_late_err"] > 0).all()
+
+
+def test_collapse_without_a_shared_range_is_an_error_not_a_nan():
+    # A crossing a hair above 1.1 scales that curve far from 1.0, the other one below,
+    # at every exponent, and 1.25 is alone above: no spread is defined, and the scan
+    # says so instead of returning an arbitrary exponent.
+    pooled = pool_curves(_curves())
+    pooled = pooled[pooled["rho_pi_l2"].isin([1.0, 1.1, 1.25])]
+    with pytest.raises(InputError, match=r"no collapse at rho_pi_l2 = 1\.1"):
+        best_collapse_exponent(pooled, "rho_pi_l2", 1.1001, ALPHA_C, t_min=1.0)

@@ -331,10 +331,24 @@ def best_collapse_exponent(
     t_min: float,
     exponents: Sequence[float] = tuple(np.arange(2.0, 7.01, 0.1)),
 ) -> tuple[float, pd.Series]:
-    """Exponent of ``|eps|`` giving the best collapse (paper Fig. 3c: 4.5), and the scan."""
+    """Exponent of ``|eps|`` giving the best collapse (paper Fig. 3c: 4.5), and the scan.
+
+    Raises
+    ------
+    InputError
+        If no exponent of the scan gives two curves of one side a shared range of
+        ``t |eps|^s`` (e.g. a crossing so close to one control value that its curve is
+        scaled far from all the others).
+    """
     spread = pd.Series(
         {s: collapse_spread(pooled, control, control_c, alpha_c, s, t_min) for s in exponents}
     )
+    if not np.isfinite(spread.to_numpy(float)).any():
+        raise InputError(
+            f"no collapse at {control} = {control_c:.4g}: for every exponent from "
+            f"{min(exponents):g} to {max(exponents):g}, no two curves of one side of the "
+            "transition share a range of t |eps|^s"
+        )
     return float(spread.idxmin()), spread
 
 
@@ -355,6 +369,10 @@ class CollapseBootstrap:
         Bootstrap standard deviations of the crossing.
     samples : DataFrame
         ``control_c``, ``alpha_c``, ``exponent`` of every resample.
+    n_undefined : int
+        Resamples left out because their crossing or their collapse is undefined (no
+        fixed point; or, see :func:`best_collapse_exponent`, no shared range of the
+        scaled curves). Non-zero values mean the errors come from the other resamples only.
     """
 
     exponent: float
@@ -362,6 +380,7 @@ class CollapseBootstrap:
     control_c_err: float
     alpha_c_err: float
     samples: pd.DataFrame
+    n_undefined: int = 0
 
 
 def collapse_bootstrap(
@@ -390,6 +409,7 @@ def collapse_bootstrap(
     groups = [g["task_id"].to_numpy() for _, g in tasks.groupby(by, sort=True, dropna=False)]
     indexed = curves.set_index("task_id")
     rows = []
+    n_undefined = 0
     for replicate in range(int(n_resamples)):
         chosen = [rng.choice(ids, size=len(ids), replace=True) for ids in groups]
         parts = []
@@ -401,8 +421,13 @@ def collapse_bootstrap(
         sample = pd.concat(parts, ignore_index=True)
         c_c, a_c, _ = _crossing_estimate(sample, control, sorted(times), by, window, n_near)
         if not (np.isfinite(c_c) and np.isfinite(a_c)):
+            n_undefined += 1
             continue
-        best, _ = best_collapse_exponent(pool_curves(sample, by), control, c_c, a_c, t_min)
+        try:
+            best, _ = best_collapse_exponent(pool_curves(sample, by), control, c_c, a_c, t_min)
+        except InputError:
+            n_undefined += 1
+            continue
         rows.append({"control_c": c_c, "alpha_c": a_c, "exponent": best})
     samples = pd.DataFrame(rows, columns=["control_c", "alpha_c", "exponent"])
     sd = samples.std(ddof=1)
@@ -412,6 +437,7 @@ def collapse_bootstrap(
         float(sd["control_c"]),
         float(sd["alpha_c"]),
         samples,
+        n_undefined,
     )
 
 
