@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 import pandas as pd
-from rollers.analysis.table import validate_table
+from rollers.analysis.table import physical_units, validate_table
 
 from rollers.core import InputError, check_positive
 
@@ -108,7 +108,7 @@ def cluster_extent(
     InputError
         On an empty table or a non-positive radius.
     """
-    validate_table(table)
+    table = physical_units(validate_table(table))
     if len(table) == 0:
         raise InputError("cluster_extent: the trajectory table is empty")
     radius = check_positive("radius", radius)

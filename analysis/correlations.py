@@ -16,7 +16,7 @@ import numpy as np
 import pandas as pd
 from rollers.analysis._lagsums import LagSums, lag_sums
 from rollers.analysis.static_error import heading_noise_factors, noise_offset
-from rollers.analysis.table import frame_times, validate_table
+from rollers.analysis.table import frame_times, physical_units, validate_table
 
 from rollers.core import InputError
 
@@ -62,7 +62,7 @@ def msd(
         ``lag_frames``, ``t`` (``time_unit``), ``msd`` (``length_unit**2``) and ``n_pairs``;
         lags without a pair are dropped. ``attrs`` carry the units.
     """
-    _check_uniform(table, "msd")
+    table = _check_uniform(table, "msd")
     offset = None if localization_error is None else noise_offset(localization_error)
     sums = lag_sums(table, ("msd",), max_lag=_max_lag(max_lag_frames), progress=progress)
     out = _frame(sums["msd"], table, "msd", _select_lags(lags, sums["msd"], points_per_decade))
@@ -106,7 +106,7 @@ def vacf(
     DataFrame
         ``lag_frames``, ``t`` (``time_unit``), ``vacf`` (1 at lag 0) and ``n_pairs``.
     """
-    _check_uniform(table, "vacf")
+    table = _check_uniform(table, "vacf")
     if localization_error is not None:
         noise_offset(localization_error)  # validates before the transforms
     sums = lag_sums(
@@ -138,7 +138,7 @@ def msd_vacf(
 
     ``localization_error`` corrects both, as in :func:`msd` and :func:`vacf`.
     """
-    _check_uniform(table, "msd")
+    table = _check_uniform(table, "msd")
     offset = None if localization_error is None else noise_offset(localization_error)
     sums = lag_sums(
         table,
@@ -184,14 +184,14 @@ def msd_per_particle(table: pd.DataFrame, max_lag_frames: int) -> PerParticle:
 
     For error bars from the spread over independent trajectories, and bootstraps.
     """
-    _check_uniform(table, "msd")
+    table = _check_uniform(table, "msd")
     sums = lag_sums(table, ("msd",), max_lag=max_lag_frames, keep=int(max_lag_frames) + 1)
     return _per_particle(sums["msd"], table)
 
 
 def vacf_per_particle(table: pd.DataFrame, max_lag_frames: int, lag_frames: int = 1) -> PerParticle:
     """Time-averaged heading autocorrelation of each trajectory (see :func:`vacf`)."""
-    _check_uniform(table, "vacf")
+    table = _check_uniform(table, "vacf")
     sums = lag_sums(
         table,
         ("vacf",),
@@ -200,6 +200,77 @@ def vacf_per_particle(table: pd.DataFrame, max_lag_frames: int, lag_frames: int 
         keep=int(max_lag_frames) + 1,
     )
     return _per_particle(sums["vacf"], table)
+
+
+def emsd(table: pd.DataFrame, max_lag_frames: int = 100) -> pd.DataFrame:
+    """trackpy's ensemble MSD: trajectories weighted by their independent measurements.
+
+    :func:`trackpy.emsd` averages the time-averaged MSD of each trajectory with the weight
+    of its effective number of statistically independent measurements (Qian, Sheetz &
+    Elson, Biophys. J. 60, 910 (1991), eq. B4; corrected for gaps as trackpy does), where
+    :func:`msd` weights every displacement pair equally. Both estimate the same MSD; they
+    differ by the statistics of the sample (about 1-2% on 30 trajectories of 80 frames).
+    This function reproduces ``trackpy.emsd(tracks, mpp=pixel_size, fps=fps)`` to rounding.
+
+    Parameters
+    ----------
+    table : DataFrame
+        Trajectory table with uniform frames.
+    max_lag_frames : int
+        Largest lag (trackpy's ``max_lagtime``, default 100).
+
+    Returns
+    -------
+    DataFrame
+        ``lag_frames`` (>= 1), ``t`` (``time_unit``), ``msd`` (``length_unit**2``) and
+        ``n_independent`` (the summed weights).
+    """
+    table = _check_uniform(table, "emsd")
+    max_lag = int(max_lag_frames)
+    if max_lag < 1:
+        raise InputError(f"max_lag_frames must be >= 1, got {max_lag_frames!r}")
+    per = msd_per_particle(table, max_lag)
+    particle = table["particle"].to_numpy()
+    frame = table["frame"].to_numpy()
+    starts = np.r_[0, np.flatnonzero(np.diff(particle)) + 1]
+    stops = np.r_[starts[1:], len(particle)]
+    span = (frame[stops - 1] - frame[starts] + 1).astype(np.float64)
+    rows = (stops - starts).astype(np.float64)
+    lags = np.arange(1, max_lag + 1, dtype=np.float64)
+    value = per.value[:, 1 : max_lag + 1]
+    weight = _independent_measurements(span[:, None], lags[None, :]) * (rows / span)[:, None]
+    exists = lags[None, :] <= np.minimum(max_lag, span - 1)[:, None]  # trackpy's rows
+    weight = np.where(exists, weight, 0.0)
+    wanted = weight.sum(axis=1, keepdims=True)
+    weight = np.where(np.isfinite(value), weight, 0.0)
+    got = weight.sum(axis=1, keepdims=True)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        weight = np.where(got > 0, weight * wanted / np.where(got > 0, got, 1), 0.0)
+        total = np.nansum(np.where(np.isfinite(value), value, 0.0) * weight, axis=0)
+        norm = weight.sum(axis=0)
+        result = np.where(norm > 0, total / norm, np.nan)
+    present = exists.any(axis=0)
+    out = pd.DataFrame(
+        {
+            "lag_frames": lags[present].astype(np.int64),
+            "t": lags[present] * float(table.attrs["dt"]),
+            "msd": result[present],
+            "n_independent": norm[present],
+        }
+    )
+    out.attrs = _units(table, "msd")
+    return out
+
+
+def _independent_measurements(n: np.ndarray, lag: np.ndarray) -> np.ndarray:
+    """Qian et al. (1991) eq. B4: independent measurements of the MSD at ``lag`` from ``n``
+    positions (trackpy.motion._msd_N)."""
+    with np.errstate(invalid="ignore", divide="ignore"):
+        long = 1 / (
+            1 + ((n - lag) ** 3 + 5 * lag - 4 * (n - lag) ** 2 * lag - n) / (6 * (n - lag) * lag**2)
+        )
+        short = 6 * (n - lag) ** 2 * lag / (2 * n - lag + 4 * n * lag**2 - 5 * lag**3)
+    return np.where(lag > n / 2, long, short)
 
 
 def msd_from_origin(table: pd.DataFrame) -> pd.DataFrame:
@@ -214,7 +285,7 @@ def msd_from_origin(table: pd.DataFrame) -> pd.DataFrame:
     DataFrame
         ``t`` (> 0, ``time_unit``), ``msd`` (``length_unit**2``) and ``n`` (particles).
     """
-    validate_table(table)
+    table = physical_units(validate_table(table))
     particle = table["particle"].to_numpy()
     times = frame_times(table)
     first = np.r_[0, np.flatnonzero(np.diff(particle)) + 1]
@@ -325,7 +396,13 @@ def angular_diffusivity(
         if localization_error is not None:
             noise_offset(localization_error)
         return _diffusivity_of_table(
-            data, n_bootstrap, seed, lag_frames, fit_until, _dtype(precision), localization_error
+            physical_units(data),
+            n_bootstrap,
+            seed,
+            lag_frames,
+            fit_until,
+            _dtype(precision),
+            localization_error,
         )
     if isinstance(data, pd.DataFrame):
         if not {"t", "vacf"} <= set(data.columns):
@@ -396,7 +473,7 @@ def _fit_rate(t: np.ndarray, c: np.ndarray, fit_until: float) -> tuple[float, fl
 
 
 def _diffusivity_of_table(table, n_bootstrap, seed, lag_frames, fit_until, dtype, sigma=None):
-    _check_uniform(table, "vacf")
+    table = _check_uniform(table, "vacf")
     dt = float(table.attrs["dt"])
     keep = 512
     while True:
@@ -456,13 +533,14 @@ def _nanstd(values: np.ndarray) -> float:
     return float(np.std(values, ddof=1)) if len(values) > 1 else math.nan
 
 
-def _check_uniform(table: pd.DataFrame, what: str) -> None:
-    validate_table(table)
+def _check_uniform(table: pd.DataFrame, what: str) -> pd.DataFrame:
+    table = physical_units(validate_table(table))
     if not table.attrs["uniform"]:
         raise InputError(
             f"{what} needs uniformly spaced frames; this table is log-sampled "
             "(attrs['uniform'] is False): use analysis.msd_from_origin"
         )
+    return table
 
 
 def _dtype(precision: str):

@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 import pandas as pd
-from rollers.analysis.table import validate_table
+from rollers.analysis.table import physical_units, validate_table
 from scipy.spatial import cKDTree
 
 from rollers.core import InputError, check_positive
@@ -53,7 +53,7 @@ def radial_density(
         ``r`` (bin centre), ``r_lo``, ``r_hi``, ``g``, ``g_err`` (Poisson), ``count`` and
         ``expected`` (uniform count before the far normalisation).
     """
-    validate_table(table)
+    table = physical_units(validate_table(table))
     r_max = check_positive("r_max", r_max)
     if int(bins) != bins or bins < 2:
         raise InputError(f"bins must be an integer >= 2, got {bins!r}")

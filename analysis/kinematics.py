@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 from rollers.analysis._lagsums import heading_rows
-from rollers.analysis.table import frame_times, validate_table
+from rollers.analysis.table import frame_times, physical_units, validate_table
 
 from rollers.core import InputError
 
@@ -31,7 +31,7 @@ def velocities(table: pd.DataFrame, lag_frames: int = 1) -> pd.DataFrame:
         ``speed`` (in ``length_unit / time_unit``) and ``heading`` (radians, in
         ``(-pi, pi]``). ``attrs`` are the table's.
     """
-    validate_table(table)
+    table = physical_units(validate_table(table))
     lag = _check_lag(lag_frames)
     dx, dy, valid = heading_rows(table, lag)
     times = frame_times(table)

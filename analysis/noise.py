@@ -49,7 +49,7 @@ import numpy as np
 import pandas as pd
 from rollers.analysis.correlations import msd
 from rollers.analysis.static_error import N_COORDINATES
-from rollers.analysis.table import validate_table
+from rollers.analysis.table import physical_units, validate_table
 
 from rollers.core import InputError
 
@@ -94,6 +94,7 @@ def localization_error(
     """
     if motion not in _MOTIONS:
         raise InputError(f"motion must be 'smooth' or 'diffusive', got {motion!r}")
+    table = physical_units(validate_table(table))
     if motion == "smooth":
         return _from_differences(table, _integer_at_least(order, 2, "order"))
     return _from_msd_intercept(table, _integer_at_least(max_lag_frames, 3, "max_lag_frames"))

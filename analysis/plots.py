@@ -72,6 +72,9 @@ def fig2a(curves, v0: float | None = None, bins: int = 80, unit: str = "") -> Fi
     items = _items(curves)
     for label, data in items:
         if isinstance(data, pd.DataFrame):
+            from rollers.analysis.table import physical_units
+
+            data = physical_units(data) if "x" in data else data
             length, time = _units(data)
             unit = unit_ratio(length, time) if length else unit
             centers, density = speed_pdf(data, bins=bins)

@@ -25,7 +25,7 @@ from rollers.analysis.density import isolated_obstacles, plateau_range, radial_d
 from rollers.analysis.exponent import WindowedExponent, local_exponent, windowed_exponent
 from rollers.analysis.kinematics import speed_pdf, typical_speed
 from rollers.analysis.noise import localization_error
-from rollers.analysis.table import validate_table
+from rollers.analysis.table import physical_units, validate_table
 from tqdm.auto import tqdm
 
 from rollers.core import InputError, __version__, check_positive, reference
@@ -96,7 +96,7 @@ def analyze_table(
     -------
     Analysis
     """
-    validate_table(table)
+    table = physical_units(validate_table(table))
     obstacles = _as_obstacles(obstacles, table)
     n_bootstrap = _count("n_bootstrap", n_bootstrap, 0)
     seed = _count("seed", seed, 0)

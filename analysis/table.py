@@ -133,6 +133,81 @@ def make_table(
     return validate_table(table)
 
 
+def from_trackpy(
+    data: pd.DataFrame,
+    *,
+    pixel_size: float | None = None,
+    fps: float | None = None,
+    source: str | None = None,
+    params: Mapping[str, Any] | None = None,
+) -> pd.DataFrame:
+    """A trajectory table from a trackpy DataFrame, in whatever state trackpy left it.
+
+    trackpy's convention is kept: ``x``, ``y`` in px and ``frame``, with the calibration
+    in the metadata, so that :mod:`analysis` reports in um and s and trackpy's own
+    functions keep working on the result. Accepted as they come out of trackpy:
+    ``particle`` or ``frame`` as an index level, a column or both (after
+    ``trackpy.filter_stubs`` or ``trackpy.subtract_drift``), rows in any order, gaps.
+
+    Parameters
+    ----------
+    data : DataFrame
+        Output of ``trackpy.link`` (or ``filter_stubs``, ``subtract_drift``...): columns or
+        index levels ``particle``, ``frame``, ``x``, ``y`` (px); other columns are kept.
+    pixel_size : float, optional
+        um per px (trackpy's ``mpp``). Without it, statistics are reported in px.
+    fps : float, optional
+        Frames per second. Without it, statistics are reported per frame.
+    source, params
+        Recorded in the metadata.
+
+    Returns
+    -------
+    DataFrame
+        The trajectory table (``length_unit="px"``, ``time_unit="frame"``, ``dt=1``).
+
+    Examples
+    --------
+    >>> tracks = trackpy.link(features, 5, memory=3)                  # doctest: +SKIP
+    >>> table = from_trackpy(tracks, pixel_size=0.35, fps=24)         # doctest: +SKIP
+    >>> summarize(table)["alpha"]                                     # doctest: +SKIP
+    """
+    if not isinstance(data, pd.DataFrame):
+        raise InputError(f"from_trackpy needs a pandas DataFrame, got {type(data).__name__}")
+    frame = _flatten_index(data)
+    if "particle" not in frame and {"x", "y", "frame"} <= set(frame.columns):
+        raise InputError(
+            "the DataFrame has no 'particle' column: these are features, not trajectories; "
+            "link them first (trackpy.link)"
+        )
+    for name in ("pixel_size", "fps"):
+        value = {"pixel_size": pixel_size, "fps": fps}[name]
+        if value is not None and not (isinstance(value, int | float) and value > 0):
+            raise InputError(f"{name} must be a positive number, got {value!r}")
+    return make_table(
+        frame,
+        length_unit="px",
+        time_unit="frame",
+        dt=1.0,
+        pixel_size=pixel_size,
+        fps=fps,
+        source=source,
+        params=params,
+        copy=False,
+    )
+
+
+def _flatten_index(data: pd.DataFrame) -> pd.DataFrame:
+    """``data`` with its named index levels turned into columns (unless already columns)."""
+    names = [n for n in data.index.names if n is not None]
+    duplicate = [n for n in names if n in data.columns]
+    levels = [n for n in names if n not in data.columns]
+    frame = data.reset_index(level=levels) if levels else data.copy()
+    if duplicate or not isinstance(frame.index, pd.RangeIndex):
+        frame = frame.reset_index(drop=True)
+    return frame
+
+
 def validate_table(table: pd.DataFrame) -> pd.DataFrame:
     """Check that ``table`` honours the contract; return it unchanged if it does.
 
@@ -184,6 +259,49 @@ def frame_times(table: pd.DataFrame) -> np.ndarray:
     if "t" in table:
         return table["t"].to_numpy(dtype=np.float64)
     return table["frame"].to_numpy(dtype=np.float64) * float(table.attrs["dt"])
+
+
+def physical_units(table: pd.DataFrame) -> pd.DataFrame:
+    """The table in um and s where its calibration allows; every statistic works on this.
+
+    Tables from movies keep trackpy's convention (``x``, ``y`` in px, time in frames, the
+    calibration ``pixel_size`` in um/px and ``fps`` in the metadata, DESIGN.md), so that a
+    trackpy user's habits give the right answer and tracks overlay the movie's pixels.
+    The statistics of :mod:`analysis` call this first, so they report in um and s:
+
+    - ``length_unit == "px"`` with ``pixel_size``: ``x``, ``y`` and ``window`` are scaled to um;
+    - ``time_unit == "frame"`` with ``fps``: ``dt`` becomes ``dt / fps`` s and ``t`` too.
+
+    A table already in physical units, or without the calibration to convert it, is
+    returned as it is (the same object); the converted table is a new DataFrame sharing
+    the other columns' data, and the input is not modified.
+    """
+    attrs = table.attrs
+    pixel_size = attrs.get("pixel_size")
+    fps = attrs.get("fps")
+    to_um = attrs.get("length_unit") == "px" and pixel_size is not None
+    to_s = attrs.get("time_unit") == "frame" and fps is not None
+    if not (to_um or to_s):
+        return table
+    columns: dict[str, Any] = {}
+    meta = dict(attrs)
+    if to_um:
+        scale = float(pixel_size)
+        columns["x"] = table["x"].to_numpy(dtype=np.float64) * scale
+        columns["y"] = table["y"].to_numpy(dtype=np.float64) * scale
+        meta["length_unit"] = "um"
+        if meta.get("window") is not None:
+            meta["window"] = [float(v) * scale for v in meta["window"]]
+    if to_s:
+        meta["time_unit"] = "s"
+        meta["dt"] = float(attrs["dt"]) / float(fps)
+        if "t" in table:
+            columns["t"] = table["t"].to_numpy(dtype=np.float64) / float(fps)
+    out = table.copy(deep=False)
+    for name, values in columns.items():
+        out[name] = values
+    out.attrs = meta
+    return out
 
 
 def write_table(table: pd.DataFrame, path: str | os.PathLike[str]) -> None:

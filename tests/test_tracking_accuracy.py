@@ -212,13 +212,17 @@ def test_trajectories_recovered_as_one_track(fixture, request):
 
 def test_table_units_and_metadata(snr10):
     _, _, tracks = snr10
-    assert tracks.attrs["length_unit"] == "um" and tracks.attrs["time_unit"] == "s"
-    assert tracks.attrs["dt"] == pytest.approx(1 / FPS)
+    # trackpy's convention: px and frames, the calibration in the metadata.
+    assert tracks.attrs["length_unit"] == "px" and tracks.attrs["time_unit"] == "frame"
+    assert tracks.attrs["dt"] == 1.0
     assert tracks.attrs["pixel_size"] == PIXEL_UM and tracks.attrs["fps"] == FPS
     params = tracks.attrs["params"]
     assert {"diameter", "minmass", "separation", "percentile", "engine"} <= set(params["detection"])
     assert {"search_range_px", "memory", "predict", "min_length"} <= set(params["linking"])
-    np.testing.assert_allclose(tracks["x"], tracks["x_px"] * PIXEL_UM)
+    assert "t" not in tracks and "x_px" not in tracks
+    physical = analysis.physical_units(tracks)
+    np.testing.assert_allclose(physical["x"], tracks["x"] * PIXEL_UM)
+    assert physical.attrs["length_unit"] == "um" and physical.attrs["dt"] == 1 / FPS
 
 
 def _compare_statistics(truth, tracks, n_frames, subtract_noise=False):
@@ -229,8 +233,7 @@ def _compare_statistics(truth, tracks, n_frames, subtract_noise=False):
     static localisation error estimated from the tracked table alone
     (:func:`analysis.localization_error`).
     """
-    true_um, tracked = _as_um(truth), tracks[["particle", "frame", "x", "y"]]
-    tracked = analysis.make_table(tracked, length_unit="um", time_unit="s", dt=1 / FPS)
+    true_um, tracked = _as_um(truth), tracks  # px: the statistics convert to um and s
     # Velocities over 4 frames (4.4 px): the localisation error (< 0.1 px) then biases
     # speeds by < 0.1%; over one frame (1.1 px) it adds ~1% and the PDF peak gets noisy.
     v_true = analysis.typical_speed(true_um, lag_frames=4)
@@ -259,9 +262,7 @@ def test_statistics_at_snr4_with_the_localisation_error_subtracted(snr4):
     _, truth, tracks = snr4
     # Raw, the MSD at lag 1 exceeds the truth's by the static error, 4 sigma^2 in 2-D
     # (+11% here); v0 and D_half, from 4-frame velocities, hardly feel it.
-    tracked = analysis.make_table(
-        tracks[["particle", "frame", "x", "y"]], length_unit="um", time_unit="s", dt=1 / FPS
-    )
+    tracked = tracks
     raw = analysis.msd(tracked, max_lag_frames=1).set_index("lag_frames")["msd"].loc[1]
     true = analysis.msd(_as_um(truth), max_lag_frames=1).set_index("lag_frames")["msd"].loc[1]
     assert raw / true - 1 > 0.05
@@ -315,9 +316,7 @@ def test_one_frame_d_half_with_the_heading_noise_divided_out(fixture, request):
     """``rollers analyze`` takes velocities over 1 frame (1.1 px): at SNR 4 the heading
     noise then shortens t_half visibly; dividing it out restores D_half."""
     _, truth, tracks = request.getfixturevalue(fixture)
-    tracked = analysis.make_table(
-        tracks[["particle", "frame", "x", "y"]], length_unit="um", time_unit="s", dt=1 / FPS
-    )
+    tracked = tracks
     sigma = analysis.localization_error(tracked)
     d_true = analysis.angular_diffusivity(_as_um(truth), n_bootstrap=0).D_half
     d_raw = analysis.angular_diffusivity(tracked, n_bootstrap=0).D_half

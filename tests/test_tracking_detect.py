@@ -210,7 +210,7 @@ def test_all_black_movie_gives_empty_table_and_warning(tmp_path):
 
     with pytest.warns(UserWarning, match="empty"):
         table = link_features(found, pixel_size_um=1.15, fps=188)
-    assert len(table) == 0 and table.attrs["length_unit"] == "um"
+    assert len(table) == 0 and table.attrs["length_unit"] == "px"
 
 
 def test_parallel_chunks_equal_single_process(movie):
@@ -279,7 +279,7 @@ def test_cli_track_writes_table_and_reports_bad_input(movie, tmp_path, capsys):
         )
     assert code == 0
     table = read_table(out)
-    assert table.attrs["length_unit"] == "um" and table["particle"].nunique() >= 10
+    assert table.attrs["length_unit"] == "px" and table["particle"].nunique() >= 10
     code = main(
         [
             "track",
@@ -325,8 +325,8 @@ def test_cli_refine_disc_moves_features_and_is_recorded(movie, tmp_path):
         tables[refine] = read_table(out)
     assert tables["disc"].attrs["params"]["detection"]["refine"] == "disc"
     moved = np.hypot(
-        tables["disc"]["x_px"].to_numpy() - tables[None]["x_px"].to_numpy(),
-        tables["disc"]["y_px"].to_numpy() - tables[None]["y_px"].to_numpy(),
+        tables["disc"]["x"].to_numpy() - tables[None]["x"].to_numpy(),
+        tables["disc"]["y"].to_numpy() - tables[None]["y"].to_numpy(),
     )
     assert len(tables["disc"]) == len(tables[None]) and 0 < np.median(moved) < 0.5
     png = tmp_path / "refined.png"

@@ -19,7 +19,7 @@ from rollers.core import InputError
 
 PIXEL_UM = 1.15
 FPS = 188.0
-EXACT = ["particle", "frame", "t", "x", "y", "x_px", "y_px"]
+EXACT = ["particle", "frame", "x", "y"]
 COMPACT = [c for c, d in FEATURE_DTYPES.items() if d == np.float32]
 
 
@@ -105,7 +105,7 @@ def test_empty_feature_file_gives_empty_table(tmp_path):
         pass
     with pytest.warns(UserWarning, match="no features to link"):
         table = link_feature_file(tmp_path / "f.parquet", pixel_size_um=PIXEL_UM, fps=FPS)
-    assert len(table) == 0 and list(table.columns[:5]) == ["particle", "frame", "t", "x", "y"]
+    assert len(table) == 0 and list(table.columns[:4]) == ["particle", "frame", "x", "y"]
 
 
 @pytest.fixture(scope="module")

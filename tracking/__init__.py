@@ -6,7 +6,8 @@
   same features (``engine="fast"``), over chunks of frames on several processes;
 - :func:`refine_disc` (``locate(..., refine="disc")``) optionally refines trackpy's
   centroids by a blurred-disc fit, nearer the Cramer-Rao bound at low SNR;
-- :func:`link_features` links them (trackpy.link) into the trajectory table in um and s;
+- :func:`link_features` links them (trackpy.link) into the trajectory table (trackpy's
+  convention: px and frames, the calibration in the metadata);
 - :func:`track_movie` does all of it; :func:`annotate_frame` draws one frame's features.
 """
 

@@ -174,9 +174,10 @@ def trajectory_recovery(
     edges); stays of at least ``min_length`` frames count. A stay is recovered when a
     single track label is matched (within ``max_distance`` px, one-to-one per frame) to it
     in at least ``coverage`` of its frames. ``tracks`` needs ``particle``, ``frame``,
-    ``x_px``, ``y_px``. With ``resolvable_px``, stays during which the roller comes
-    closer than ``resolvable_px`` to another are not counted (two overlapping discs
-    part with ambiguous identities; see :func:`detection_score`).
+    ``x``, ``y`` in px (the table of :func:`tracking.track_movie`). With ``resolvable_px``,
+    stays during which the roller comes closer than ``resolvable_px`` to another are not
+    counted (two overlapping discs part with ambiguous identities; see
+    :func:`detection_score`).
     """
     crowded = (
         crowded_rows(truth, resolvable_px) if resolvable_px is not None else np.zeros(len(truth))
@@ -187,6 +188,10 @@ def trajectory_recovery(
     stay = ((truth["particle"].diff() != 0) | (truth["frame"].diff() != 1)).cumsum()
     truth = truth.assign(stay=stay.to_numpy())
     label = np.full(len(truth), -1, np.int64)
+    xy = _pixels(tracks)
+    tracks = pd.DataFrame(
+        {"particle": tracks["particle"], "frame": tracks["frame"], "x": xy[:, 0], "y": xy[:, 1]}
+    )
     track_groups = dict(tuple(tracks.groupby("frame")))
     positions = {f: i for f, i in truth.groupby("frame").indices.items()}
     for frame_no, rows in positions.items():
@@ -194,7 +199,7 @@ def trajectory_recovery(
         if track_frame is None:
             continue
         fi, ti, _ = match_frame(
-            track_frame[["x_px", "y_px"]].to_numpy(),
+            track_frame[["x", "y"]].to_numpy(),
             truth.iloc[rows][["x", "y"]].to_numpy(),
             max_distance,
         )
@@ -281,3 +286,10 @@ def _disc(xs, ys, params):
     x0, y0, amplitude, background, radius, edge = params
     r = np.hypot(xs - x0, ys - y0)
     return background + amplitude * 0.5 * erfc((r - radius) / (np.sqrt(2.0) * edge))
+
+
+def _pixels(tracks: pd.DataFrame) -> np.ndarray:
+    """Positions in px: a trajectory table converted back when it is in um."""
+    if tracks.attrs.get("length_unit") == "um" and tracks.attrs.get("pixel_size"):
+        return tracks[["x", "y"]].to_numpy() / float(tracks.attrs["pixel_size"])
+    return tracks[["x", "y"]].to_numpy()

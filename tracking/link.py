@@ -5,7 +5,10 @@ The search range follows from the expected displacement per frame, ``v0 / fps`` 
 losses (a roller crossing a bright post edge, a dim frame); a velocity predictor
 (trackpy.predict.NearestVelocityPredict) keeps fast rollers at low frame rates linked with a
 small search range. Stubs are removed with :func:`trackpy.filter_stubs`; the result is the
-trajectory table of :mod:`analysis.table` in um and s.
+trajectory table of :mod:`analysis.table` in trackpy's convention: ``x``, ``y`` in px,
+``frame``, the calibration (``pixel_size`` um/px, ``fps``) in the metadata, so that
+``trackpy.emsd(tracks, mpp=pixel_size, fps=fps)`` and the statistics of :mod:`analysis`
+(which convert to um and s, :func:`analysis.table.physical_units`) give the same numbers.
 
 Two routes give the same table: :func:`link_features` links a DataFrame of features in
 memory; :func:`link_feature_file` links features streamed to a Parquet file
@@ -77,13 +80,13 @@ def link_features(
     search_range_px: float | None = None,
     memory: int = 3,
     predict: str | None = None,
-    min_length: int = 10,
+    min_length: int = 1,
     adaptive_stop: float | None = None,
     shape: tuple[int, int] | None = None,
     source: str | None = None,
     params: dict[str, Any] | None = None,
 ) -> pd.DataFrame:
-    """Link located features into trajectories; return the trajectory table in um and s.
+    """Link located features into trajectories; return the trajectory table (px, frames).
 
     Parameters
     ----------
@@ -101,11 +104,12 @@ def link_features(
     predict : {None, "nearest_velocity"}
         Velocity predictor (trackpy.predict.NearestVelocityPredict).
     min_length : int
-        Trajectories with fewer frames are dropped (trackpy.filter_stubs); 1 keeps all.
+        Trajectories with fewer frames are dropped (trackpy.filter_stubs); 1 (default,
+        as trackpy.link) keeps all.
     adaptive_stop : float, optional
         trackpy's ``adaptive_stop`` (px) for dense subnetworks.
     shape : (height, width), optional
-        Frame shape: sets the table's ``window`` (the field of view, in um).
+        Frame shape: sets the table's ``window`` (the field of view, in px).
     source : str, optional
         Movie path, recorded in the metadata.
     params : dict, optional
@@ -114,10 +118,11 @@ def link_features(
     Returns
     -------
     DataFrame
-        Trajectory table (``length_unit="um"``, ``time_unit="s"``, ``dt = 1 / fps``,
-        ``pixel_size``, ``fps``) with ``x``, ``y`` in um, ``x_px``, ``y_px`` in px, ``t`` in
-        s and trackpy's detection columns; ``params`` holds every detection and linking
-        parameter.
+        Trajectory table in trackpy's convention (``length_unit="px"``,
+        ``time_unit="frame"``, ``dt = 1``, with ``pixel_size`` in um/px and ``fps``):
+        ``particle``, ``frame``, ``x``, ``y`` in px and trackpy's detection columns;
+        ``params`` holds every detection and linking parameter. The statistics of
+        :mod:`analysis` report it in um and s.
     """
     import trackpy
 
@@ -142,7 +147,7 @@ def link_features(
         )
         if int(min_length) > 1:
             linked = trackpy.filter_stubs(linked, int(min_length)).reset_index(drop=True)
-    table = _to_physical(linked, pixel_size_um, fps)
+    table = _trackpy_order(linked)
     return _finish(table, pixel_size_um, fps, shape, source, params, link_params)
 
 
@@ -173,18 +178,13 @@ def _finish(table, pixel_size_um, fps, shape, source, params, link_params) -> pd
     """The trajectory table with its metadata (field of view from the frame shape)."""
     window = None
     if shape is not None:
-        window = (
-            -0.5 * pixel_size_um,
-            (shape[1] - 0.5) * pixel_size_um,
-            -0.5 * pixel_size_um,
-            (shape[0] - 0.5) * pixel_size_um,
-        )
+        window = (-0.5, shape[1] - 0.5, -0.5, shape[0] - 0.5)  # pixel edges, px
     all_params = {"detection": dict(params or {}), "linking": link_params}
     return make_table(
         table,
-        length_unit="um",
-        time_unit="s",
-        dt=1.0 / fps,
+        length_unit="px",
+        time_unit="frame",
+        dt=1.0,
         pixel_size=pixel_size_um,
         fps=fps,
         window=window,
@@ -206,8 +206,9 @@ def _link_options(memory: int, adaptive_stop: float | None) -> dict[str, Any]:
 
 def _oversize(error: Exception) -> InputError:
     return InputError(
-        f"linking failed: too many candidate links ({error}); lower search_range_px "
-        "or set adaptive_stop (e.g. 0.5 px)"
+        f"linking failed: too many candidate links ({error}); lower the search range "
+        "(--search-range PX, search_range_px=) or set --adaptive-stop PX "
+        "(adaptive_stop=, e.g. 0.5)"
     )
 
 
@@ -224,13 +225,9 @@ def _link(features, search_range, memory, predict, adaptive_stop) -> pd.DataFram
         raise _oversize(error) from None
 
 
-def _to_physical(linked: pd.DataFrame, pixel_size_um: float, fps: float) -> pd.DataFrame:
-    table = linked.rename(columns={"x": "x_px", "y": "y_px"})
-    table["x"] = table["x_px"] * pixel_size_um
-    table["y"] = table["y_px"] * pixel_size_um
-    table["t"] = table["frame"].to_numpy(dtype=np.float64) / fps
-    first = ["particle", "frame", "t", "x", "y", "x_px", "y_px"]
-    return table[first + [c for c in table.columns if c not in first]]
+def _trackpy_order(linked: pd.DataFrame) -> pd.DataFrame:
+    first = ["particle", "frame", "x", "y"]
+    return linked[first + [c for c in linked.columns if c not in first]]
 
 
 # --------------------------------------------------------------------------- streaming
@@ -303,7 +300,7 @@ def link_feature_file(
     search_range_px: float | None = None,
     memory: int = 3,
     predict: str | None = None,
-    min_length: int = 10,
+    min_length: int = 1,
     adaptive_stop: float | None = None,
     shape: tuple[int, int] | None = None,
     source: str | None = None,
@@ -351,7 +348,7 @@ def link_feature_file(
         if features.metadata.num_rows:
             counts = _link_streamed(features, labels, link_params, progress)
         labels.seek(0)
-        table = _surviving_tracks(features, labels, counts, int(min_length), pixel_size_um, fps)
+        table = _surviving_tracks(features, labels, counts, int(min_length))
     return _finish(table, pixel_size_um, fps, shape, source, params, link_params)
 
 
@@ -430,8 +427,8 @@ def _link_streamed(features, labels, link_params, progress: bool) -> np.ndarray:
     return flush() if pending else counts
 
 
-def _surviving_tracks(features, labels, counts, min_length, pixel_size_um, fps) -> pd.DataFrame:
-    """Rows of tracks >= ``min_length`` frames, in physical units, sorted by particle, frame.
+def _surviving_tracks(features, labels, counts, min_length) -> pd.DataFrame:
+    """Rows of tracks >= ``min_length`` frames (px), sorted by particle, frame.
 
     The track lengths are known from the first pass, so every kept row has a known place
     in the sorted table (its particle's first row plus the rows of that particle already
@@ -454,17 +451,11 @@ def _surviving_tracks(features, labels, counts, min_length, pixel_size_um, fps) 
         columns["particle"][destination] = kept_ids
         for name in names:
             columns[name][destination] = part.column(name).to_numpy()[keep]
-    x_px, y_px = columns.pop("x"), columns.pop("y")
-    t = columns["frame"].astype(np.float64)
-    t /= fps
     table = {
         "particle": columns.pop("particle"),
         "frame": columns.pop("frame"),
-        "t": t,
-        "x": x_px * pixel_size_um,
-        "y": y_px * pixel_size_um,
-        "x_px": x_px,
-        "y_px": y_px,
+        "x": columns.pop("x"),
+        "y": columns.pop("y"),
         **columns,
     }
     return pd.DataFrame(table, copy=False)

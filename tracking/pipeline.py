@@ -43,7 +43,7 @@ def track_movie(
     search_range_px: float | None = None,
     memory: int = 3,
     predict: str | None = None,
-    min_length: int = 10,
+    min_length: int = 1,
     adaptive_stop: float | None = None,
     progress: bool = True,
     **detect_options: Any,
@@ -107,7 +107,10 @@ def track_movie(
     Returns
     -------
     DataFrame
-        Trajectory table in um and s with every parameter in ``attrs["params"]``.
+        Trajectory table in trackpy's convention (``x``, ``y`` in px, ``frame``; the
+        calibration ``pixel_size`` and ``fps`` in ``attrs``, every parameter in
+        ``attrs["params"]``): ``trackpy.emsd(tracks, mpp=pixel_size, fps=fps)`` works on
+        it as on trackpy's own, and :mod:`analysis` reports its statistics in um and s.
     """
     _check_movie_argument(path)
     frames = frame_range(frames)

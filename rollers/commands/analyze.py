@@ -100,7 +100,7 @@ def register(subparsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Analyse ``args.table``; write the summary and figures atomically."""
-    from rollers.analysis import read_table
+    from rollers.analysis import physical_units, read_table
     from rollers.analysis.summary import analyze_table
 
     _check_numbers(args)
@@ -130,10 +130,10 @@ def run(args: argparse.Namespace) -> int:
                 f"{args.obstacles}: the lattice holds no posts; segment a picture where "
                 "posts are found, or leave out --obstacles"
             )
-        if obstacles.length_unit != table.attrs["length_unit"]:
+        unit = physical_units(table).attrs["length_unit"]  # what the statistics use
+        if obstacles.length_unit != unit:
             raise InputError(
-                f"{args.obstacles}: lattice is in {obstacles.length_unit!r}, the table in "
-                f"{table.attrs['length_unit']!r}"
+                f"{args.obstacles}: lattice is in {obstacles.length_unit!r}, the table in {unit!r}"
             )
     progress = True if len(table) > 200_000 and sys.stderr.isatty() else None
     try:

@@ -15,8 +15,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="track rollers in a movie (TIFF stack, folder of frames, AVI/MP4)",
         description=(
             "Detect rollers in every frame (Crocker-Grier, trackpy's parameters; fast OpenCV "
-            "engine by default), link them (trackpy) and write the trajectory table in um "
-            "and s. With --preview FRAME, write an annotated PNG of that frame instead, to "
+            "engine by default), link them (trackpy) and write the trajectory table in "
+            "trackpy's convention: x, y in px, frame, the calibration (pixel size, fps) in "
+            "its metadata; rollers analyze reports it in um and s. With --preview FRAME, "
+            "write an annotated PNG of that frame instead, to "
             "tune the detection parameters."
         ),
     )
@@ -98,7 +100,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     link.add_argument("--search-range", type=float, metavar="PX", help="trackpy search_range")
     link.add_argument("--memory", type=int, default=3, help="frames a roller may vanish (3)")
     link.add_argument("--predict", choices=("nearest_velocity",), help="velocity predictor")
-    link.add_argument("--min-length", type=int, default=10, help="drop shorter tracks (10)")
+    link.add_argument(
+        "--min-length",
+        type=int,
+        default=1,
+        metavar="FRAMES",
+        help="drop tracks shorter than this many frames (default 1: keep all, as trackpy)",
+    )
     parser.add_argument(
         "--preview",
         type=int,

@@ -7,7 +7,8 @@ but file formats, and records what it did.
 
 Files per stage folder:
 
-- track: ``tracks.parquet`` (trajectory table in um and s)
+- track: ``tracks.parquet`` (trajectory table in px and frames, trackpy's convention, with
+  the calibration in its metadata; the analysis reports it in um and s)
 - segment: ``lattice.parquet`` (posts in um) and ``background.npy`` (image segmented)
 - analyze: ``summary.json`` (numbers with errors and units) and ``curves.npz``
 - compare: ``compare.json`` (model parameters) and ``curves.npz`` (model, experiment units)
@@ -31,7 +32,7 @@ from rollers.core import InputError
 from rollers.core.jsonio import write_json
 
 #: Versions of the stage outputs; bump one to invalidate its cached outputs.
-VERSIONS = {"track": "1", "segment": "1", "analyze": "2", "compare": "3"}
+VERSIONS = {"track": "2", "segment": "1", "analyze": "2", "compare": "3"}
 #: Packages whose code each stage runs: a change to their source invalidates the stage.
 STAGE_PACKAGES = {
     "track": ("tracking",),
@@ -157,7 +158,7 @@ def track_acquisition(
     scheduler: str | None = None,
     chunk_cache: Path | None = None,
 ) -> dict[str, Any]:
-    """Track the movie (tracking.track_movie) and write ``tracks.parquet`` in um and s.
+    """Track the movie (tracking.track_movie) and write ``tracks.parquet`` (px, frames).
 
     With ``scheduler`` the frames are detected on that Dask cluster, every finished chunk
     kept in ``chunk_cache`` (a killed run resumes from it)."""
