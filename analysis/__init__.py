@@ -12,6 +12,8 @@ function                                  figure of the paper
 :func:`diffusivity_vs_density`            2b: D versus rho pi b^2, linear fit
 :func:`msd`, :func:`msd_from_origin`      2c, 3a: mean squared displacement
 :func:`localization_error`                static tracking error, subtracted from the MSD
+:func:`compute_drift`, :func:`drift_summary`, ensemble drift (trackpy's), reported; removed
+:func:`subtract_drift`                    only on request
 :func:`local_exponent`                    3b: alpha(t) = dlog MSD / dlog t
 :func:`windowed_exponent`                 2d: alpha from 7 windowed power-law fits
 :func:`cluster_extent`                    1b-e: explored clusters, l_c / L
@@ -42,6 +44,7 @@ from rollers.analysis.density import (
     plateau_range,
     radial_density,
 )
+from rollers.analysis.drift import DriftReport, compute_drift, drift_summary, subtract_drift
 from rollers.analysis.exponent import WindowedExponent, local_exponent, windowed_exponent
 from rollers.analysis.kinematics import speed_pdf, typical_speed, velocities
 from rollers.analysis.noise import localization_error
@@ -72,16 +75,19 @@ __all__ = [
     "Analysis",
     "AngularDiffusivity",
     "ClusterExtent",
+    "DriftReport",
     "LinearFit",
     "PerParticle",
     "WindowedExponent",
     "analyze_table",
     "angular_diffusivity",
     "cluster_extent",
+    "compute_drift",
     "concat_tables",
     "cut_window",
     "diffusivity_vs_density",
     "disc_rectangle_area",
+    "drift_summary",
     "emsd",
     "frame_times",
     "from_trackpy",
@@ -100,6 +106,7 @@ __all__ = [
     "radial_density",
     "read_table",
     "speed_pdf",
+    "subtract_drift",
     "summarize",
     "table_meta",
     "typical_speed",

@@ -14,11 +14,13 @@ from __future__ import annotations
 
 import math
 import os
+import warnings
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 import pandas as pd
+import rollers.analysis.drift as drift_module
 from rollers.analysis.clusters import ClusterExtent, cluster_extent
 from rollers.analysis.correlations import AngularDiffusivity, angular_diffusivity, msd_vacf
 from rollers.analysis.density import isolated_obstacles, plateau_range, radial_density
@@ -63,6 +65,7 @@ def analyze_table(
     seed: int = 0,
     lag_frames: int = 1,
     correct_localization_error: bool = True,
+    subtract_drift: bool = False,
     progress: bool | None = False,
 ) -> Analysis:
     """Run every statistic on one table (Figs. 1-3 of the paper) and keep the curves.
@@ -89,6 +92,11 @@ def analyze_table(
         (:func:`analysis.localization_error`), from the MSD and from the heading
         autocorrelation behind ``D`` (:mod:`analysis.noise`). It is reported as
         ``localization_error`` either way.
+    subtract_drift : bool
+        Remove the ensemble drift (:func:`analysis.drift.subtract_drift`) before every
+        statistic. The drift is measured and reported (``summary["drift"]``) either way,
+        with a warning when it is a noticeable part of the MSD and is not subtracted:
+        rollers can move collectively, so subtracting is the user's choice.
     progress : bool or None
         Progress bars (None: only on a terminal).
 
@@ -111,6 +119,9 @@ def analyze_table(
         )
     if len(table) < 3:
         raise InputError(f"the table has {len(table)} row(s): too few for any statistic")
+    as_tracked = table
+    if subtract_drift:
+        table = drift_module.subtract_drift(table)
     assumed: list[str] = []
     unit = table.attrs["length_unit"]
     tunit = table.attrs["time_unit"]
@@ -138,6 +149,20 @@ def analyze_table(
     msd_frame, vacf_frame = msd_vacf(
         table, lag_frames=lag_frames, localization_error=noise, progress=progress
     )
+    drift = drift_module.drift_summary(
+        as_tracked,
+        None if subtract_drift else msd_frame,
+        subtracted=bool(subtract_drift),
+    )
+    if drift.noticeable and not subtract_drift:
+        warnings.warn(
+            f"the ensemble drift ({drift.speed:.3g} {unit}/{tunit}, {drift.total:.3g} {unit} "
+            f"in all) makes {drift.fraction_of_msd:.0%} of the MSD at {drift.lag:.3g} {tunit}; "
+            "if it is an artefact (stage, flow) and not collective motion, subtract it "
+            "(--subtract-drift, subtract_drift=True)",
+            UserWarning,
+            stacklevel=2,
+        )
     step("MSD+VACF", "D (bootstrap)")
     diff = angular_diffusivity(
         table, n_bootstrap=n_bootstrap, seed=seed, lag_frames=lag_frames, localization_error=noise
@@ -202,6 +227,7 @@ def analyze_table(
             "fitted": int(exponent.windows["alpha"].notna().sum()),
             "windows": exponent.windows.to_dict(orient="list"),
         },
+        "drift": drift.as_dict(),
         "l_c": clusters.l_c if clusters else None,
         "L": clusters.L if clusters else None,
         "l_c_over_L": clusters.l_c_over_L if clusters else None,
@@ -235,7 +261,9 @@ def summarize(table: pd.DataFrame, obstacles=None, **kwargs) -> dict[str, Any]:
     ``localization_error_corrected`` (whether MSD and D have it removed);
     ``D_half``, ``D_fit`` and their bootstrap ``*_sd``; ``t_half``;
     ``alpha``, ``alpha_sd`` and the windows used; ``l_c``, ``L``, ``l_c_over_L``;
-    ``counts`` (rows, particles, frames, missing frames, pairs); ``units``; with obstacles,
+    ``counts`` (rows, particles, frames, missing frames, pairs); ``units``; ``drift``
+    (the ensemble drift, :func:`analysis.drift.drift_summary`: velocity, total
+    displacement, share of the MSD, whether noticeable and whether subtracted); with obstacles,
     their description and the radial-density range ``radial_range_l``; ``assumed`` lists
     the defaults taken. NaN becomes null.
     """

@@ -79,7 +79,13 @@ _TOP_KEYS = {
 _DASK_KEYS = {"scheduler"}
 _CAMERA_KEYS = {"pixel_size", "fps"}
 _SAMPLE_KEYS = {"roller_radius", "post_radius", "interaction_range"}
-_ANALYSIS_KEYS = {"n_bootstrap", "seed", "lag_frames", "correct_localization_error"}
+_ANALYSIS_KEYS = {
+    "n_bootstrap",
+    "seed",
+    "lag_frames",
+    "correct_localization_error",
+    "subtract_drift",
+}
 _COMPARE_KEYS = {"source", "fallback", "n_particles", "n_realizations", "t_max", "seed"}
 #: What [compare] fallback may name: the source used where the requested one cannot serve.
 COMPARE_FALLBACKS = ("simulate",)

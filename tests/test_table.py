@@ -94,7 +94,7 @@ def test_cut_window_frames_and_space():
 def test_read_foreign_parquet_is_clear_error(tmp_path):
     path = tmp_path / "plain.parquet"
     _raw().to_parquet(path)
-    with pytest.raises(InputError, match="no trajectory-table metadata"):
+    with pytest.raises(InputError, match="does not say its units; give --pixel-size"):
         read_table(path)
 
 

@@ -82,3 +82,20 @@ def test_subtract_drift_output_is_a_table(bead_tracks):
     table = analysis.from_trackpy(moved.sample(frac=1.0, random_state=0), pixel_size=PIXEL_UM)
     assert table.attrs["length_unit"] == "px" and table.attrs["time_unit"] == "frame"
     assert isinstance(table.index, pd.RangeIndex) and len(table) == len(bead_tracks)
+
+
+def test_compute_and_subtract_drift_equal_trackpys(bead_tracks):
+    ours = analysis.compute_drift(bead_tracks)  # um, like every statistic
+    theirs = tp.compute_drift(bead_tracks)  # px
+    np.testing.assert_array_equal(ours.index.to_numpy(), theirs.index.to_numpy())
+    np.testing.assert_allclose(ours["x"].to_numpy(), theirs["x"].to_numpy() * PIXEL_UM)
+    np.testing.assert_allclose(ours["y"].to_numpy(), theirs["y"].to_numpy() * PIXEL_UM)
+    # The truth drifts by (0.06, -0.04) px per frame.
+    slope = np.polyfit(ours.index.to_numpy(), ours["x"].to_numpy() / PIXEL_UM, 1)[0]
+    assert slope == pytest.approx(0.06, abs=0.02)
+    moved = analysis.subtract_drift(bead_tracks)
+    assert moved.attrs["length_unit"] == "px"
+    reference = tp.subtract_drift(bead_tracks.copy(), theirs).reset_index(drop=True)
+    reference = reference.sort_values(["particle", "frame"], ignore_index=True)
+    np.testing.assert_allclose(moved["x"].to_numpy(), reference["x"].to_numpy(), atol=1e-9)
+    np.testing.assert_allclose(moved["y"].to_numpy(), reference["y"].to_numpy(), atol=1e-9)

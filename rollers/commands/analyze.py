@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+import warnings
 from pathlib import Path
 
 from rollers.core import InputError, atomic_folder, check_output_path, check_positive
@@ -27,6 +28,18 @@ DIR/summary.json and the figures as PNG (Figs. 1a-e, 2a-d, 3b of the paper):
               trajectories, over the window width L (Fig. 1b-e)
   radial      with --obstacles: density around isolated posts and its range l (Fig. 1a)
 
+Tables: ours (.parquet, also filtered with pandas and saved with to_parquet), trackpy's
+(.csv, .parquet, .h5 store; HDF5 needs pip install 'rollers[hdf5]'), TrackMate's (model
+.xml, spots .csv). Units are read from the file (our metadata, TrackMate's units and
+calibration), never guessed: a table that does not carry them needs --pixel-size and
+--fps (trackpy's convention: positions in px), or --length-unit and --time-unit. A table
+in px with its pixel size is reported in um and s.
+
+  drift       the ensemble drift (trackpy.compute_drift) is always measured and
+              reported (summary.json "drift"), with a warning when it makes more than
+              10% of the MSD; --subtract-drift removes it before every statistic (a
+              choice: rollers can move collectively).
+
 Units are read from the table's metadata (length um, px or l; time s, frame or l/v0),
 never guessed. Defaults from the reference experiment (a = 2.4 um, b = 10 um, converted
 to the table's unit) apply when the table's params or the lattice do not say; every such
@@ -47,7 +60,35 @@ def register(subparsers) -> None:
         description=DESCRIPTION,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument("table", help="trajectory table (.parquet written by rollers)")
+    parser.add_argument(
+        "table",
+        help="trajectory table: .parquet (rollers, trackpy, pandas), .csv (trackpy, "
+        "TrackMate spots), .h5 (trackpy store), .xml (TrackMate model)",
+    )
+    units = parser.add_argument_group("calibration (for tables that do not carry it)")
+    units.add_argument(
+        "--pixel-size",
+        type=float,
+        metavar="UM",
+        help="um per px; positions are then px (trackpy's convention)",
+    )
+    units.add_argument("--fps", type=float, metavar="HZ", help="frames per second")
+    units.add_argument(
+        "--length-unit",
+        choices=("um", "px"),
+        help="unit of x, y when the file does not say (without a pixel size, px "
+        "gives statistics in px)",
+    )
+    units.add_argument(
+        "--time-unit",
+        choices=("s", "frame"),
+        help="'frame': statistics per frame when no frame rate is known",
+    )
+    parser.add_argument(
+        "--subtract-drift",
+        action="store_true",
+        help="remove the ensemble drift (measured and reported either way) before every statistic",
+    )
     parser.add_argument(
         "--obstacles",
         metavar="FILE",
@@ -63,14 +104,15 @@ def register(subparsers) -> None:
         "--radius",
         type=float,
         metavar="A",
-        help="roller radius a for the cluster extent, in the table's length unit "
+        help="roller radius a for the cluster extent, in the statistics' length unit (um for a "
+        "calibrated table) "
         "(default: params['a'], else 2.4 um)",
     )
     parser.add_argument(
         "--post-radius",
         type=float,
         metavar="B",
-        help="post radius b for the reduced time v0 t/(2b), in the table's length unit "
+        help="post radius b for the reduced time v0 t/(2b), in the statistics' length unit "
         "(default: the lattice's b, params['b'], else 10 um)",
     )
     parser.add_argument(
@@ -114,7 +156,13 @@ def run(args: argparse.Namespace) -> int:
             f"--out {out}: folder holds files that rollers analyze did not write; give a "
             "new folder, an empty one, or the folder of an earlier analysis (replaced whole)"
         )
-    table = read_table(args.table)
+    table = read_table(
+        args.table,
+        pixel_size=args.pixel_size,
+        fps=args.fps,
+        length_unit=args.length_unit,
+        time_unit=args.time_unit,
+    )
     obstacles = None
     if args.obstacles:
         from rollers.lattice import load_lattice
@@ -137,19 +185,24 @@ def run(args: argparse.Namespace) -> int:
             )
     progress = True if len(table) > 200_000 and sys.stderr.isatty() else None
     try:
-        result = analyze_table(
-            table,
-            obstacles,
-            radius=args.radius,
-            b=args.post_radius,
-            n_bootstrap=args.bootstrap,
-            seed=args.seed,
-            lag_frames=args.lag_frames,
-            correct_localization_error=not args.keep_localization_error,
-            progress=progress,
-        )
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", UserWarning)
+            result = analyze_table(
+                table,
+                obstacles,
+                radius=args.radius,
+                b=args.post_radius,
+                n_bootstrap=args.bootstrap,
+                seed=args.seed,
+                lag_frames=args.lag_frames,
+                correct_localization_error=not args.keep_localization_error,
+                subtract_drift=args.subtract_drift,
+                progress=progress,
+            )
     except InputError as error:
         raise InputError(f"{args.table}: {error}") from None
+    for warning in caught:
+        print(f"rollers analyze: warning: {warning.message}", file=sys.stderr)
     summary = dict(result.summary)
     summary["table"] = os.fspath(args.table)
     if args.obstacles:
@@ -192,6 +245,16 @@ def _replaceable(folder: Path) -> bool:
     return ours and "summary.json" in names
 
 
+def _drift_line(drift: dict, units: dict) -> str:
+    if drift.get("speed") is None:
+        return "drift   = n/a"
+    state = "subtracted" if drift.get("subtracted") else "not subtracted"
+    return (
+        f"drift   = {drift['speed']:.4g} {units['speed']} ({drift['total_displacement']:.3g} "
+        f"{units['length']} in all, {drift['fraction_of_msd']:.0%} of the MSD; {state})"
+    )
+
+
 def _report(summary: dict, out: Path, names: list[str]) -> str:
     units = summary["units"]
 
@@ -207,6 +270,7 @@ def _report(summary: dict, out: Path, names: list[str]) -> str:
         f"D_fit   = {fmt(summary['D_fit'], summary['D_fit_sd'])} {units['D']}",
         f"alpha   = {fmt(summary['alpha'], summary['alpha_sd'])}",
         f"l_c/L   = {fmt(summary['l_c_over_L'])}",
+        _drift_line(summary.get("drift") or {}, units),
         f"wrote {', '.join(names)} to {out}/",
     ]
     return "\n".join(lines)

@@ -23,7 +23,13 @@ from rollers.report import Number
 
 CURVES = ("speed_pdf", "msd", "vacf", "alpha_t", "radial")
 #: Keys of ``[analysis]`` in the experiment TOML (keywords of analysis.analyze_table).
-ANALYSIS_KEYS = ("n_bootstrap", "seed", "lag_frames", "correct_localization_error")
+ANALYSIS_KEYS = (
+    "n_bootstrap",
+    "seed",
+    "lag_frames",
+    "correct_localization_error",
+    "subtract_drift",
+)
 
 
 def analyze_to_folder(
@@ -93,6 +99,7 @@ def movie_numbers(name: str, summary: Mapping[str, Any], result: Any = None) -> 
     n_posts = seg.get("n_posts") or 0
     rho_b2 = _num(seg.get("rho_pi_b2_count"))
     counts = summary.get("counts", {})
+    drift = summary.get("drift") or {}
     radial_l = _num(summary.get("radial_range_l"))
     bin_width = _radial_bin(result)
     rows = [
@@ -197,6 +204,17 @@ def movie_numbers(name: str, summary: Mapping[str, Any], result: Any = None) -> 
             None,
             "",
             "Fig. 1e",
+        ),
+        (
+            "drift_speed",
+            "ensemble drift speed",
+            _num(drift.get("speed")),
+            None,
+            f"{length}/{time}",
+            f"mean displacement of all particles per frame (trackpy.compute_drift); "
+            f"{_num(drift.get('fraction_of_msd')):.0%} of the MSD at "
+            f"{_num(drift.get('at_lag')):.3g} {time}; "
+            + ("subtracted" if drift.get("subtracted") else "not subtracted"),
         ),
         ("n_trajectories", "trajectories", _num(counts.get("particles")), None, "", ""),
         ("n_positions", "tracked positions", _num(counts.get("rows")), None, "", ""),
