@@ -105,3 +105,64 @@ def render(
         noisy = rng.poisson(mean * photons) / photons
         frames[k] = np.clip(np.rint(noisy), 0, 255).astype(np.uint8)
     return frames
+
+
+def crowded_rollers(
+    n_singles: int,
+    n_pairs: int,
+    n_frames: int,
+    shape: tuple[int, int],
+    *,
+    diameter_px: float,
+    step_px: float,
+    gap_px: tuple[float, float] = (0.0, 2.0),
+    rotation: float = 0.05,
+    seed: int = 0,
+) -> pd.DataFrame:
+    """Self-propelled discs, many of them in touching pairs that travel together.
+
+    ``n_pairs`` doublets keep a centre distance ``diameter_px + gap`` (gap drawn in
+    ``gap_px``) side by side while they move; singles roll alone. Headings diffuse by
+    ``rotation`` rad per frame; positions wrap around the field (periodic), so the
+    density stays constant. Positions in px, one row per disc per frame.
+    """
+    rng = np.random.default_rng(seed)
+    height, width = shape
+    n_groups = n_singles + n_pairs
+    centre = rng.uniform([0, 0], [width, height], (n_groups, 2))
+    heading = rng.uniform(0, 2 * np.pi, n_groups)
+    spacing = diameter_px + rng.uniform(*gap_px, n_pairs)
+    rows = []
+    label = np.arange(n_singles + 2 * n_pairs)
+    for frame in range(n_frames):
+        direction = np.column_stack([np.cos(heading), np.sin(heading)])
+        normal = np.column_stack([-direction[:, 1], direction[:, 0]])
+        singles = centre[:n_singles]
+        pair_centre = centre[n_singles:]
+        offset = normal[n_singles:] * (spacing[:, None] / 2)
+        xy = np.concatenate([singles, pair_centre + offset, pair_centre - offset])
+        xy = np.mod(xy, [width, height])
+        rows.append(pd.DataFrame({"particle": label, "frame": frame, "x": xy[:, 0], "y": xy[:, 1]}))
+        centre = centre + step_px * direction
+        heading = heading + rng.normal(0, rotation, n_groups)
+    return pd.concat(rows, ignore_index=True).sort_values(["particle", "frame"], ignore_index=True)
+
+
+def recall(found: pd.DataFrame, truth: pd.DataFrame, max_distance: float = 1.5) -> float:
+    """Fraction of true positions with a detection within ``max_distance`` px (one-to-one,
+    per frame, Hungarian matching), away from the edges by ``margin``."""
+    from scipy.optimize import linear_sum_assignment
+    from scipy.spatial.distance import cdist
+
+    hits = 0
+    total = 0
+    found_groups = dict(tuple(found.groupby("frame")))
+    for frame, rows in truth.groupby("frame"):
+        true_xy = rows[["x", "y"]].to_numpy()
+        total += len(true_xy)
+        if frame not in found_groups:
+            continue
+        distance = cdist(true_xy, found_groups[frame][["x", "y"]].to_numpy())
+        r, c = linear_sum_assignment(np.where(distance <= max_distance, distance, 1e6))
+        hits += int((distance[r, c] <= max_distance).sum())
+    return hits / total

@@ -147,11 +147,21 @@ def test_track_movie_equals_in_memory_linking(movie, predict):
         chunk_size=16,
         progress=False,
     )
-    features = locate_frames(movie, diameter=7, minmass=minmass, frames=frames, progress=False)
+    detection = streamed.attrs["params"]["detection"]
+    assert detection["diameter"] == 7  # measured in the movie: the rollers' size
+    features = locate_frames(
+        movie,
+        diameter=7,
+        minmass=minmass,
+        separation=detection["separation"],
+        frames=frames,
+        progress=False,
+    )
     reference = link_features(
         features,
         pixel_size_um=PIXEL_UM,
         fps=FPS,
+        search_range_px=streamed.attrs["params"]["linking"]["search_range_px"],
         predict=predict,
         shape=(192, 192),
         source=str(movie),

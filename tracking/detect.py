@@ -291,7 +291,12 @@ def iter_locate_frames(
         processes = worker_count(processes, len(frame_list), movie.shape)
         if processes > 1 and movie.path == "<array>":
             processes = 1
-        bar = tqdm(total=len(frame_list), desc="locate", unit="frame", disable=not progress)
+        bar = tqdm(
+            total=len(frame_list),
+            desc="locate",
+            unit="frame",
+            disable=None if progress is None else not progress,  # None: on a terminal only
+        )
         with bar:
             for part in _run_chunks(movie, chunks, diameter, engine, params, processes):
                 bar.update(int(part.attrs.get("n_frames", 0)))

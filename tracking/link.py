@@ -412,7 +412,12 @@ def _link_streamed(features, labels, link_params, progress: bool) -> np.ndarray:
         pending.clear()
         return grown + np.bincount(ids, minlength=len(grown))
 
-    bar = tqdm(total=features.metadata.num_rows, desc="link", unit="feature", disable=not progress)
+    bar = tqdm(
+        total=features.metadata.num_rows,
+        desc="link",
+        unit="feature",
+        disable=None if progress is None else not progress,  # None: on a terminal only
+    )
     try:
         with bar:
             for ids in _frame_labels(features, link_params):

@@ -14,8 +14,6 @@ from rollers.tracking.detect import (
     detection_params,
     iter_locate_frames,
     locate,
-    suggest_minmass,
-    warn_no_features,
 )
 from rollers.tracking.io import Movie, open_movie
 from rollers.tracking.link import FeatureFile, link_feature_file
@@ -28,7 +26,7 @@ def track_movie(
     pixel_size_um: float,
     fps: float,
     *,
-    roller_diameter_um: float = 4.8,
+    roller_diameter_um: float | None = None,
     diameter: int | None = None,
     minmass: float | str | None = "auto",
     engine: str = "fast",
@@ -39,13 +37,13 @@ def track_movie(
     scheduler: str | None = None,
     chunk_cache: str | os.PathLike[str] | None = None,
     frames: Sequence[int] | range | None = None,
-    v0_um_s: float = 240.0,
+    v0_um_s: float | None = None,
     search_range_px: float | None = None,
     memory: int = 3,
     predict: str | None = None,
     min_length: int = 1,
     adaptive_stop: float | None = None,
-    progress: bool = True,
+    progress: bool | None = None,
     **detect_options: Any,
 ) -> pd.DataFrame:
     """Track the rollers of a movie: detection on every frame, linking, units.
@@ -62,13 +60,21 @@ def track_movie(
         Movie (see :func:`tracking.io.open_movie`).
     pixel_size_um, fps : float
         Calibration (about 1.15 um/px and 188 frames/s in the reference experiment).
-    roller_diameter_um : float
-        Roller diameter ``2a`` (4.8 um), for the default feature ``diameter``.
+    roller_diameter_um : float, optional
+        Roller diameter ``2a`` (4.8 um in the reference experiment). When given, it is
+        checked against the spots seen (a pixel size typed in nm is caught before any
+        work) and sets the default ``separation`` (rollers cannot be closer).
     diameter : int, optional
-        Feature diameter in px (odd); default from the roller diameter.
+        Feature diameter in px (odd). Default: measured in the movie
+        (:func:`tracking.defaults.feature_sigma` on three frames, the smallest odd
+        number >= 4 sigma; 7 px for the reference rollers), with ``separation`` then
+        defaulting to 2.5 sigma (the roller diameter if larger) instead of trackpy's
+        ``diameter + 1``, which merges rollers that touch. A given ``diameter`` keeps
+        trackpy's defaults.
     minmass : float, "auto" or None
         trackpy's ``minmass``; "auto" picks it on five frames spread over the movie with
-        :func:`tracking.detect.suggest_minmass` (5 noise widths above the median mass).
+        :func:`tracking.defaults.robust_minmass` (5 noise widths above the noise maxima,
+        never above the features; an error naming ``--minmass`` when nothing stands out).
     engine : {"fast", "trackpy"}
         Detection engine (same features, the fast one several times faster).
     refine : {None, "disc"}
@@ -97,10 +103,17 @@ def track_movie(
         ``start <= k < stop``, as ``--frames START:STOP`` on the command line and
         ``frames = [start, stop]`` in an experiment TOML; a list (or array) names the
         frames one by one (e.g. to skip a damaged stretch).
-    v0_um_s, search_range_px, memory, predict, min_length, adaptive_stop
-        Linking (see :func:`tracking.link.link_features`).
-    progress : bool
-        Progress bars.
+    v0_um_s : float, optional
+        Expected speed (um/s): the search range is then the roller rule of
+        :func:`tracking.link.default_search_range`. Default: the search range comes from
+        the displacements measured between consecutive frames
+        (:func:`tracking.defaults.measured_step`), or an error naming
+        ``--search-range`` when they are ambiguous.
+    search_range_px, memory, predict, min_length, adaptive_stop
+        Linking (see :func:`tracking.link.link_features`); ``min_length`` 1 (default)
+        keeps every track, as trackpy.link.
+    progress : bool or None
+        Progress bars; None (default): only when stderr is a terminal.
     **detect_options
         Any other parameter of :func:`trackpy.locate` (separation, percentile, invert, ...).
 
@@ -116,8 +129,10 @@ def track_movie(
     frames = frame_range(frames)
     pixel_size_um = check_positive("pixel_size_um", pixel_size_um)
     fps = check_positive("fps", fps)
-    check_positive("roller_diameter_um", roller_diameter_um)
-    check_positive("v0_um_s", v0_um_s)
+    if roller_diameter_um is not None:
+        check_positive("roller_diameter_um", roller_diameter_um)
+    if v0_um_s is not None:
+        check_positive("v0_um_s", v0_um_s)
     if search_range_px is not None:
         check_positive("search_range_px", search_range_px)
     if processes != "auto":
@@ -137,6 +152,11 @@ def track_movie(
             params = _resolve_params(
                 movie, pixel_size_um, roller_diameter_um, diameter, minmass, engine, detect_options
             )
+            measured = params.pop("_measured", {})
+            if search_range_px is None and v0_um_s is None:
+                search_range_px, step = _measured_search_range(movie, params, engine, memory)
+                measured.update(step)
+            _check_search_range(movie, search_range_px, v0_um_s or 240.0, pixel_size_um, fps)
             if scheduler is None:
                 chunks = iter_locate_frames(
                     movie,
@@ -172,14 +192,19 @@ def track_movie(
             "precision": precision,
             "roller_diameter_um": roller_diameter_um,
             "minmass_requested": minmass,
+            "measured": measured,
         }
         if features.n_rows == 0:
-            warn_no_features(source, n_frames)
-        return link_feature_file(
+            raise InputError(
+                f"{source}: no features found in {n_frames} frame(s) (diameter "
+                f"{params['diameter']} px, minmass {params['minmass']}); check --minmass, "
+                "--diameter and --invert with --preview FRAME"
+            )
+        table = link_feature_file(
             feature_path,
             pixel_size_um=pixel_size_um,
             fps=fps,
-            v0_um_s=v0_um_s,
+            v0_um_s=240.0 if v0_um_s is None else v0_um_s,
             search_range_px=search_range_px,
             memory=memory,
             predict=predict,
@@ -190,6 +215,12 @@ def track_movie(
             params=recorded,
             progress=progress,
         )
+    if len(table) == 0:
+        raise InputError(
+            f"{source}: every track is shorter than --min-length {min_length} frames; "
+            "lower it (default 1 keeps every track)"
+        )
+    return table
 
 
 def _cluster_chunks(
@@ -230,20 +261,59 @@ def _cluster_chunks(
 def _resolve_params(
     movie: Movie, pixel_size_um, roller_diameter_um, diameter, minmass, engine, detect_options
 ) -> dict[str, Any]:
-    params = detection_params(
-        diameter=diameter,
-        roller_diameter_um=roller_diameter_um,
-        pixel_size_um=pixel_size_um,
-        **detect_options,
-    )
-    _check_against_frame(movie, params, diameter is None)
+    """Detection parameters, the defaults measured in the movie (see track_movie)."""
+    from rollers.tracking import defaults
+
+    if isinstance(minmass, str) and minmass != "auto":
+        raise InputError(f"minmass must be a number or 'auto', got {minmass!r}")
+    _check_percentile(detect_options.get("percentile"))
+    measured: dict[str, Any] = {}
+    options = dict(detect_options)
+    if diameter is None:
+        sample = [movie[k] for k in defaults.sample_positions(movie.n_frames, 3)]
+        sigma = defaults.feature_sigma(sample, invert=bool(options.get("invert")))
+        roller_px = None
+        if roller_diameter_um is not None and pixel_size_um is not None:
+            defaults.check_roller_size(roller_diameter_um, pixel_size_um, sigma)
+            roller_px = roller_diameter_um / pixel_size_um
+        diameter = defaults.measured_diameter(sigma)
+        if options.get("separation") is None:
+            options["separation"] = defaults.default_separation(sigma, roller_px)
+        measured["feature_sigma_px"] = sigma
+    params = detection_params(diameter=diameter, **options)
+    _check_against_frame(movie, params, "feature_sigma_px" in measured)
     if isinstance(minmass, str):
-        if minmass != "auto":
-            raise InputError(f"minmass must be a number or 'auto', got {minmass!r}")
         params["minmass"] = auto_minmass(movie, engine=engine, **params)
     else:
         params["minmass"] = minmass
+    params["_measured"] = measured
     return params
+
+
+def _check_percentile(value: Any) -> None:
+    if value is None:
+        return
+    if isinstance(value, bool) or not isinstance(value, int | float) or not 0 <= value < 100:
+        raise InputError(f"percentile must be a number in [0, 100), got {value!r}")
+
+
+def _measured_search_range(movie: Movie, params, engine, memory) -> tuple[float, dict]:
+    """Search range from displacements between consecutive frames across the movie."""
+    from rollers.tracking import defaults
+
+    options = dict(params)
+    diameter = options.pop("diameter")
+    parts: list[pd.DataFrame] = []
+    # Pairs of consecutive frames spread over the movie, until some 50 features are seen.
+    for start in defaults.sample_positions(max(movie.n_frames - 1, 1), 8):
+        for k in (start, start + 1):
+            if k < movie.n_frames:
+                parts.append(locate(movie[k], diameter, engine=engine, frame_no=k, **options))
+        if sum(len(p) for p in parts) >= 100:
+            break
+    step, spacing = defaults.measured_step(pd.concat(parts, ignore_index=True))
+    search_range = defaults.search_range_from_step(step, memory)
+    return search_range, {"step_px_p95": step, "spacing_px": spacing}
 
 
 def _check_movie_argument(path: object) -> None:
@@ -344,7 +414,10 @@ def _check_search_range(movie: Movie, search_range_px, v0_um_s, pixel_size_um, f
 
 
 def auto_minmass(movie: Movie, *, n_sample: int = 5, engine: str = "fast", **params: Any) -> float:
-    """minmass from ``n_sample`` frames spread over the movie (see suggest_minmass)."""
+    """minmass from ``n_sample`` frames spread over the movie (see
+    :func:`tracking.defaults.robust_minmass`)."""
+    from rollers.tracking.defaults import robust_minmass
+
     sample = np.unique(np.linspace(0, movie.n_frames - 1, n_sample).round().astype(int))
     options = {**params, "minmass": 0}
     diameter = options.pop("diameter")
@@ -355,7 +428,7 @@ def auto_minmass(movie: Movie, *, n_sample: int = 5, engine: str = "fast", **par
         ],
         ignore_index=True,
     )
-    return suggest_minmass(found)
+    return robust_minmass(found["mass"].to_numpy())[0]
 
 
 def annotate_frame(
@@ -364,7 +437,7 @@ def annotate_frame(
     path: str | os.PathLike[str] | None = None,
     *,
     pixel_size_um: float | None = None,
-    roller_diameter_um: float = 4.8,
+    roller_diameter_um: float | None = None,
     diameter: int | None = None,
     minmass: float | str | None = "auto",
     engine: str = "fast",
@@ -393,17 +466,16 @@ def annotate_frame(
     try:
         if not 0 <= int(frame) < handle.n_frames:
             raise InputError(f"{handle.path}: frame {frame} outside [0, {handle.n_frames})")
-        if pixel_size_um is None and diameter is None:
-            raise InputError("annotate_frame needs pixel_size_um or diameter")
         params = _resolve_params(
             handle,
-            pixel_size_um or 1.0,
+            pixel_size_um,
             roller_diameter_um,
             diameter,
             minmass,
             engine,
             detect_options,
         )
+        params.pop("_measured", None)
         raw = handle[int(frame)]
     finally:
         if own:

@@ -22,37 +22,104 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "tune the detection parameters."
         ),
     )
-    parser.add_argument("movie", help="TIFF stack, folder of PNG/TIFF frames, or AVI/MP4")
+    parser.add_argument(
+        "movie",
+        help="TIFF stack (also OME-TIFF, ImageJ hyperstack), folder or glob of PNG/TIFF/BMP/"
+        "JPEG frames, AVI/MP4, or a camera file (.cine, .seq, .nd2, .czi with their extras)",
+    )
     parser.add_argument(
         "--pixel-size",
         type=float,
-        required=True,
         metavar="UM",
-        help="pixel size in um (about 1.15 in the reference set-up)",
+        help="pixel size in um/px (about 1.15 in the reference set-up); default: from the "
+        "file (OME-TIFF, ImageJ, camera metadata)",
     )
-    parser.add_argument("--fps", type=float, required=True, help="frames per second")
     parser.add_argument(
-        "-o", "--output", required=True, help="trajectory table (.parquet), or the preview (.png)"
+        "--fps",
+        type=float,
+        metavar="HZ",
+        help="frames per second; default: from the file's frame interval",
     )
-    detect = parser.add_argument_group("detection (trackpy's meaning)")
+    parser.add_argument(
+        "-o",
+        "--output",
+        required=True,
+        metavar="FILE",
+        help="trajectory table (.parquet), or the preview (.png)",
+    )
+    movie = parser.add_argument_group("movie axes")
+    movie.add_argument(
+        "--channel",
+        type=int,
+        metavar="C",
+        help="channel to track in a multi-channel or RGB movie (0-based; default: the only "
+        "channel; RGB frames are converted to luma when not given)",
+    )
+    movie.add_argument(
+        "--z",
+        type=int,
+        metavar="PLANE",
+        help="focal plane of a movie with a Z axis (0-based; required when it has several)",
+    )
+    detect = parser.add_argument_group("detection (trackpy's meaning; sizes in px)")
     detect.add_argument(
         "--roller-diameter",
         type=float,
-        default=4.8,
         metavar="UM",
-        help="roller diameter in um, for the default feature diameter (4.8)",
+        help="roller diameter in um (4.8 in the reference experiment): checks the pixel "
+        "size against the spots seen and sets the default separation",
     )
-    detect.add_argument("--diameter", type=int, help="feature diameter in px (odd)")
     detect.add_argument(
-        "--minmass", default="auto", help="minimum integrated brightness, or 'auto' (default)"
+        "--diameter",
+        type=int,
+        metavar="PX",
+        help="feature diameter in px (odd); default: measured in the movie (smallest odd "
+        ">= 4 sigma of the spots)",
     )
-    detect.add_argument("--separation", type=float, help="minimum separation in px")
-    detect.add_argument("--percentile", type=float, default=64, help="default 64")
-    detect.add_argument("--noise-size", type=float, default=1, help="Gaussian sigma, px")
-    detect.add_argument("--smoothing-size", type=int, help="boxcar size in px (odd)")
-    detect.add_argument("--maxsize", type=float, help="maximum radius of gyration, px")
-    detect.add_argument("--invert", action="store_true", help="dark rollers on light")
-    detect.add_argument("--engine", choices=("fast", "trackpy"), default="fast")
+    detect.add_argument(
+        "--minmass",
+        default="auto",
+        metavar="MASS",
+        help="minimum integrated brightness (grey levels x px), or 'auto' (default: 5 noise "
+        "widths above the noise maxima, never above the features)",
+    )
+    detect.add_argument(
+        "--separation",
+        type=float,
+        metavar="PX",
+        help="minimum separation of features in px (default: 2.5 sigma of the spots, or the "
+        "roller diameter; trackpy's diameter + 1 when --diameter is given)",
+    )
+    detect.add_argument(
+        "--percentile",
+        type=float,
+        default=64,
+        metavar="P",
+        help="features must be brighter than this percentile of the frame, 0-100 (64)",
+    )
+    detect.add_argument(
+        "--noise-size",
+        type=float,
+        default=1,
+        metavar="PX",
+        help="Gaussian low-pass sigma in px (1)",
+    )
+    detect.add_argument(
+        "--smoothing-size",
+        type=int,
+        metavar="PX",
+        help="boxcar background size in px (odd; default: the diameter)",
+    )
+    detect.add_argument(
+        "--maxsize", type=float, metavar="PX", help="maximum radius of gyration in px"
+    )
+    detect.add_argument("--invert", action="store_true", help="dark features on a light background")
+    detect.add_argument(
+        "--engine",
+        choices=("fast", "trackpy"),
+        default="fast",
+        help="detection engine: fast (OpenCV, default) or trackpy.locate itself",
+    )
     detect.add_argument(
         "--refine",
         choices=("disc",),
@@ -62,6 +129,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     detect.add_argument(
         "--processes",
         default="auto",
+        metavar="N",
         help="detection processes, or 'auto' (default: one for short movies, else one per core)",
     )
     detect.add_argument(
@@ -74,7 +142,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     detect.add_argument(
         "--frames",
         metavar="START:STOP",
-        help="track only frames START <= k < STOP (frames=(START, STOP) in Python, "
+        help="track only frames START <= k < STOP (frame numbers, as in the table; "
+        "frames=(START, STOP) in Python, "
         "frames = [START, STOP] in an experiment TOML)",
     )
     detect.add_argument(
@@ -89,17 +158,39 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="with --scheduler: keep finished chunks here so a killed run resumes "
         "(default OUTPUT.chunks, removed once the table is written)",
     )
-    link = parser.add_argument_group("linking")
+    link = parser.add_argument_group("linking (trackpy's meaning)")
     link.add_argument(
         "--v0",
         type=float,
-        default=240.0,
         metavar="UM_S",
-        help="expected speed, for the default search range (240 um/s)",
+        help="expected roller speed in um/s: search range from it (reference: 240); "
+        "default: from the displacements measured between frames",
     )
-    link.add_argument("--search-range", type=float, metavar="PX", help="trackpy search_range")
-    link.add_argument("--memory", type=int, default=3, help="frames a roller may vanish (3)")
-    link.add_argument("--predict", choices=("nearest_velocity",), help="velocity predictor")
+    link.add_argument(
+        "--search-range",
+        type=float,
+        metavar="PX",
+        help="trackpy's search_range in px (default: measured, see --v0)",
+    )
+    link.add_argument(
+        "--memory",
+        type=int,
+        default=3,
+        metavar="FRAMES",
+        help="frames a feature may vanish and keep its label (3)",
+    )
+    link.add_argument(
+        "--predict",
+        choices=("nearest_velocity",),
+        help="velocity predictor (trackpy.predict.NearestVelocityPredict)",
+    )
+    link.add_argument(
+        "--adaptive-stop",
+        type=float,
+        metavar="PX",
+        help="trackpy's adaptive_stop in px: shrink the search range in dense regions "
+        "down to this instead of failing with too many candidate links",
+    )
     link.add_argument(
         "--min-length",
         type=int,
@@ -113,7 +204,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="FRAME",
         help="write an annotated PNG of FRAME with its features, no tracking",
     )
-    parser.add_argument("--no-progress", action="store_true", help="hide progress bars")
+    parser.add_argument(
+        "-q",
+        "--quiet",
+        "--no-progress",
+        dest="quiet",
+        action="store_true",
+        help="no progress bars (they are shown only on a terminal anyway)",
+    )
     parser.set_defaults(func=run)
 
 
@@ -148,7 +246,16 @@ def _frames(value: str | None) -> range | None:
         start, stop = (int(v) for v in value.split(":"))
     except ValueError:
         raise InputError(f"--frames must be START:STOP, got {value!r}") from None
+    if start < 0 or stop <= start:
+        raise InputError(
+            f"--frames {value}: empty or negative range; give START:STOP with 0 <= START < STOP"
+        )
     return range(start, stop)
+
+
+def _progress(args: argparse.Namespace) -> bool | None:
+    """Progress bars on a terminal only (tqdm's ``disable=None``), never with --quiet."""
+    return False if args.quiet else None
 
 
 def run(args: argparse.Namespace) -> int:
@@ -209,7 +316,8 @@ def run(args: argparse.Namespace) -> int:
         memory=args.memory,
         predict=args.predict,
         min_length=args.min_length,
-        progress=not args.no_progress,
+        adaptive_stop=args.adaptive_stop,
+        progress=_progress(args),
         **options,
     )
     write_table(table, args.output)
