@@ -143,8 +143,8 @@ def measured_step(features: pd.DataFrame) -> tuple[float, float]:
     """Typical displacement between consecutive frames (px) and the spacing of features.
 
     Each feature of frame ``k`` is matched to its nearest neighbour in frame ``k + 1``;
-    a match counts when it is mutual and shorter than half the feature's distance to its
-    own nearest neighbour in frame ``k`` (an unambiguous match). Returns the 95th
+    a match counts when it is mutual and shorter than 0.3 times the distance to the
+    second-nearest candidate (Lowe's ratio test: unambiguous, not aliased). Returns the 95th
     percentile of the counted displacements and the median nearest-neighbour spacing.
 
     Raises
@@ -165,10 +165,13 @@ def measured_step(features: pd.DataFrame) -> tuple[float, float]:
             continue
         here, there = groups[a], groups[b]
         own = cKDTree(here).query(here, k=2)[0][:, 1]
-        forward, j = cKDTree(there).query(here)
+        distance, index = cKDTree(there).query(here, k=2)
+        forward, j = distance[:, 0], index[:, 0]
         _, back = cKDTree(here).query(there)
         mutual = back[j] == np.arange(len(here))
-        clear = mutual & (forward < own / 2)
+        # Lowe's ratio test: the partner must be much nearer than the next candidate,
+        # or the match may be aliased (displacements near half the spacing).
+        clear = mutual & (forward < 0.3 * distance[:, 1])
         n_candidates += len(here)
         steps.append(forward[clear])
         spacing.append(own)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import tempfile
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -308,10 +309,17 @@ def _measured_search_range(movie: Movie, params, engine, memory) -> tuple[float,
     for start in defaults.sample_positions(max(movie.n_frames - 1, 1), 8):
         for k in (start, start + 1):
             if k < movie.n_frames:
-                parts.append(locate(movie[k], diameter, engine=engine, frame_no=k, **options))
+                parts.append(_sample_locate(movie[k], diameter, engine, k, options))
         if sum(len(p) for p in parts) >= 100:
             break
-    step, spacing = defaults.measured_step(pd.concat(parts, ignore_index=True))
+    found = pd.concat(parts, ignore_index=True)
+    if len(found) == 0:
+        raise InputError(
+            f"{movie.path}: no features found in {len(parts)} sample frames (diameter "
+            f"{diameter} px, minmass {options.get('minmass')}); check --minmass, --diameter "
+            "and --invert with --preview FRAME"
+        )
+    step, spacing = defaults.measured_step(found)
     search_range = defaults.search_range_from_step(step, memory)
     return search_range, {"step_px_p95": step, "spacing_px": spacing}
 
@@ -413,6 +421,15 @@ def _check_search_range(movie: Movie, search_range_px, v0_um_s, pixel_size_um, f
         )
 
 
+def _sample_locate(frame, diameter, engine, frame_no, options) -> pd.DataFrame:
+    """locate on a sample frame; blank frames are normal here (the caller decides)."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings(
+            "ignore", message="(Image contains no|Image is completely|All local maxima)"
+        )
+        return locate(frame, diameter, engine=engine, frame_no=frame_no, **options)
+
+
 def auto_minmass(movie: Movie, *, n_sample: int = 5, engine: str = "fast", **params: Any) -> float:
     """minmass from ``n_sample`` frames spread over the movie (see
     :func:`tracking.defaults.robust_minmass`)."""
@@ -422,10 +439,7 @@ def auto_minmass(movie: Movie, *, n_sample: int = 5, engine: str = "fast", **par
     options = {**params, "minmass": 0}
     diameter = options.pop("diameter")
     found = pd.concat(
-        [
-            locate(movie[int(k)], diameter, engine=engine, frame_no=int(k), **options)
-            for k in sample
-        ],
+        [_sample_locate(movie[int(k)], diameter, engine, int(k), options) for k in sample],
         ignore_index=True,
     )
     return robust_minmass(found["mass"].to_numpy())[0]
