@@ -1,6 +1,10 @@
 """Movies and the rollers in them: readers, Crocker-Grier detection, linking.
 
-- :func:`open_movie` reads TIFF stacks, folders of PNG/TIFF frames and AVI/MP4 videos;
+- :func:`open_movie` reads TIFF stacks (OME-TIFF and ImageJ hyperstacks by their axes),
+  folders and glob patterns of PNG/TIFF/BMP/JPEG frames, AVI/MP4 videos, camera files
+  (:mod:`tracking.camera`: .cine, .seq, .nd2, .czi through optional extras), arrays and any
+  indexable sequence of frames (pims and imageio readers, lists);
+- :mod:`tracking.defaults` measures the detection and linking defaults in the movie;
 - :func:`locate` / :func:`locate_frames` detect rollers with trackpy's algorithm, either
   through :func:`trackpy.locate` (``engine="trackpy"``) or a fast OpenCV path giving the
   same features (``engine="fast"``), over chunks of frames on several processes;
@@ -25,6 +29,7 @@ from rollers.tracking.io import (
     ArrayMovie,
     FolderMovie,
     Movie,
+    SequenceMovie,
     TiffMovie,
     VideoMovie,
     natural_key,
@@ -43,6 +48,7 @@ __all__ = [
     "ArrayMovie",
     "FolderMovie",
     "Movie",
+    "SequenceMovie",
     "TiffMovie",
     "VideoMovie",
     "annotate_frame",

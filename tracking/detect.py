@@ -289,7 +289,7 @@ def iter_locate_frames(
         frame_list = _frame_list(frames, movie.n_frames)
         chunks = [frame_list[i : i + chunk_size] for i in range(0, len(frame_list), chunk_size)]
         processes = worker_count(processes, len(frame_list), movie.shape)
-        if processes > 1 and movie.path == "<array>":
+        if processes > 1 and not movie.reopenable:  # in memory: no worker can reopen it
             processes = 1
         bar = tqdm(
             total=len(frame_list),
@@ -1066,10 +1066,11 @@ def _worker_chunk(
     spec: dict[str, Any], chunk: list[int], diameter: int, engine: str, params: dict[str, Any]
 ) -> pd.DataFrame:
     """Run in a worker: open the movie once per process, locate a chunk of frames."""
-    movie = _WORKER_MOVIE.get(spec["path"])
+    key = repr(sorted(spec.items()))  # path, channel, z plane
+    movie = _WORKER_MOVIE.get(key)
     if movie is None:
-        movie = open_movie(spec["path"])
-        _WORKER_MOVIE[spec["path"]] = movie
+        movie = open_movie(spec["path"], **{k: v for k, v in spec.items() if k != "path"})
+        _WORKER_MOVIE[key] = movie
     return _locate_chunk(movie, chunk, diameter, engine, params)
 
 

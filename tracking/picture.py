@@ -23,11 +23,20 @@ PICTURE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp")
 _LUMA = np.array([0.299, 0.587, 0.114])
 
 
-def to_grey(frame: np.ndarray, *, name: str = "frame") -> np.ndarray:
-    """Return ``frame`` as a 2-D grey image (RGB/RGBA luma, channel-last), dtype kept."""
+def to_grey(frame: np.ndarray, *, name: str = "frame", channel: int | None = None) -> np.ndarray:
+    """Return ``frame`` as a 2-D image, dtype kept: RGB(A) channel-last frames become their
+    ``channel`` (0-based) or, without one, luma (0.299 R + 0.587 G + 0.114 B)."""
     if frame.ndim == 2:
+        if channel not in (None, 0):
+            raise InputError(f"{name}: channel {channel} asked of a single-channel frame")
         return frame
     if frame.ndim == 3 and frame.shape[-1] in (3, 4):
+        if channel is not None:
+            if channel >= frame.shape[-1]:
+                raise InputError(
+                    f"{name}: channel {channel} asked, the frames have {frame.shape[-1]} (0-based)"
+                )
+            return np.ascontiguousarray(frame[..., channel])
         grey = frame[..., :3].astype(np.float64) @ _LUMA
         if np.issubdtype(frame.dtype, np.integer):
             return np.rint(grey).astype(frame.dtype)

@@ -24,9 +24,11 @@ from rollers.core import InputError, atomic_output, check_positive
 
 def track_movie(
     path: str | os.PathLike[str] | np.ndarray,
-    pixel_size_um: float,
-    fps: float,
+    pixel_size_um: float | None = None,
+    fps: float | None = None,
     *,
+    channel: int | None = None,
+    z: int | None = None,
     roller_diameter_um: float | None = None,
     diameter: int | None = None,
     minmass: float | str | None = "auto",
@@ -59,8 +61,14 @@ def track_movie(
     ----------
     path : path-like or ndarray
         Movie (see :func:`tracking.io.open_movie`).
-    pixel_size_um, fps : float
+    pixel_size_um, fps : float, optional
         Calibration (about 1.15 um/px and 188 frames/s in the reference experiment).
+        Default: what the file records (OME-TIFF, ImageJ, camera metadata); a warning
+        says so when both are given and disagree (the argument wins), an error when
+        neither is.
+    channel, z : int, optional
+        Channel and focal plane of a multi-channel or multi-plane movie (see
+        :func:`tracking.io.open_movie`).
     roller_diameter_um : float, optional
         Roller diameter ``2a`` (4.8 um in the reference experiment). When given, it is
         checked against the spots seen (a pixel size typed in nm is caught before any
@@ -128,8 +136,10 @@ def track_movie(
     """
     _check_movie_argument(path)
     frames = frame_range(frames)
-    pixel_size_um = check_positive("pixel_size_um", pixel_size_um)
-    fps = check_positive("fps", fps)
+    if pixel_size_um is not None:
+        pixel_size_um = check_positive("pixel_size_um", pixel_size_um)
+    if fps is not None:
+        fps = check_positive("fps", fps)
     if roller_diameter_um is not None:
         check_positive("roller_diameter_um", roller_diameter_um)
     if v0_um_s is not None:
@@ -148,8 +158,9 @@ def track_movie(
     # frame: peak memory does not grow with the movie length (only the result does).
     with tempfile.TemporaryDirectory(prefix="rollers_track_") as workdir:
         feature_path = Path(workdir) / "features.parquet"
-        with open_movie(path) as movie, FeatureFile(feature_path) as features:
-            _check_search_range(movie, search_range_px, v0_um_s, pixel_size_um, fps)
+        with open_movie(path, channel=channel, z=z) as movie, FeatureFile(feature_path) as features:
+            pixel_size_um, fps = calibration(movie, pixel_size_um, fps)
+            positions = _positions(movie, frames)
             params = _resolve_params(
                 movie, pixel_size_um, roller_diameter_um, diameter, minmass, engine, detect_options
             )
@@ -161,7 +172,7 @@ def track_movie(
             if scheduler is None:
                 chunks = iter_locate_frames(
                     movie,
-                    frames=frames,
+                    frames=positions,
                     engine=engine,
                     processes=processes,
                     chunk_size=chunk_size,
@@ -173,7 +184,7 @@ def track_movie(
             else:
                 chunks = _cluster_chunks(
                     movie,
-                    frames,
+                    positions,
                     scheduler,
                     Path(chunk_cache) if chunk_cache is not None else Path(workdir) / "chunks",
                     engine,
@@ -182,10 +193,12 @@ def track_movie(
                     {**params, "refine": refine, "precision": precision},
                 )
             for chunk in chunks:
+                if movie.frame_numbers is not None:  # numbered files: their numbers
+                    chunk["frame"] = movie.frame_numbers[chunk["frame"].to_numpy()]
                 features.append(chunk)
             shape = movie.shape
             source = movie.path
-            n_frames = len(frames) if frames is not None else movie.n_frames
+            n_frames = len(positions) if positions is not None else movie.n_frames
         recorded = {
             **params,
             "engine": engine,
@@ -239,12 +252,13 @@ def _cluster_chunks(
     from rollers.tracking.detect import _frame_list
     from tqdm.auto import tqdm
 
-    if movie.path == "<array>":
-        raise InputError("scheduler: an in-memory array cannot be sent to a cluster; save it")
+    if not movie.reopenable:
+        raise InputError("scheduler: an in-memory movie cannot be sent to a cluster; save it")
     frame_list = _frame_list(frames, movie.n_frames)
     options = dict(params)
     diameter = options.pop("diameter")
-    with tqdm(total=len(frame_list), desc="locate", unit="frame", disable=not progress) as bar:
+    disable = None if progress is None else not progress  # None: on a terminal only
+    with tqdm(total=len(frame_list), desc="locate", unit="frame", disable=disable) as bar:
         yield from iter_locate_cluster(
             movie.path,
             movie.spec,
@@ -257,6 +271,53 @@ def _cluster_chunks(
             progress_update=bar.update,
             **options,
         )
+
+
+def calibration(
+    movie: Movie, pixel_size_um: float | None, fps: float | None
+) -> tuple[float, float]:
+    """The pixel size (um/px) and frame rate (1/s): given, else from the file.
+
+    When both the argument and the file's metadata are there and disagree (by more than
+    0.1%), a warning names both and the argument is used.
+    """
+    stored_fps = None if movie.frame_interval_s is None else 1.0 / movie.frame_interval_s
+    values = []
+    for name, flag, given, stored in (
+        ("pixel size", "--pixel-size", pixel_size_um, movie.pixel_size_um),
+        ("frame rate", "--fps", fps, stored_fps),
+    ):
+        if given is None and stored is None:
+            raise InputError(
+                f"{movie.path}: the movie does not record its {name}; give {flag} "
+                f"({'um per px' if flag == '--pixel-size' else 'frames per second'})"
+            )
+        if given is not None and stored is not None and abs(given / stored - 1) > 1e-3:
+            warnings.warn(
+                f"{movie.path}: {flag} {given:g} disagrees with the file's {name} "
+                f"{stored:.6g}; using {given:g}",
+                UserWarning,
+                stacklevel=3,
+            )
+        values.append(float(given if given is not None else stored))
+    return values[0], values[1]
+
+
+def _positions(movie: Movie, frames: range | list[int] | None) -> list[int] | None:
+    """Movie positions of the frame numbers asked (numbered files may have gaps)."""
+    if frames is not None and len(frames) == 0:
+        raise InputError(f"frames: the selection {frames!r} is empty")
+    if frames is None or movie.frame_numbers is None:
+        return None if frames is None else list(frames)
+    wanted = np.asarray(list(frames), dtype=np.int64)
+    numbers = movie.frame_numbers
+    positions = np.flatnonzero(np.isin(numbers, wanted))
+    if len(positions) == 0:
+        raise InputError(
+            f"{movie.path}: none of the frames asked ({wanted.min()}..{wanted.max()}) is in "
+            f"the movie (frames {numbers.min()}..{numbers.max()})"
+        )
+    return [int(p) for p in positions]
 
 
 def _resolve_params(
@@ -325,10 +386,11 @@ def _measured_search_range(movie: Movie, params, engine, memory) -> tuple[float,
 
 
 def _check_movie_argument(path: object) -> None:
-    if not isinstance(path, str | os.PathLike | np.ndarray | Movie):
+    sequence = hasattr(path, "__len__") and hasattr(path, "__getitem__")
+    if not (isinstance(path, str | os.PathLike | np.ndarray | Movie) or sequence):
         raise InputError(
-            "path must be a movie file or folder (str or path-like) or an array "
-            f"(n_frames, height, width), got {type(path).__name__}"
+            "path must be a movie file, folder or glob pattern (str or path-like), an array "
+            f"(n_frames, height, width) or a sequence of frames, got {type(path).__name__}"
         )
 
 
@@ -451,6 +513,8 @@ def annotate_frame(
     path: str | os.PathLike[str] | None = None,
     *,
     pixel_size_um: float | None = None,
+    channel: int | None = None,
+    z: int | None = None,
     roller_diameter_um: float | None = None,
     diameter: int | None = None,
     minmass: float | str | None = "auto",
@@ -476,7 +540,7 @@ def annotate_frame(
     import cv2
 
     own = not isinstance(movie, Movie)
-    handle = open_movie(movie) if own else movie
+    handle = open_movie(movie, channel=channel, z=z) if own else movie
     try:
         if not 0 <= int(frame) < handle.n_frames:
             raise InputError(f"{handle.path}: frame {frame} outside [0, {handle.n_frames})")

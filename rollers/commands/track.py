@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 import shutil
+import sys
+import warnings
 
 from rollers.core import InputError, check_output_path
 
@@ -261,7 +263,7 @@ def _progress(args: argparse.Namespace) -> bool | None:
 def run(args: argparse.Namespace) -> int:
     """Run ``rollers track``."""
     from rollers.analysis import write_table
-    from rollers.tracking import annotate_frame, track_movie
+    from rollers.tracking import annotate_frame
 
     options = {
         "separation": args.separation,
@@ -284,6 +286,8 @@ def run(args: argparse.Namespace) -> int:
             args.preview,
             args.output,
             pixel_size_um=args.pixel_size,
+            channel=args.channel,
+            z=args.z,
             roller_diameter_um=args.roller_diameter,
             diameter=args.diameter,
             minmass=_minmass(args.minmass),
@@ -298,10 +302,27 @@ def run(args: argparse.Namespace) -> int:
         return 0
     if not args.output.lower().endswith(".parquet"):
         raise InputError(f"{args.output}: the trajectory table is written as .parquet")
-    table = track_movie(
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", UserWarning)
+        table = _track(args, options)
+    for warning in caught:
+        print(f"rollers track: warning: {warning.message}", file=sys.stderr)
+    write_table(table, args.output)
+    if args.scheduler is not None and args.chunk_cache is None:
+        shutil.rmtree(_chunk_cache(args), ignore_errors=True)
+    print(f"{table['particle'].nunique()} trajectories, {len(table)} positions -> {args.output}")
+    return 0
+
+
+def _track(args: argparse.Namespace, options: dict):
+    from rollers.tracking import track_movie
+
+    return track_movie(
         args.movie,
         args.pixel_size,
         args.fps,
+        channel=args.channel,
+        z=args.z,
         roller_diameter_um=args.roller_diameter,
         diameter=args.diameter,
         minmass=_minmass(args.minmass),
@@ -320,8 +341,3 @@ def run(args: argparse.Namespace) -> int:
         progress=_progress(args),
         **options,
     )
-    write_table(table, args.output)
-    if args.scheduler is not None and args.chunk_cache is None:
-        shutil.rmtree(_chunk_cache(args), ignore_errors=True)
-    print(f"{table['particle'].nunique()} trajectories, {len(table)} positions -> {args.output}")
-    return 0
