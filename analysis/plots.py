@@ -2,7 +2,9 @@
 
 Each function takes one or several curves with labels -- a mapping ``{label: data}``, a
 list of ``(label, data)`` pairs, or a single ``data`` -- and returns a
-:class:`matplotlib.figure.Figure`; save it with ``fig.savefig(path)``.
+:class:`matplotlib.figure.Figure`; save it with ``fig.savefig(path)``. Each also takes
+``ax=`` (a matplotlib Axes, e.g. one panel of ``plt.subplots``) to draw into instead of a
+new Figure, and then returns that Axes' Figure.
 
 =====================  ====================================================================
 function               figure
@@ -35,6 +37,14 @@ from rollers.analysis.summary import unit_ratio
 _SIZE = (4.8, 3.6)
 
 
+def _canvas(ax, size) -> tuple[Figure, object]:
+    """A new Figure and its Axes, or the caller's Axes and its Figure (``ax=``)."""
+    if ax is None:
+        fig = Figure(figsize=size, layout="constrained")
+        return fig, fig.add_subplot()
+    return ax.figure, ax
+
+
 def _items(curves) -> list[tuple[str, object]]:
     if isinstance(curves, Mapping):
         return [(str(k), v) for k, v in curves.items()]
@@ -62,13 +72,12 @@ def _legend(ax, items):
         ax.legend(frameon=False, fontsize="small")
 
 
-def fig2a(curves, v0: float | None = None, bins: int = 80, unit: str = "") -> Figure:
+def fig2a(curves, v0: float | None = None, bins: int = 80, unit: str = "", *, ax=None) -> Figure:
     """Speed PDFs (Fig. 2a): tables, velocity frames or ``(centers, density)`` pairs.
 
     ``unit`` labels the speed axis when the curves do not carry it (tables do).
     """
-    fig = Figure(figsize=_SIZE, layout="constrained")
-    ax = fig.add_subplot()
+    fig, ax = _canvas(ax, _SIZE)
     items = _items(curves)
     for label, data in items:
         if isinstance(data, pd.DataFrame):
@@ -97,13 +106,12 @@ def fig2a(curves, v0: float | None = None, bins: int = 80, unit: str = "") -> Fi
     return fig
 
 
-def fig2b(density: pd.DataFrame | None = None, fit=None, vacfs=None) -> Figure:
+def fig2b(density: pd.DataFrame | None = None, fit=None, vacfs=None, *, ax=None) -> Figure:
     """D versus ``rho pi b^2`` with error bars and linear fit, VACF curves in the inset.
 
     With ``density`` None the VACFs fill the figure (one table, no density series).
     """
-    fig = Figure(figsize=_SIZE, layout="constrained")
-    ax = fig.add_subplot()
+    fig, ax = _canvas(ax, _SIZE)
     vacf_items = _items(vacfs) if vacfs is not None else []
     if density is not None:
         ax.errorbar(
@@ -155,14 +163,15 @@ def _decay_time(items) -> float:
     return longest
 
 
-def fig2c(curves, guides: bool = True, shade: tuple[float, float] | None = None) -> Figure:
+def fig2c(
+    curves, guides: bool = True, shade: tuple[float, float] | None = None, *, ax=None
+) -> Figure:
     """Log-log MSDs with slope 2, 1 and 0 guides (Figs. 2c, 3a).
 
     ``curves``: MSD frames (``t``, ``msd``) or ``(t, msd)`` pairs; ``shade`` a time range
     to grey (e.g. where the windowed exponent is fitted).
     """
-    fig = Figure(figsize=_SIZE, layout="constrained")
-    ax = fig.add_subplot()
+    fig, ax = _canvas(ax, _SIZE)
     items = _items(curves)
     ref = None
     for label, data in items:
@@ -197,10 +206,11 @@ def fig2c(curves, guides: bool = True, shade: tuple[float, float] | None = None)
     return fig
 
 
-def fig2d(frame: pd.DataFrame, rho_c: float | None = None, alpha_lorentz: float = 0.66) -> Figure:
+def fig2d(
+    frame: pd.DataFrame, rho_c: float | None = None, alpha_lorentz: float = 0.66, *, ax=None
+) -> Figure:
     """alpha versus ``rho pi b^2`` (columns ``rho_pi_b2``, ``alpha``, ``alpha_sd``)."""
-    fig = Figure(figsize=_SIZE, layout="constrained")
-    ax = fig.add_subplot()
+    fig, ax = _canvas(ax, _SIZE)
     ax.errorbar(frame["rho_pi_b2"], frame["alpha"], yerr=frame.get("alpha_sd"), fmt="o", capsize=2)
     if alpha_lorentz is not None:
         ax.axhline(alpha_lorentz, ls="--", c="0.5", lw=1)
@@ -212,14 +222,13 @@ def fig2d(frame: pd.DataFrame, rho_c: float | None = None, alpha_lorentz: float 
     return fig
 
 
-def fig3b(curves, times, window: float = 0.2, rho_c: float | None = None) -> Figure:
+def fig3b(curves, times, window: float = 0.2, rho_c: float | None = None, *, ax=None) -> Figure:
     """Local exponent ``alpha(rho, t)`` versus density at several times (Fig. 3b).
 
     ``curves``: ``{rho: MSD frame or (t, msd)}``; ``times``: the times at which alpha is
     read (nearest sample).
     """
-    fig = Figure(figsize=_SIZE, layout="constrained")
-    ax = fig.add_subplot()
+    fig, ax = _canvas(ax, _SIZE)
     items = sorted(((float(k), v) for k, v in _items(curves)), key=lambda kv: kv[0])
     rhos = np.array([k for k, _ in items])
     for when in times:
@@ -238,10 +247,9 @@ def fig3b(curves, times, window: float = 0.2, rho_c: float | None = None) -> Fig
     return fig
 
 
-def fig_alpha_t(curves, window: float = 0.2, theory=None) -> Figure:
+def fig_alpha_t(curves, window: float = 0.2, theory=None, *, ax=None) -> Figure:
     """Local exponent versus time for each MSD (Figs. 4b, 5b); ``theory``: (t, alpha)."""
-    fig = Figure(figsize=_SIZE, layout="constrained")
-    ax = fig.add_subplot()
+    fig, ax = _canvas(ax, _SIZE)
     items = _items(curves)
     for label, data in items:
         if isinstance(data, pd.DataFrame) and "alpha" in data:
@@ -262,10 +270,9 @@ def fig_alpha_t(curves, window: float = 0.2, theory=None) -> Figure:
     return fig
 
 
-def fig1bd(extent, obstacles=None, title: str | None = None) -> Figure:
+def fig1bd(extent, obstacles=None, title: str | None = None, *, ax=None) -> Figure:
     """Cluster map (Fig. 1b-d): largest cluster in red, the others in yellow, posts grey."""
-    fig = Figure(figsize=(4.4, 4.4), layout="constrained")
-    ax = fig.add_subplot()
+    fig, ax = _canvas(ax, (4.4, 4.4))
     labels = extent.labels
     image = np.zeros(labels.shape, dtype=np.uint8)
     image[labels > 0] = 1
@@ -322,10 +329,9 @@ def fig1bd(extent, obstacles=None, title: str | None = None) -> Figure:
     return fig
 
 
-def fig1e(frame: pd.DataFrame, rho_c: float | None = None) -> Figure:
+def fig1e(frame: pd.DataFrame, rho_c: float | None = None, *, ax=None) -> Figure:
     """``l_c / L`` versus ``rho pi b^2`` (columns ``rho_pi_b2``, ``l_c_over_L``)."""
-    fig = Figure(figsize=_SIZE, layout="constrained")
-    ax = fig.add_subplot()
+    fig, ax = _canvas(ax, _SIZE)
     ax.plot(frame["rho_pi_b2"], frame["l_c_over_L"], "o-")
     if rho_c is not None:
         ax.axvline(rho_c, ls="--", c="k", lw=1)
@@ -335,10 +341,9 @@ def fig1e(frame: pd.DataFrame, rho_c: float | None = None) -> Figure:
     return fig
 
 
-def fig1a(curves, l: float | None = None) -> Figure:
+def fig1a(curves, l: float | None = None, *, ax=None) -> Figure:
     """Radial density ``g(r)`` around isolated posts (frames from ``radial_density``)."""
-    fig = Figure(figsize=_SIZE, layout="constrained")
-    ax = fig.add_subplot()
+    fig, ax = _canvas(ax, _SIZE)
     items = _items(curves)
     for label, data in items:
         ax.errorbar(

@@ -54,3 +54,26 @@ def test_all_figures_render(table):
     _png(plots.fig1e(pd.DataFrame({"rho_pi_b2": [0.2, 0.9], "l_c_over_L": [1.1, 0.1]})))
     g = radial_density(table, np.array([[150.0, 150.0]]), r_max=60.0, bins=10)
     _png(plots.fig1a(g, l=20.0))
+
+
+def test_every_figure_draws_into_a_given_axes(table):
+    """ax= puts a figure in one panel of the user's own layout; that Figure is returned."""
+    m = msd(table)
+    figure = Figure()
+    panels = figure.subplots(2, 5).ravel()
+    extent = cluster_extent(table, 2.4)
+    calls = [
+        lambda ax: plots.fig2a(table, ax=ax),
+        lambda ax: plots.fig2b(vacfs=vacf(table), ax=ax),
+        lambda ax: plots.fig2c({"a": m}, ax=ax),
+        lambda ax: plots.fig2d(pd.DataFrame({"rho_pi_b2": [0, 1], "alpha": [1, 0.5]}), ax=ax),
+        lambda ax: plots.fig3b({0.1: m}, times=[0.1], ax=ax),
+        lambda ax: plots.fig_alpha_t([("one", m)], ax=ax),
+        lambda ax: plots.fig1bd(extent, ax=ax),
+        lambda ax: plots.fig1e(pd.DataFrame({"rho_pi_b2": [0.2], "l_c_over_L": [1.0]}), ax=ax),
+        lambda ax: plots.fig1a(radial_density(table, np.array([[150.0, 150.0]]), 60.0), ax=ax),
+    ]
+    for call, ax in zip(calls, panels, strict=False):
+        assert call(ax) is figure
+        assert ax.has_data() or ax.images
+    _png(figure)

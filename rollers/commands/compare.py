@@ -60,7 +60,7 @@ def compare_command(args: argparse.Namespace) -> int:
             experiment,
             out,
             compare_source=args.source,
-            progress=not args.quiet,
+            progress=not args.quiet and sys.stderr.isatty(),  # bars on a terminal only
             command="rollers " + " ".join(shlex.quote(a) for a in sys.argv[1:]),
         )
     except ReferenceUnavailable as error:

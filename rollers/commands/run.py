@@ -66,7 +66,7 @@ def run_command(args: argparse.Namespace) -> int:
             out,
             compare_source=args.compare,
             skip_compare=args.no_compare,
-            progress=not args.quiet,
+            progress=not args.quiet and sys.stderr.isatty(),  # bars on a terminal only
             command="rollers " + " ".join(shlex.quote(a) for a in sys.argv[1:]),
             scheduler=args.scheduler,
         )

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import sys
 
 from rollers.core import InputError, check_output_path, check_positive
 from rollers.simulate.params import ENGINES, SimParams
@@ -40,37 +41,148 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description=DESCRIPTION,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument("-o", "--output", required=True, help="output table (.parquet)")
-    model = parser.add_argument_group("model (reduced units: l, l/v0)")
-    model.add_argument("--B", type=float, default=_DEFAULTS.B, help="repulsion B l/v0")
+    parser.add_argument(
+        "-o", "--output", required=True, metavar="FILE", help="output table (.parquet)"
+    )
+    model = parser.add_argument_group("model (reduced units: lengths in l, times in l/v0)")
     model.add_argument(
-        "--rho-pi-l2", type=float, default=_DEFAULTS.rho_pi_l2, help="density rho pi l^2"
+        "--B",
+        type=float,
+        default=_DEFAULTS.B,
+        metavar="B_L_V0",
+        help=f"repulsion strength B l/v0, dimensionless ({_DEFAULTS.B:g})",
     )
-    model.add_argument("--b", type=float, default=None, help="hard-core radius in l (<= 1)")
-    model.add_argument("--B-hc", type=float, default=_DEFAULTS.B_hc, help="hard core B_hc l/v0")
-    model.add_argument("--D", type=float, default=0.0, help="rotational noise D l/v0")
-    model.add_argument("--box", type=float, default=_DEFAULTS.box, help="periodic box side, l")
+    model.add_argument(
+        "--rho-pi-l2",
+        type=float,
+        default=_DEFAULTS.rho_pi_l2,
+        metavar="PHI",
+        help=f"obstacle density rho pi l^2, dimensionless ({_DEFAULTS.rho_pi_l2:g})",
+    )
+    model.add_argument(
+        "--b",
+        type=float,
+        default=None,
+        metavar="B_OVER_L",
+        help="hard-core (post) radius b in units of l, <= 1 (default: no hard core)",
+    )
+    model.add_argument(
+        "--B-hc",
+        type=float,
+        default=_DEFAULTS.B_hc,
+        metavar="BHC_L_V0",
+        help=f"hard-core strength B_hc l/v0, dimensionless ({_DEFAULTS.B_hc:g})",
+    )
+    model.add_argument(
+        "--D",
+        type=float,
+        default=0.0,
+        metavar="D_L_V0",
+        help="rotational noise D l/v0, dimensionless (0)",
+    )
+    model.add_argument(
+        "--box",
+        type=float,
+        default=_DEFAULTS.box,
+        metavar="L",
+        help=f"periodic box side in l ({_DEFAULTS.box:g})",
+    )
     run = parser.add_argument_group("ensemble and sampling")
-    run.add_argument("--n-particles", type=int, default=_DEFAULTS.n_particles)
-    run.add_argument("--n-realizations", type=int, default=1, help="obstacle draws")
-    run.add_argument("--t-max", type=float, default=_DEFAULTS.t_max, help="duration, l/v0")
-    run.add_argument("--dt-out", type=float, default=None, help="uniform output step, l/v0")
     run.add_argument(
-        "--points-per-decade", type=int, default=None, help="log-spaced output instead"
+        "--n-particles",
+        type=int,
+        default=_DEFAULTS.n_particles,
+        metavar="N",
+        help=f"rollers per realisation ({_DEFAULTS.n_particles})",
     )
-    run.add_argument("--log-t-min", type=float, default=_DEFAULTS.log_t_min)
-    run.add_argument("--placement", choices=("outside", "anywhere"), default="outside")
-    run.add_argument("--seed", type=int, default=0)
+    run.add_argument(
+        "--n-realizations",
+        type=int,
+        default=1,
+        metavar="N",
+        help="independent obstacle draws (1)",
+    )
+    run.add_argument(
+        "--t-max",
+        type=float,
+        default=_DEFAULTS.t_max,
+        metavar="T",
+        help=f"duration in l/v0 ({_DEFAULTS.t_max:g})",
+    )
+    run.add_argument(
+        "--dt-out",
+        type=float,
+        default=None,
+        metavar="DT",
+        help=f"uniform output step in l/v0 (default {_DEFAULTS.dt_out:g})",
+    )
+    run.add_argument(
+        "--points-per-decade",
+        type=int,
+        default=None,
+        metavar="N",
+        help="log-spaced output times instead, N per decade",
+    )
+    run.add_argument(
+        "--log-t-min",
+        type=float,
+        default=_DEFAULTS.log_t_min,
+        metavar="T",
+        help=f"first log-spaced output time in l/v0 ({_DEFAULTS.log_t_min:g})",
+    )
+    run.add_argument(
+        "--placement",
+        choices=("outside", "anywhere"),
+        default="outside",
+        help="start outside every hard core / interaction disc (outside), or anywhere",
+    )
+    run.add_argument("--seed", type=int, default=0, metavar="N", help="random seed (0)")
     engine = parser.add_argument_group("engine")
-    engine.add_argument("--engine", choices=ENGINES, default="fast")
-    engine.add_argument("--tol", type=float, default=_DEFAULTS.tol, help="fast: step tolerance")
-    engine.add_argument("--noise-dt", type=float, default=_DEFAULTS.noise_dt)
-    engine.add_argument("--dt-scale", type=float, default=1.0, help="reference: step factor")
-    engine.add_argument("--threads", type=int, default=None, help="numba threads (all cores)")
+    engine.add_argument(
+        "--engine",
+        choices=ENGINES,
+        default="fast",
+        help="fast (exact flights, adaptive steps) or reference (the paper's Euler scheme)",
+    )
+    engine.add_argument(
+        "--tol",
+        type=float,
+        default=_DEFAULTS.tol,
+        metavar="TOL",
+        help=f"fast engine: step tolerance, dimensionless ({_DEFAULTS.tol:g})",
+    )
+    engine.add_argument(
+        "--noise-dt",
+        type=float,
+        default=_DEFAULTS.noise_dt,
+        metavar="DT",
+        help=f"time step of the rotational noise in l/v0 ({_DEFAULTS.noise_dt:g})",
+    )
+    engine.add_argument(
+        "--dt-scale",
+        type=float,
+        default=1.0,
+        metavar="F",
+        help="reference engine: factor on the paper's step (1)",
+    )
+    engine.add_argument(
+        "--threads", type=int, default=None, metavar="N", help="numba threads (all cores)"
+    )
     units = parser.add_argument_group("physical output units (give both)")
-    units.add_argument("--l-um", type=float, default=None, help="interaction range l in um")
-    units.add_argument("--v0-um-s", type=float, default=None, help="roller speed v0 in um/s")
-    parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    units.add_argument(
+        "--l-um", type=float, default=None, metavar="UM", help="interaction range l in um"
+    )
+    units.add_argument(
+        "--v0-um-s", type=float, default=None, metavar="UM_S", help="roller speed v0 in um/s"
+    )
+    parser.add_argument(
+        "-q",
+        "--quiet",
+        "--no-progress",
+        dest="no_progress",
+        action="store_true",
+        help="no progress bar (it is shown only on a terminal anyway)",
+    )
     parser.set_defaults(func=_main)
 
 
@@ -119,7 +231,10 @@ def _main(args: argparse.Namespace) -> int:
 
     params = params_from_args(args)
     table = simulate(
-        params, engine=args.engine, progress=not args.no_progress, threads=args.threads
+        params,
+        engine=args.engine,
+        progress=not args.no_progress and sys.stderr.isatty(),
+        threads=args.threads,
     )
     if args.l_um is not None:
         table = to_physical_units(table, args.l_um, args.v0_um_s)

@@ -34,7 +34,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--list", action="store_true", help="list the tasks and whether they are done; run none"
     )
-    parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    parser.add_argument(
+        "-q",
+        "--quiet",
+        "--no-progress",
+        dest="no_progress",
+        action="store_true",
+        help="no progress bar (it is shown only on a terminal anyway)",
+    )
     parser.set_defaults(func=_main)
 
 
@@ -48,7 +55,7 @@ def _main(args: argparse.Namespace) -> int:
         args.out,
         scheduler=args.scheduler,
         n_workers=args.workers,
-        progress=not args.no_progress,
+        progress=not args.no_progress and sys.stderr.isatty(),
     )
     print(
         f"sweep {report.name}: {len(report.task_ids)} tasks, {report.n_skipped} already done, "

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import os
 import shutil
+import sys
 from pathlib import Path
 
 from rollers.core import (
@@ -36,16 +37,40 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--truth", help="truth table (.parquet); default OUTPUT.truth.parquet")
     parser.add_argument("--table", help="trajectory table (.parquet, um and s) to render")
     parser.add_argument("--lattice", help="post lattice file (.parquet/.json, um)")
-    parser.add_argument("--pixel-size", type=float, default=ref.PIXEL_SIZE_UM, metavar="UM")
-    parser.add_argument("--fps", type=float, default=ref.FPS)
     parser.add_argument(
-        "--shape", type=int, nargs=2, default=(512, 512), metavar=("HEIGHT", "WIDTH")
+        "--pixel-size",
+        type=float,
+        default=ref.PIXEL_SIZE_UM,
+        metavar="UM",
+        help=f"pixel size, um/px ({ref.PIXEL_SIZE_UM:g})",
+    )
+    parser.add_argument(
+        "--fps", type=float, default=ref.FPS, metavar="HZ", help=f"frames per second ({ref.FPS:g})"
+    )
+    parser.add_argument(
+        "--shape",
+        type=int,
+        nargs=2,
+        default=(512, 512),
+        metavar=("HEIGHT", "WIDTH"),
+        help="frame size in px (512 512)",
     )
     parser.add_argument("--frames", type=int, default=200, help="frames to simulate (200)")
     parser.add_argument("--rollers", type=int, default=30, help="rollers to simulate (30)")
-    parser.add_argument("--v0", type=float, default=ref.SPEED_UM_S, metavar="UM_S")
     parser.add_argument(
-        "--D", type=float, default=ref.ROTATIONAL_DIFFUSIVITY_1_S, dest="D_rot", help="1/s"
+        "--v0",
+        type=float,
+        default=ref.SPEED_UM_S,
+        metavar="UM_S",
+        help=f"roller speed, um/s ({ref.SPEED_UM_S:g})",
+    )
+    parser.add_argument(
+        "--D",
+        type=float,
+        default=ref.ROTATIONAL_DIFFUSIVITY_1_S,
+        dest="D_rot",
+        metavar="PER_S",
+        help=f"rotational diffusivity, 1/s ({ref.ROTATIONAL_DIFFUSIVITY_1_S:g})",
     )
     parser.add_argument(
         "--rho-pi-b2",
@@ -53,9 +78,27 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default=0.45,
         help="post density when no --lattice (0.45; 0 for none)",
     )
-    parser.add_argument("--post-radius", type=float, default=ref.POST_RADIUS_UM, metavar="UM")
-    parser.add_argument("--roller-radius", type=float, default=ref.ROLLER_RADIUS_UM, metavar="UM")
-    parser.add_argument("--bit-depth", type=int, choices=(8, 12, 16), default=16)
+    parser.add_argument(
+        "--post-radius",
+        type=float,
+        default=ref.POST_RADIUS_UM,
+        metavar="UM",
+        help=f"post radius b, um ({ref.POST_RADIUS_UM:g})",
+    )
+    parser.add_argument(
+        "--roller-radius",
+        type=float,
+        default=ref.ROLLER_RADIUS_UM,
+        metavar="UM",
+        help=f"roller radius a, um ({ref.ROLLER_RADIUS_UM:g})",
+    )
+    parser.add_argument(
+        "--bit-depth",
+        type=int,
+        choices=(8, 12, 16),
+        default=16,
+        help="bits per pixel of the camera (16)",
+    )
     parser.add_argument(
         "--snr", type=float, default=10.0, help="peak roller signal / background noise std (10)"
     )
@@ -65,8 +108,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default=0.5,
         help="exposure / frame interval, for motion blur (0.5)",
     )
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--no-progress", action="store_true")
+    parser.add_argument("--seed", type=int, default=0, metavar="N", help="random seed (0)")
+    parser.add_argument(
+        "-q",
+        "--quiet",
+        "--no-progress",
+        dest="no_progress",
+        action="store_true",
+        help="no progress bar (it is shown only on a terminal anyway)",
+    )
     parser.set_defaults(func=run)
 
 
@@ -119,7 +169,7 @@ def run(args: argparse.Namespace) -> int:
             snr=args.snr,
             exposure=args.exposure,
             seed=args.seed + 1,
-            progress=not args.no_progress,
+            progress=not args.no_progress and sys.stderr.isatty(),
         )
         truth.attrs["source"] = str(args.output)
         write_table(truth, truth_tmp)
