@@ -900,12 +900,12 @@ ITEM_9_ANALYZE = [
     Case(
         "analyze a table without units",
         ("analyze", "{plain_parquet}", "--out", "{work}/a"),
-        message="no trajectory-table metadata",
+        message="does not say its units; give --pixel-size UM",
     ),
     Case(
         "analyze a lattice file as the table",
         ("analyze", "{lattice}", "--out", "{work}/a"),
-        message="no trajectory-table metadata",
+        message="table lacks column(s) ['particle', 'frame']",
     ),
     Case(
         "analyze a movie as the table",
@@ -1730,107 +1730,195 @@ def _mixed_folder(inputs: Inputs) -> None:
 
 TRACK_NEW = (*TRACK, "-o", "{work}/t.parquet")
 
-# Items of issue 14 owned by other helpers (h15: movie reading, tracking defaults and empty
-# results). Weak until they land; the expected status and message are a first guess.
-ISSUE_14_OTHERS = [
+# Items of issue 14 owned by other helpers: h15's are in H15_CASES below.
+ISSUE_14_OTHERS: list[Case] = []
+
+# One list per helper: add your cases to yours (kept apart so that merges do not collide).
+TRACK_AT = ("--pixel-size", "1.15", "--fps", "100", "--no-progress", "-o", "{work}/t.parquet")
+
+
+def _bare_csv(inputs: Inputs) -> None:
+    frame = pd.read_parquet(inputs.plain_parquet)
+    frame.to_csv(inputs.work / "tp.csv")  # as trackpy users save theirs
+
+
+def _contradicting_table(inputs: Inputs) -> None:
+    from rollers.analysis import from_trackpy, write_table
+
+    frame = pd.read_parquet(inputs.plain_parquet)
+    write_table(from_trackpy(frame, pixel_size=0.35, fps=24.0), inputs.work / "ours.parquet")
+
+
+def _features_csv(inputs: Inputs) -> None:
+    pd.read_parquet(inputs.plain_parquet).drop(columns="particle").to_csv(
+        inputs.work / "features.csv", index=False
+    )
+
+
+def _multichannel(inputs: Inputs) -> None:
+    import tifffile
+
+    frames = tifffile.imread(inputs.movie)[:10].reshape(5, 2, 64, 64)
+    tifffile.imwrite(inputs.work / "tc.ome.tif", frames, ome=True, metadata={"axes": "TCYX"})
+
+
+def _z_stack(inputs: Inputs) -> None:
+    import tifffile
+
+    frames = tifffile.imread(inputs.movie)[:12].reshape(4, 3, 64, 64)
+    tifffile.imwrite(inputs.work / "tz.tif", frames, imagej=True, metadata={"axes": "TZYX"})
+
+
+def _camera(suffix: str) -> Callable[[Inputs], None]:
+    def build(inputs: Inputs) -> None:
+        (inputs.work / f"m{suffix}").write_bytes(b"\0" * 64)
+
+    return build
+
+
+def _hide(module: str) -> Callable[[pytest.MonkeyPatch], None]:
+    return lambda monkeypatch: monkeypatch.setitem(sys.modules, module, None)
+
+
+# h15: table readers, movie formats, tracking defaults (issue 15) and issue 14 items 3, 4,
+# 5 and 10 (movie reading, empty results). Nothing tracked may be written by any of them.
+H15_CASES: list[Case] = [
     Case(
-        "track: one NaN pixel per frame",
-        (
-            "track",
-            "{work}/nan.tif",
-            "--pixel-size",
-            "1.15",
-            "--fps",
-            "100",
-            "--no-progress",
-            "-o",
-            "{work}/t.parquet",
-        ),
+        "track: one NaN pixel per frame (issue 14 item 3)",
+        ("track", "{work}/nan.tif", *TRACK_AT),
         build=_nan_movie,
-        message="NaN",
-        weak="item 3 (h15): 0 trajectories, exit 0, 'Image is completely black' warnings",
+        message="NaN or infinite pixel(s)",
     ),
     Case(
-        "track --pixel-size 1150 (nm typed for um)",
-        (
-            "track",
-            "{movie}",
-            "--pixel-size",
-            "1150",
-            "--fps",
-            "100",
-            "--no-progress",
-            "-o",
-            "{work}/t.parquet",
-        ),
-        message="",
-        weak="item 5 (h15): the diameter clamps to 3 px, every track is dropped, exit 0",
+        "track --pixel-size 1150 (nm typed for um; issue 14 item 5)",
+        ("track", "{movie}", "--pixel-size", "1150", "--fps", "100", "-o", "{work}/t.parquet"),
+        message="in nm? give --pixel-size in um per px (1.15 for 1150 nm)",
+        forbid=("rollers.tracking.pipeline:_resolve_params",),
     ),
     Case(
-        "track --frames 30:10",
+        "track --roller-diameter 48 (mm for um: 10x the spots seen)",
+        (*TRACK_NEW, "--roller-diameter", "48"),
+        message="check --pixel-size (in um per px) and --roller-diameter",
+    ),
+    Case(
+        "track --frames 30:10 (issue 14 item 5)",
         (*TRACK_NEW, "--frames", "30:10"),
         message="selects no frame",
         forbid=("rollers.tracking.pipeline:_resolve_params",),
     ),
     Case(
-        "track --percentile 150",
+        "track --percentile 150 (issue 14 item 5)",
         (*TRACK_NEW, "--percentile", "150"),
-        message="percentile",
-        weak="item 5 (h15): no feature passes, empty table, exit 0",
+        message="percentile must be a number in [0, 100)",
     ),
     Case(
-        "track an all-black movie",
-        (
-            "track",
-            "{black}",
-            "--pixel-size",
-            "1.15",
-            "--fps",
-            "100",
-            "--no-progress",
-            "-o",
-            "{work}/t.parquet",
-        ),
-        message="",
-        weak="item 5 (h15): an empty table with exit 0 and two warnings",
+        "track an all-black movie (issue 14 item 5)",
+        ("track", "{black}", *TRACK_AT),
+        message="no spot stands out in the sample frames",
     ),
     Case(
-        "track a folder whose frame size changes at frame 15",
-        (
-            "track",
-            "{work}/frames",
-            "--pixel-size",
-            "1.15",
-            "--fps",
-            "100",
-            "--no-progress",
-            "-o",
-            "{work}/t.parquet",
-        ),
+        "track an all-black movie with --diameter",
+        ("track", "{black}", *TRACK_AT, "--diameter", "5"),
+        message="no features found in",
+    ),
+    Case(
+        "track --minmass above every feature",
+        (*TRACK_NEW, "--minmass", "1e12"),
+        message="no features found in",
+    ),
+    Case(
+        "track --min-length longer than the movie",
+        (*TRACK_NEW, "--min-length", "1000"),
+        message="every track is shorter than --min-length 1000",
+    ),
+    Case(
+        "track a folder whose frame size changes at frame 15 (issue 14 item 10)",
+        ("track", "{work}/frames", *TRACK_AT),
         build=_mixed_folder,
-        message="frame_015",
-        weak="item 10 (h15): the message names a later frame",
+        message="frame_015.png (frame 15): shape (64, 60)",
     ),
     Case(
-        "track a truncated TIFF",
-        (
-            "track",
-            "{trunc}",
-            "--pixel-size",
-            "1.15",
-            "--fps",
-            "100",
-            "--no-progress",
-            "-o",
-            "{work}/t.parquet",
-        ),
+        "track a truncated TIFF (issue 14 item 10)",
+        ("track", "{trunc}", *TRACK_AT),
         message="truncated",
-        weak="item 10 (h15): '(list index out of range)' and a tifffile log line",
+    ),
+    Case(
+        "track a two-channel OME-TIFF without --channel",
+        ("track", "{work}/tc.ome.tif", *TRACK_AT),
+        build=_multichannel,
+        message="choose one with --channel 0..1",
+    ),
+    Case(
+        "track a T x Z hyperstack without --z",
+        ("track", "{work}/tz.tif", *TRACK_AT),
+        build=_z_stack,
+        message="choose one with --z 0..2",
+    ),
+    Case(
+        "track a plain TIFF without --pixel-size",
+        ("track", "{movie}", "--fps", "100", "--no-progress", "-o", "{work}/t.parquet"),
+        message="does not record its pixel size; give --pixel-size",
+    ),
+    Case(
+        "track a glob matching nothing",
+        ("track", "{work}/none_*.png", *TRACK_AT),
+        message="the pattern matches no frame file",
+    ),
+    *[
+        Case(
+            f"track a {suffix} file without its reader",
+            ("track", f"{{work}}/m{suffix}", *TRACK_AT),
+            build=_camera(suffix),
+            patch=_hide(module),
+            message=f"pip install 'rollers[{extra}]'",
+        )
+        for suffix, module, extra in (
+            (".cine", "pims", "camera"),
+            (".seq", "pims", "camera"),
+            (".nd2", "nd2", "nd2"),
+            (".czi", "czifile", "czi"),
+        )
+    ],
+    Case(
+        "analyze a trackpy CSV without units",
+        ("analyze", "{work}/tp.csv", "--out", "{work}/a"),
+        build=_bare_csv,
+        message="give --pixel-size UM (positions in px, as trackpy writes them) and --fps HZ",
+    ),
+    Case(
+        "analyze a trackpy CSV with --pixel-size only",
+        ("analyze", "{work}/tp.csv", "--pixel-size", "0.35", "--out", "{work}/a"),
+        build=_bare_csv,
+        message="give --fps HZ, or --time-unit frame",
+    ),
+    Case(
+        "analyze our table with a contradicting --pixel-size",
+        ("analyze", "{work}/ours.parquet", "--pixel-size", "1.15", "--out", "{work}/a"),
+        build=_contradicting_table,
+        writes=("ours.parquet",),
+        message="the table says pixel_size = 0.35, --pixel-size says 1.15",
+    ),
+    Case(
+        "analyze features (no particle column)",
+        ("analyze", "{work}/features.csv", "--pixel-size", "1", "--fps", "1", "--out", "{work}/a"),
+        build=_features_csv,
+        message="link them first, trackpy.link",
+    ),
+    Case(
+        "analyze an HDF5 store without PyTables",
+        ("analyze", "{work}/t.h5", "--pixel-size", "1", "--fps", "1", "--out", "{work}/a"),
+        build=lambda inputs: (inputs.work / "t.h5").write_bytes(b"\x89HDF\r\n\x1a\n"),
+        patch=_hide("tables"),
+        message="pip install 'rollers[hdf5]'",
+    ),
+    Case(
+        "analyze --length-unit furlong",
+        ("analyze", "{table}", "--length-unit", "furlong"),
+        message="invalid choice",
     ),
 ]
 
 # One list per helper: add your cases to yours (kept apart so that merges do not collide).
-H15_CASES: list[Case] = []  # table readers, movie formats, tracking defaults (issue 15)
 
 
 def _noise_png(inputs: Inputs) -> None:

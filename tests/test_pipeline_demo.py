@@ -5,7 +5,9 @@ last, recover the demo's known parameters (data/demo/truth.json) and, run again,
 every stage from the cache.
 """
 
+import itertools
 import json
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -52,8 +54,13 @@ def test_demo_recovers_the_known_parameters(demo_run):
         assert v0 == pytest.approx(movie["v0_um_s"], rel=0.03)
         # A 230 um field holds 27 to 149 posts: counting errors of a few posts.
         assert measured["rho_pi_b2"]["value"] == pytest.approx(movie["rho_pi_b2"], rel=0.15)
-        alphas.append(measured["alpha"]["value"])
-    assert alphas == sorted(alphas, reverse=True)  # alpha falls as the density rises
+        alphas.append((measured["alpha"]["value"], measured["alpha"]["error"]))
+    # alpha falls as the density rises, within the errors the report gives: on these 3 s
+    # movies alpha at rho pi b^2 = 0.9 is +- 1 (a few localised rollers), so its order
+    # against 0.45 is a coin toss (0.416 +- 0.29 vs 0.419 +- 1.0 with the measured defaults).
+    for (high, high_sd), (low, low_sd) in itertools.pairwise(alphas):
+        assert low < high + 2 * math.hypot(high_sd, low_sd), alphas
+    assert alphas[0][0] > alphas[1][0] and alphas[0][0] > alphas[2][0], alphas
     # rho_c pi b^2 in the report is a formula of the TOML's a and b, not a measurement:
     # critical_density is tested against the percolation of the roller's centre instead
     # (test_percolation_void.py).

@@ -161,11 +161,11 @@ def measured_step(features: pd.DataFrame) -> tuple[float, float]:
     groups = {f: g[["x", "y"]].to_numpy() for f, g in features.groupby("frame")}
     n_candidates = 0
     for a, b in itertools.pairwise(frames):
-        if b != a + 1 or len(groups[a]) < 2 or len(groups[b]) < 2:
+        if b != a + 1 or len(groups[a]) < 1 or len(groups[b]) < 1:
             continue
         here, there = groups[a], groups[b]
-        own = cKDTree(here).query(here, k=2)[0][:, 1]
-        distance, index = cKDTree(there).query(here, k=2)
+        own = cKDTree(here).query(here, k=2)[0][:, 1]  # inf for a lone feature
+        distance, index = cKDTree(there).query(here, k=2)  # inf for a lone candidate
         forward, j = distance[:, 0], index[:, 0]
         _, back = cKDTree(here).query(there)
         mutual = back[j] == np.arange(len(here))
@@ -181,13 +181,16 @@ def measured_step(features: pd.DataFrame) -> tuple[float, float]:
             "give --search-range PX"
         )
     counted = np.concatenate(steps)
-    if len(counted) < max(5, 0.3 * n_candidates):
+    if len(counted) < max(3, 0.3 * n_candidates):
         raise InputError(
             f"only {len(counted)} of {n_candidates} features have an unambiguous partner in "
             "the next frame (displacements comparable to their spacing): give the search "
             "range with --search-range PX (or --v0 UM_S for rollers)"
         )
-    return float(np.percentile(counted, 95)), float(np.median(np.concatenate(spacing)))
+    spacings = np.concatenate(spacing)
+    spacings = spacings[np.isfinite(spacings)]
+    typical = float(np.median(spacings)) if len(spacings) else math.nan
+    return float(np.percentile(counted, 95)), typical
 
 
 def search_range_from_step(step_px: float, memory: int) -> float:
@@ -231,7 +234,12 @@ def sample_positions(n_frames: int, n_sample: int) -> list[int]:
     return [int(k) for k in np.unique(np.linspace(0, n_frames - 1, n_sample).round())]
 
 
-def check_roller_size(roller_diameter_um: float, pixel_size_um: float, sigma: float) -> None:
+def check_roller_size(
+    roller_diameter_um: float,
+    pixel_size_um: float,
+    sigma: float,
+    frame_shape: tuple[int, int] | None = None,
+) -> None:
     """A roller diameter and pixel size that contradict the spots seen are an error.
 
     The rollers must span at least a pixel, and the measured spot (diameter ~ 2.4 sigma
@@ -239,6 +247,12 @@ def check_roller_size(roller_diameter_um: float, pixel_size_um: float, sigma: fl
     e.g. a pixel size typed in nm (1150 for 1.15 um/px) gives rollers of 0.004 px.
     """
     roller_px = roller_diameter_um / pixel_size_um
+    if frame_shape is not None and roller_px >= min(frame_shape):
+        raise InputError(
+            f"roller diameter {roller_diameter_um:g} um = {roller_px:.4g} px at "
+            f"{pixel_size_um:g} um/px does not fit in the frames ({frame_shape[1]} x "
+            f"{frame_shape[0]} px); check --roller-diameter (um) and --pixel-size (um per px)"
+        )
     spot_px = 2.4 * sigma
     if roller_px < 1.0 or not 0.25 <= roller_px / spot_px <= 4.0:
         raise InputError(

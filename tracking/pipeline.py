@@ -273,6 +273,10 @@ def _cluster_chunks(
         )
 
 
+#: A pixel size at or above this (um/px) is taken for a unit mistake (nm typed for um).
+MAX_PIXEL_SIZE_UM = 100.0
+
+
 def calibration(
     movie: Movie, pixel_size_um: float | None, fps: float | None
 ) -> tuple[float, float]:
@@ -300,6 +304,11 @@ def calibration(
                 stacklevel=3,
             )
         values.append(float(given if given is not None else stored))
+    if values[0] >= MAX_PIXEL_SIZE_UM:
+        raise InputError(
+            f"pixel size {values[0]:g} um/px is no microscope's (>= {MAX_PIXEL_SIZE_UM:g}): "
+            f"in nm? give --pixel-size in um per px ({values[0] / 1000:g} for {values[0]:g} nm)"
+        )
     return values[0], values[1]
 
 
@@ -336,7 +345,7 @@ def _resolve_params(
         sigma = defaults.feature_sigma(sample, invert=bool(options.get("invert")))
         roller_px = None
         if roller_diameter_um is not None and pixel_size_um is not None:
-            defaults.check_roller_size(roller_diameter_um, pixel_size_um, sigma)
+            defaults.check_roller_size(roller_diameter_um, pixel_size_um, sigma, movie.shape)
             roller_px = roller_diameter_um / pixel_size_um
         diameter = defaults.measured_diameter(sigma)
         if options.get("separation") is None:
@@ -382,7 +391,10 @@ def _measured_search_range(movie: Movie, params, engine, memory) -> tuple[float,
         )
     step, spacing = defaults.measured_step(found)
     search_range = defaults.search_range_from_step(step, memory)
-    return search_range, {"step_px_p95": step, "spacing_px": spacing}
+    return search_range, {
+        "step_px_p95": step,
+        "spacing_px": spacing if np.isfinite(spacing) else None,
+    }
 
 
 def _check_movie_argument(path: object) -> None:

@@ -248,11 +248,7 @@ def _frames(value: str | None) -> range | None:
         start, stop = (int(v) for v in value.split(":"))
     except ValueError:
         raise InputError(f"--frames must be START:STOP, got {value!r}") from None
-    if start < 0 or stop <= start:
-        raise InputError(
-            f"--frames {value}: empty or negative range; give START:STOP with 0 <= START < STOP"
-        )
-    return range(start, stop)
+    return range(start, stop)  # an empty or negative range is refused by track_movie
 
 
 def _progress(args: argparse.Namespace) -> bool | None:
