@@ -120,7 +120,11 @@ def test_all_black_movie_is_an_error(kwargs, message):
 
 def test_pixel_size_in_nm_is_caught_before_the_work(beads):
     _, frames = beads
+    with pytest.raises(InputError, match="in nm"):
+        track_movie(frames, 350.0, FPS, invert=True, processes=1)
+    # 3.5 um/px (10x too large) passes that bound; the 1 um beads it implies would be
+    # 0.3 px, not the 4 px spots seen.
     with pytest.raises(InputError, match="check --pixel-size"):
-        track_movie(frames, 350.0, FPS, roller_diameter_um=1.0, invert=True, processes=1)
+        track_movie(frames, 3.5, FPS, roller_diameter_um=1.0, invert=True, processes=1)
     with pytest.raises(InputError, match="percentile"):
         track_movie(frames, PIXEL_UM, FPS, percentile=150, processes=1)
