@@ -2073,9 +2073,21 @@ def test_a_stale_run_lock_is_taken_over(tmp_path):
 # --------------------------------------------------------------------------- signals (subprocesses)
 
 
+def _simulating(pid: int) -> bool:
+    """Whether the process has loaded the simulation engine (numba compiled, running)."""
+    import psutil
+
+    try:
+        files = psutil.Process(pid).memory_maps()
+    except (psutil.NoSuchProcess, psutil.AccessDenied):
+        return False
+    return any("numba" in m.path for m in files) and psutil.Process(pid).cpu_times().user > 3
+
+
 def test_ctrl_c_during_simulate_leaves_nothing(tmp_path):
     out = tmp_path / "sim.parquet"
-    # The progress bar going to stderr means the simulation runs; wait for its first line.
+    # The progress bar is drawn on a terminal only; here stderr is a pipe, so wait until
+    # the simulation has surely started (imports and set-up take a few seconds).
     argv = [
         "simulate",
         "-o",
@@ -2090,12 +2102,13 @@ def test_ctrl_c_during_simulate_leaves_nothing(tmp_path):
     process = subprocess.Popen(
         [sys.executable, "-m", "rollers", *argv], stderr=subprocess.PIPE, cwd=tmp_path
     )
-    first = process.stderr.read(1)  # blocks until the bar (or an error) appears
-    assert first
-    time.sleep(0.5)
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and not _simulating(process.pid):
+        time.sleep(0.2)
+    assert process.poll() is None, process.stderr.read().decode(errors="replace")
     process.send_signal(signal.SIGINT)
     _, err = process.communicate(timeout=120)
-    text = (first + err).decode(errors="replace")
+    text = err.decode(errors="replace")
     assert process.returncode == 130, text
     assert "rollers simulate: interrupted" in text and "Traceback" not in text
     assert sorted(p.name for p in tmp_path.iterdir()) == []
