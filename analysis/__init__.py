@@ -46,6 +46,7 @@ from rollers.analysis.density import (
 )
 from rollers.analysis.drift import DriftReport, compute_drift, drift_summary, subtract_drift
 from rollers.analysis.exponent import WindowedExponent, local_exponent, windowed_exponent
+from rollers.analysis.formats import read_table
 from rollers.analysis.kinematics import speed_pdf, typical_speed, velocities
 from rollers.analysis.noise import localization_error
 from rollers.analysis.summary import Analysis, analyze_table, summarize
@@ -60,7 +61,6 @@ from rollers.analysis.table import (
     from_trackpy,
     make_table,
     physical_units,
-    read_table,
     table_meta,
     validate_table,
     write_table,

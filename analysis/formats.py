@@ -1,17 +1,17 @@
 """Trajectory tables from other tools: CSV, plain Parquet, trackpy's HDF5 stores, TrackMate.
 
-:func:`read_any_table` (``analysis.read_table`` for anything that is not our own Parquet)
-turns what trackpy, TrackMate or a hand-made script wrote into the trajectory table of
-:mod:`analysis.table`. Units are never guessed: they come from the file where it carries
-them (our metadata, a TrackMate model's ``spatialunits``/``timeunits`` and pixel size and
-frame interval, the units row of a TrackMate CSV), otherwise from the calibration the
-caller states (``pixel_size``, ``fps``, or explicit ``length_unit``/``time_unit``); a
-table with neither is a one-line error naming the flags to give.
+:func:`read_table` (``analysis.read_table``) turns our own Parquet files and what trackpy,
+TrackMate or a hand-made script wrote into the trajectory table of :mod:`analysis.table`.
+Units are never guessed: they come from the file where it carries them (our metadata, a
+TrackMate model's ``spatialunits``/``timeunits`` and pixel size and frame interval, the
+units row of a TrackMate CSV), otherwise from the calibration the caller states
+(``pixel_size``, ``fps``, or explicit ``length_unit``/``time_unit``); a table with neither
+is a one-line error naming the flags to give.
 
 =============================  ================================================================
 file                           read as
 =============================  ================================================================
-``.parquet`` (ours)            :func:`analysis.table.read_table`, metadata restored
+``.parquet`` (ours)            :func:`analysis.table.write_table`'s file, metadata restored
 ``.parquet`` (pandas)          ``DataFrame.to_parquet`` of one of our tables (``attrs`` kept by
                                pandas): the metadata is taken from them; rows re-sorted
 ``.parquet``, ``.csv``         columns ``particle``, ``frame``, ``x``, ``y`` (trackpy's names;
@@ -154,6 +154,47 @@ def read_any_table(
     raise InputError(
         f"{name}: unknown table format {suffix!r}; expected .parquet, .csv, .h5 (trackpy) or "
         ".xml (TrackMate)"
+    )
+
+
+def read_table(
+    path: str | os.PathLike[str],
+    *,
+    pixel_size: float | None = None,
+    fps: float | None = None,
+    length_unit: str | None = None,
+    time_unit: str | None = None,
+) -> pd.DataFrame:
+    """Read a trajectory table: ours, trackpy's, TrackMate's, any CSV/Parquet/HDF5 table.
+
+    Our Parquet files (:func:`write_table`) carry their units; so do our tables filtered
+    with pandas and saved with ``DataFrame.to_parquet`` (pandas keeps ``attrs``) and
+    TrackMate's exports (XML model file, spots CSV). Anything else -- trackpy's CSV,
+    Parquet or HDF5 store (PyTables, ``pip install 'rollers[hdf5]'``), a hand-made table
+    with ``particle, frame, x, y`` -- needs its calibration stated: units are never
+    guessed. See :mod:`analysis.formats` for the formats.
+
+    Parameters
+    ----------
+    path : path-like
+        The file (``.parquet``, ``.csv``, ``.h5``, ``.xml``).
+    pixel_size : float, optional
+        um per px; positions without a unit are then px (trackpy's convention).
+    fps : float, optional
+        Frames per second.
+    length_unit : {"um", "px"}, optional
+        Unit of ``x``, ``y`` when the file does not say.
+    time_unit : {"s", "frame"}, optional
+        ``"frame"`` for statistics per frame when no frame rate is known.
+
+    Raises
+    ------
+    InputError
+        A table without units and without calibration (naming the flags), calibration
+        that contradicts the file's, a broken table (naming the column).
+    """
+    return read_any_table(
+        path, pixel_size=pixel_size, fps=fps, length_unit=length_unit, time_unit=time_unit
     )
 
 

@@ -17,7 +17,7 @@ realization int64  optional: disorder realisation of a simulation
 
 plus any detection columns (``mass``, ``size``, ``ecc``, ``signal``, ``ep``). Table-level
 metadata lives in ``df.attrs`` (see :data:`META_KEYS`) and survives a Parquet round trip
-(:func:`write_table`, :func:`read_table`).
+(:func:`write_table`; :func:`analysis.formats.read_table` reads it and other tools' tables).
 """
 
 from __future__ import annotations
@@ -308,49 +308,6 @@ def write_table(table: pd.DataFrame, path: str | os.PathLike[str]) -> None:
     """Write ``table`` to Parquet with its metadata; atomic (no half-written file on error)."""
     validate_table(table)
     write_parquet(table, path, _PARQUET_META_KEY, table.attrs)
-
-
-def read_table(
-    path: str | os.PathLike[str],
-    *,
-    pixel_size: float | None = None,
-    fps: float | None = None,
-    length_unit: str | None = None,
-    time_unit: str | None = None,
-) -> pd.DataFrame:
-    """Read a trajectory table: ours, trackpy's, TrackMate's, any CSV/Parquet/HDF5 table.
-
-    Our Parquet files (:func:`write_table`) carry their units; so do our tables filtered
-    with pandas and saved with ``DataFrame.to_parquet`` (pandas keeps ``attrs``) and
-    TrackMate's exports (XML model file, spots CSV). Anything else -- trackpy's CSV,
-    Parquet or HDF5 store (PyTables, ``pip install 'rollers[hdf5]'``), a hand-made table
-    with ``particle, frame, x, y`` -- needs its calibration stated: units are never
-    guessed. See :mod:`analysis.formats` for the formats.
-
-    Parameters
-    ----------
-    path : path-like
-        The file (``.parquet``, ``.csv``, ``.h5``, ``.xml``).
-    pixel_size : float, optional
-        um per px; positions without a unit are then px (trackpy's convention).
-    fps : float, optional
-        Frames per second.
-    length_unit : {"um", "px"}, optional
-        Unit of ``x``, ``y`` when the file does not say.
-    time_unit : {"s", "frame"}, optional
-        ``"frame"`` for statistics per frame when no frame rate is known.
-
-    Raises
-    ------
-    InputError
-        A table without units and without calibration (naming the flags), calibration
-        that contradicts the file's, a broken table (naming the column).
-    """
-    from rollers.analysis.formats import read_any_table
-
-    return read_any_table(
-        path, pixel_size=pixel_size, fps=fps, length_unit=length_unit, time_unit=time_unit
-    )
 
 
 def _read_rollers_parquet(path: str | os.PathLike[str]) -> pd.DataFrame:

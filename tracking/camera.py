@@ -24,7 +24,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from rollers.tracking.io import Movie, _check_dtype, _check_length, _choose, to_grey
+from rollers.tracking.frames import Movie, _check_dtype, _check_length, _choose
+from rollers.tracking.picture import to_grey
 
 from rollers.core import InputError
 
