@@ -446,16 +446,16 @@ def _run_with_progress(kernel, args, written, total, progress, threads) -> float
             failure.append(error)
 
     start = time.perf_counter()
-    if not progress:
-        work()
-    else:
-        worker = threading.Thread(target=work, daemon=True)
-        with tqdm(total=total, desc="simulate", unit="pt", unit_scale=True) as bar:
-            worker.start()
-            while worker.is_alive():
-                worker.join(0.25)
-                bar.update(int(written.sum()) - bar.n)
+    # A thread even without a bar: the main thread stays in Python, so Ctrl-C interrupts
+    # at once instead of when the nogil kernel returns (bars are drawn on terminals only).
+    worker = threading.Thread(target=work, daemon=True)
+    bar = tqdm(total=total, desc="simulate", unit="pt", unit_scale=True, disable=not progress)
+    with bar:
+        worker.start()
+        while worker.is_alive():
+            worker.join(0.25)
             bar.update(int(written.sum()) - bar.n)
+        bar.update(int(written.sum()) - bar.n)
     if failure:
         raise failure[0]
     return time.perf_counter() - start

@@ -512,7 +512,7 @@ ITEM_8 = [
     ),
     Case(
         "track --fps 1e-6 (search range from v0)",
-        (*TRACK[:-2], "1e-6", "--no-progress", "-o", "{work}/t.parquet"),
+        (*TRACK[:-2], "1e-6", "--no-progress", "--v0", "240", "-o", "{work}/t.parquet"),
         message="as large as the frames",
     ),
     Case(
@@ -910,7 +910,7 @@ ITEM_9_ANALYZE = [
     Case(
         "analyze a movie as the table",
         ("analyze", "{movie}", "--out", "{work}/a"),
-        message="not a readable Parquet",
+        message="unknown table format '.tif'",
     ),
     Case(
         "analyze --obstacles missing",
@@ -1947,7 +1947,7 @@ H17_CASES: list[Case] = [  # detection speed, worker processes, Dask (issue 17)
     Case("track --precision float16", (*_TRACK, "--precision", "float16"), message="invalid"),
     Case(
         "track --scheduler nobody listening",
-        (*_TRACK, "--minmass", "50", "--scheduler", "tcp://127.0.0.1:9"),
+        (*_TRACK, "--minmass", "50", "--search-range", "5", "--scheduler", "tcp://127.0.0.1:9"),
         message="cannot connect",
     ),
     Case(
