@@ -2102,12 +2102,18 @@ def test_ctrl_c_during_simulate_leaves_nothing(tmp_path):
     process = subprocess.Popen(
         [sys.executable, "-m", "rollers", *argv], stderr=subprocess.PIPE, cwd=tmp_path
     )
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline and not _simulating(process.pid):
-        time.sleep(0.2)
-    assert process.poll() is None, process.stderr.read().decode(errors="replace")
-    process.send_signal(signal.SIGINT)
-    _, err = process.communicate(timeout=120)
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and not _simulating(process.pid):
+            time.sleep(0.2)
+        assert process.poll() is None, process.stderr.read().decode(errors="replace")
+        process.send_signal(signal.SIGINT)
+        _, err = process.communicate(timeout=120)
+    finally:
+        # A simulation that ignored the signal would run for hours after a failed test.
+        if process.poll() is None:
+            process.kill()
+            process.wait()
     text = err.decode(errors="replace")
     assert process.returncode == 130, text
     assert "rollers simulate: interrupted" in text and "Traceback" not in text
