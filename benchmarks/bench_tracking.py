@@ -633,9 +633,12 @@ if __name__ == "__main__":
 
 
 def _warm_worker() -> None:
-    from rollers.tracking._worker import warm_up
+    """Compile (or load from numba's cache) the fast engine's kernels on a worker."""
+    from rollers.tracking import locate
 
-    warm_up()
+    frame = np.zeros((32, 32), np.uint16)
+    frame[14:19, 14:19] = 100
+    locate(frame, 5, engine="fast")
 
 
 def cluster_scaling(args, workdir: Path) -> None:
