@@ -247,9 +247,12 @@ def _run_base(base: str, n_frames: int, size: int, seed: int, workdir: Path) -> 
     return timing
 
 
-def detection_table(n_frames: int, size: int, seed: int, base: str, workdir: Path) -> list:
-    """[1]: per case, ours (float64 and float32), trackpy.locate and the code of 14002d7,
-    ms per frame (CPU and wall), ratios and agreement; every engine on THREADS threads."""
+def detection_table(
+    n_frames: int, size: int, seed: int, base: str, workdir: Path, cases: list | None = None
+) -> list:
+    """[1]: per case (default :data:`CASES`), ours (float64 and float32), trackpy.locate
+    and the code of 14002d7, ms per frame (CPU and wall), ratios and agreement; every
+    engine on THREADS threads."""
     import cv2
     import scipy.fft
     import trackpy
@@ -269,7 +272,7 @@ def detection_table(n_frames: int, size: int, seed: int, base: str, workdir: Pat
     )
     rows = []
     with scipy.fft.set_workers(THREADS):
-        for bits, n_blobs in CASES:
+        for bits, n_blobs in cases or CASES:
             frames = case_frames(bits, n_blobs, n_frames, size, seed)
             minmass = 300 * GAIN[bits]
             t_wall, t_cpu, theirs = _timed(
@@ -736,6 +739,12 @@ def main() -> None:
     parser.add_argument("--movie-only", action="store_true", help="only [2] and [3]")
     parser.add_argument("--short-only", action="store_true", help="only [4]: a short movie")
     parser.add_argument("--cluster-only", action="store_true", help="only [5]: 1 vs 2 Dask workers")
+    parser.add_argument(
+        "--cases",
+        default=None,
+        help="[1] only these cases, in this order, e.g. 16-1500,12-1500,16-1500 "
+        "(BITS-FEATURES; default all six)",
+    )
     parser.add_argument("--frames", type=int, default=1000, help="long movie (1000 frames)")
     parser.add_argument("--rollers", type=int, default=100)
     parser.add_argument("--processes", type=int, default=2)
@@ -771,7 +780,10 @@ def main() -> None:
         cluster_scaling(args, workdir)
         return
     if not args.movie_only:
-        detection_table(args.detect_frames, args.size, args.seed, args.base, workdir)
+        cases = None
+        if args.cases:
+            cases = [tuple(int(v) for v in c.split("-")) for c in args.cases.split(",")]
+        detection_table(args.detect_frames, args.size, args.seed, args.base, workdir, cases)
     if not args.detect_only:
         whole_movie(args, workdir)
     print(f"\nload average after: {os.getloadavg()}")
