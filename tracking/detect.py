@@ -310,6 +310,8 @@ def iter_locate_frames(
 #: detection on one core) one process finishes before worker processes would have
 #: started and paid back their start-up (~3 s: a fresh interpreter importing numpy,
 #: pandas, OpenCV, trackpy and the compiled kernels), so ``processes="auto"`` uses one.
+#: On trackpy's walkthrough size (300 frames of 640 x 480, benchmarks/bench_short_movie.py)
+#: the whole ``rollers track`` takes 1.5x longer with ``--processes 2`` than with one.
 PARALLEL_MIN_PIXEL_FRAMES = 5e8
 
 
