@@ -40,6 +40,8 @@ def test_brownian_beads_at_the_defaults(beads):
     params = tracks.attrs["params"]
     assert params["detection"]["diameter"] in (7, 9)
     assert 2 < params["linking"]["search_range_px"] < 8
+    assert params["linking"]["search_range_from"] == "measured"
+    assert params["linking"]["v0_um_s"] is None  # no roller speed claimed for beads
     inner = truth[truth["x"].between(8, 248) & truth["y"].between(8, 248)]
     assert recall(tracks, inner, 1.0) > 0.97
     lengths = tracks.groupby("particle").size()

@@ -35,7 +35,12 @@ def _assert_same_table(streamed: pd.DataFrame, reference: pd.DataFrame) -> None:
         )
     for key in ("dt", "pixel_size", "fps", "window", "source"):
         assert streamed.attrs[key] == reference.attrs[key]
-    assert streamed.attrs["params"]["linking"] == reference.attrs["params"]["linking"]
+    linking = dict(streamed.attrs["params"]["linking"])
+    expected = dict(reference.attrs["params"]["linking"])
+    if linking.pop("search_range_from", None) == "measured":  # no roller speed involved
+        assert linking.pop("v0_um_s") is None and linking.pop("expected_step_px") is None
+        del expected["v0_um_s"], expected["expected_step_px"]
+    assert linking == expected
 
 
 def _walkers(n_walkers, n_frames, seed, drop=0.1, skip=()):

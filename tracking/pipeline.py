@@ -229,6 +229,10 @@ def track_movie(
             params=recorded,
             progress=progress,
         )
+    if v0_um_s is None and "step_px_p95" in measured:
+        # The search range came from the movie, not from a roller speed: say so.
+        linking = table.attrs["params"]["linking"]
+        linking.update(v0_um_s=None, expected_step_px=None, search_range_from="measured")
     if len(table) == 0:
         raise InputError(
             f"{source}: every track is shorter than --min-length {min_length} frames; "
