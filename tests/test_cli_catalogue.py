@@ -2113,7 +2113,7 @@ def test_ctrl_c_during_simulate_leaves_nothing(tmp_path):
         # A simulation that ignored the signal would run for hours after a failed test.
         if process.poll() is None:
             process.kill()
-            process.wait()
+            process.communicate()  # also closes the stderr pipe (no ResourceWarning later)
     text = err.decode(errors="replace")
     assert process.returncode == 130, text
     assert "rollers simulate: interrupted" in text and "Traceback" not in text
