@@ -159,7 +159,8 @@ def analyze_table(
             f"the ensemble drift ({drift.speed:.3g} {unit}/{tunit}, {drift.total:.3g} {unit} "
             f"in all) makes {drift.fraction_of_msd:.0%} of the MSD at {drift.lag:.3g} {tunit}; "
             "if it is an artefact (stage, flow) and not collective motion, subtract it "
-            "(--subtract-drift, subtract_drift=True)",
+            "(rollers analyze --subtract-drift; [analysis] subtract_drift = true in the "
+            "experiment TOML; subtract_drift=True in Python)",
             UserWarning,
             stacklevel=2,
         )

@@ -14,6 +14,7 @@ import pkgutil
 import signal
 import sys
 import threading
+import warnings
 from collections.abc import Sequence
 
 from rollers.core import InputError, __version__
@@ -61,6 +62,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     previous = _terminate_like_ctrl_c()
+    shown = warnings.showwarning
+    warnings.showwarning = _one_line_warning(args.command)
     try:
         return int(args.func(args) or 0)
     except InputError as error:
@@ -81,8 +84,22 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"rollers {args.command}: error: {_os_message(error)}", file=sys.stderr)
         return 1
     finally:
+        warnings.showwarning = shown
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
+
+
+def _one_line_warning(command: str):
+    """A ``warnings.showwarning`` that prints ``rollers COMMAND: warning: MESSAGE``.
+
+    Warnings raised deep in the pipeline are advice to the user (drift, defaults assumed);
+    Python's default format shows a source path and a code line instead of the command.
+    """
+
+    def show(message, category, filename, lineno, file=None, line=None) -> None:
+        print(f"rollers {command}: warning: {message}", file=file or sys.stderr)
+
+    return show
 
 
 def _os_message(error: OSError) -> str:

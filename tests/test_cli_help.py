@@ -32,3 +32,25 @@ def test_track_help_gives_units():
     text = _commands()["track"].format_help()
     for phrase in ("um/px", "frames per second", "in px", "um/s", "-q, --quiet"):
         assert phrase in text, phrase
+
+
+def test_a_warning_from_deep_in_a_command_is_one_line_naming_the_command(monkeypatch, capsys):
+    import warnings
+
+    import rollers.cli as cli
+
+    def command(args):
+        warnings.warn("the ensemble drift makes 14% of the MSD", UserWarning, stacklevel=2)
+        return 0
+
+    parser = argparse.ArgumentParser(prog="rollers")
+    sub = parser.add_subparsers(dest="command")
+    sub.add_parser("run").set_defaults(func=command)
+    monkeypatch.setattr(cli, "build_parser", lambda: parser)
+    with warnings.catch_warnings():
+        warnings.simplefilter("always")
+        before = warnings.showwarning
+        assert cli.main(["run"]) == 0
+        assert warnings.showwarning is before  # restored for the caller of main()
+    err = capsys.readouterr().err
+    assert err == "rollers run: warning: the ensemble drift makes 14% of the MSD\n"
