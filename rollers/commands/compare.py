@@ -7,6 +7,7 @@ import json
 import shlex
 import sys
 
+from rollers.commands._options import add_quiet_flag
 from rollers.core import InputError
 from rollers.experiment import COMPARE_SOURCES, load_experiment
 
@@ -43,7 +44,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="simulate the model on the spot where the bundled reference curves are "
         "missing (default: that is an error)",
     )
-    parser.add_argument("--quiet", action="store_true", help="no progress bars")
+    add_quiet_flag(parser)
     parser.set_defaults(func=compare_command)
 
 

@@ -6,6 +6,7 @@ import argparse
 import shlex
 import sys
 
+from rollers.commands._options import add_quiet_flag
 from rollers.core import InputError
 from rollers.experiment import COMPARE_SOURCES, load_experiment
 
@@ -42,7 +43,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--no-compare", action="store_true", help="skip the comparison with the model"
     )
-    parser.add_argument("--quiet", action="store_true", help="no progress bars")
+    add_quiet_flag(parser)
     parser.add_argument(
         "--scheduler",
         metavar="tcp://HOST:PORT",

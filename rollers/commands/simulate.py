@@ -6,6 +6,7 @@ import argparse
 import dataclasses
 import sys
 
+from rollers.commands._options import add_quiet_flag
 from rollers.core import InputError, check_output_path, check_positive
 from rollers.simulate.params import ENGINES, SimParams
 
@@ -175,14 +176,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     units.add_argument(
         "--v0-um-s", type=float, default=None, metavar="UM_S", help="roller speed v0 in um/s"
     )
-    parser.add_argument(
-        "-q",
-        "--quiet",
-        "--no-progress",
-        dest="no_progress",
-        action="store_true",
-        help="no progress bar (it is shown only on a terminal anyway)",
-    )
+    add_quiet_flag(parser, dest="no_progress")
     parser.set_defaults(func=_main)
 
 

@@ -6,6 +6,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from rollers.commands._options import add_quiet_flag
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``sweep`` subcommand."""
@@ -34,14 +36,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--list", action="store_true", help="list the tasks and whether they are done; run none"
     )
-    parser.add_argument(
-        "-q",
-        "--quiet",
-        "--no-progress",
-        dest="no_progress",
-        action="store_true",
-        help="no progress bar (it is shown only on a terminal anyway)",
-    )
+    add_quiet_flag(parser, dest="no_progress")
     parser.set_defaults(func=_main)
 
 

@@ -8,6 +8,7 @@ import shutil
 import sys
 from pathlib import Path
 
+from rollers.commands._options import add_quiet_flag
 from rollers.core import (
     InputError,
     atomic_outputs,
@@ -109,14 +110,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="exposure / frame interval, for motion blur (0.5)",
     )
     parser.add_argument("--seed", type=int, default=0, metavar="N", help="random seed (0)")
-    parser.add_argument(
-        "-q",
-        "--quiet",
-        "--no-progress",
-        dest="no_progress",
-        action="store_true",
-        help="no progress bar (it is shown only on a terminal anyway)",
-    )
+    add_quiet_flag(parser, dest="no_progress")
     parser.set_defaults(func=run)
 
 

@@ -7,6 +7,7 @@ import shutil
 import sys
 import warnings
 
+from rollers.commands._options import add_quiet_flag
 from rollers.core import InputError, check_output_path
 
 
@@ -206,14 +207,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="FRAME",
         help="write an annotated PNG of FRAME with its features, no tracking",
     )
-    parser.add_argument(
-        "-q",
-        "--quiet",
-        "--no-progress",
-        dest="quiet",
-        action="store_true",
-        help="no progress bars (they are shown only on a terminal anyway)",
-    )
+    add_quiet_flag(parser)
     parser.set_defaults(func=run)
 
 
