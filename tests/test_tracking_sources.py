@@ -197,6 +197,71 @@ def test_camera_file_through_pims(tmp_path, monkeypatch, bead_frames):
         np.testing.assert_array_equal(movie[7], bead_frames[7])
 
 
+def _fake_nd2(stack: np.ndarray, axes: str, pixel_size_um: float):
+    """A stand-in for the nd2 package's ND2File API (nd2 cannot write .nd2 files)."""
+    import types
+
+    class ND2File:
+        def __init__(self, path):
+            self.sizes = dict(zip(axes, stack.shape, strict=True))  # ordered, as nd2's
+
+        def to_dask(self):
+            return stack
+
+        def voxel_size(self):
+            return types.SimpleNamespace(x=pixel_size_um, y=pixel_size_um, z=1.0)
+
+        def close(self):
+            pass
+
+    return types.SimpleNamespace(ND2File=ND2File)
+
+
+def _fake_czifile(stack: np.ndarray, axes: str):
+    """A stand-in for czifile's CziFile API (czifile cannot write .czi files)."""
+    import types
+
+    class CziFile:
+        def __init__(self, path):
+            self.axes = axes
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            return False
+
+        def asarray(self, out=None):
+            return stack
+
+    return types.SimpleNamespace(CziFile=CziFile)
+
+
+def test_nd2_file_read_by_its_axes_with_its_pixel_size(tmp_path, monkeypatch, bead_frames):
+    stack = np.stack([bead_frames, 255 - bead_frames], axis=1)  # T C Y X
+    monkeypatch.setitem(sys.modules, "nd2", _fake_nd2(stack, "TCYX", 0.35))
+    path = tmp_path / "movie.nd2"
+    path.write_bytes(b"\0")
+    with pytest.raises(InputError, match="--channel"):
+        open_movie(path)
+    with open_movie(path, channel=1) as movie:
+        assert movie.n_frames == 30 and movie.shape == bead_frames.shape[1:]
+        assert movie.pixel_size_um == pytest.approx(0.35)
+        np.testing.assert_array_equal(movie[7], 255 - bead_frames[7])
+
+
+def test_czi_file_read_by_its_axes_z_refused_unless_chosen(tmp_path, monkeypatch, bead_frames):
+    stack = np.stack([bead_frames, bead_frames // 2, bead_frames // 3], axis=1)[..., None]
+    monkeypatch.setitem(sys.modules, "czifile", _fake_czifile(stack, "TZYX0"))
+    path = tmp_path / "movie.czi"
+    path.write_bytes(b"\0")
+    with pytest.raises(InputError, match="--z"):
+        open_movie(path)
+    with open_movie(path, z=2) as movie:
+        assert movie.n_frames == 30 and movie.shape == bead_frames.shape[1:]
+        np.testing.assert_array_equal(movie[4], bead_frames[4] // 3)
+
+
 # --------------------------------------------------------------------------- issue 14
 
 
