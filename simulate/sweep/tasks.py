@@ -151,7 +151,7 @@ def analyse_table(
         ``n_particles``, ``n_realizations``, ``n_blocks``, ``error_blocks``,
         ``t_last``, ``msd_last``, ``alpha_last`` (mean alpha over the last decade).
     """
-    from rollers.analysis import local_exponent, msd_from_origin
+    from rollers.analysis import msd_from_origin
 
     labels, kind = _block_labels(table, n_blocks)
     times, sums, counts = None, [], []
@@ -166,20 +166,7 @@ def analyse_table(
             raise InputError("sweep analysis: the blocks of particles are sampled at different t")
         sums.append(msd["msd"].to_numpy(dtype=float) * msd["n"].to_numpy(dtype=float))
         counts.append(msd["n"].to_numpy(dtype=float))
-    sums_arr, counts_arr = np.array(sums), np.array(counts)
-    msd_mean = sums_arr.sum(axis=0) / counts_arr.sum(axis=0)
-    alpha = np.asarray(local_exponent(times, msd_mean), dtype=float)
-    msd_sem, alpha_sem = _jackknife(times, sums_arr, counts_arr, local_exponent)
-    curves = pd.DataFrame(
-        {
-            "t": times,
-            "msd": msd_mean,
-            "msd_sem": msd_sem,
-            "alpha": alpha,
-            "alpha_sem": alpha_sem,
-            "n": counts_arr.sum(axis=0),
-        }
-    )
+    curves = _block_curves(times, np.array(sums), np.array(counts))
     return curves, _summary(table, curves, len(sums), kind)
 
 
@@ -200,7 +187,6 @@ def analyse_time_average(
         ``n_blocks``, ``error_blocks``, ``t_last``, ``msd_last``, ``alpha_last`` (mean
         alpha over the last decade of lags).
     """
-    from rollers.analysis import local_exponent
 
     per_particle = msd.per_particle()
     groups = np.asarray(msd.groups)
@@ -213,19 +199,8 @@ def analyse_time_average(
     sums = np.array([per_particle[labels == b].sum(axis=0) for b in blocks])
     counts = np.array([np.full(len(msd.lag), float((labels == b).sum())) for b in blocks])
     times = np.asarray(msd.lag, dtype=float)
-    msd_mean = sums.sum(axis=0) / counts.sum(axis=0)
-    alpha = np.asarray(local_exponent(times, msd_mean), dtype=float)
-    msd_sem, alpha_sem = _jackknife(times, sums, counts, local_exponent)
-    curves = pd.DataFrame(
-        {
-            "t": times,
-            "msd": msd_mean,
-            "msd_sem": msd_sem,
-            "alpha": alpha,
-            "alpha_sem": alpha_sem,
-            "n": counts.sum(axis=0),
-        }
-    )
+    curves = _block_curves(times, sums, counts)
+    alpha, msd_mean = curves["alpha"].to_numpy(), curves["msd"].to_numpy()
     late = alpha[times >= times[-1] / 10]
     late = late[np.isfinite(late)]
     summary = {
@@ -236,6 +211,29 @@ def analyse_time_average(
         "alpha_last": float(late.mean()) if len(late) else float("nan"),
     }
     return curves, summary
+
+
+def _block_curves(times: np.ndarray, sums: np.ndarray, counts: np.ndarray) -> pd.DataFrame:
+    """MSD (pooled over blocks), its local exponent and their jackknife errors.
+
+    ``sums[b]`` and ``counts[b]`` are block ``b``'s summed squared displacements and
+    sample counts at every lag; both estimators of a sweep task end here.
+    """
+    from rollers.analysis import local_exponent
+
+    msd_mean = sums.sum(axis=0) / counts.sum(axis=0)
+    alpha = np.asarray(local_exponent(times, msd_mean), dtype=float)
+    msd_sem, alpha_sem = _jackknife(times, sums, counts, local_exponent)
+    return pd.DataFrame(
+        {
+            "t": times,
+            "msd": msd_mean,
+            "msd_sem": msd_sem,
+            "alpha": alpha,
+            "alpha_sem": alpha_sem,
+            "n": counts.sum(axis=0),
+        }
+    )
 
 
 def _block_labels(table: pd.DataFrame, n_blocks: int) -> tuple[np.ndarray, str]:
