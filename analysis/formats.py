@@ -95,68 +95,6 @@ class Calibration:
         return all(v is None for v in vars(self).values())
 
 
-def read_any_table(
-    path: str | os.PathLike[str],
-    *,
-    pixel_size: float | None = None,
-    fps: float | None = None,
-    length_unit: str | None = None,
-    time_unit: str | None = None,
-) -> pd.DataFrame:
-    """Read a trajectory table from any supported file (see the module docstring).
-
-    Parameters
-    ----------
-    path : path-like
-        The file.
-    pixel_size : float, optional
-        um per px. Positions without a unit of their own are then taken as px
-        (trackpy's convention).
-    fps : float, optional
-        Frames per second.
-    length_unit : {"um", "px"}, optional
-        The unit of ``x``, ``y`` when the file does not say it.
-    time_unit : {"s", "frame"}, optional
-        ``"frame"``: statistics per frame when no frame rate is known; ``"s"`` needs
-        ``fps`` (or a file that carries the frame interval).
-
-    Returns
-    -------
-    DataFrame
-        The trajectory table, validated.
-
-    Raises
-    ------
-    InputError
-        Unknown format, missing columns, a table without units and without calibration
-        (naming the flags), calibration given that contradicts the file's, an optional
-        reader not installed (naming the extra).
-    """
-    name = os.fspath(path)
-    if not os.path.exists(name):
-        raise InputError(f"{name}: no such file")
-    if os.path.isdir(name):
-        raise InputError(f"{name}: is a folder; expected a trajectory table file")
-    calibration = Calibration(pixel_size, fps, length_unit, time_unit)
-    suffix = Path(name).suffix.lower()
-    try:
-        if suffix == ".parquet":
-            return _read_parquet(name, calibration)
-        if suffix in (".csv", ".tsv", ".txt"):
-            return _read_csv(name, calibration)
-        if suffix in (".h5", ".hdf5", ".hdf"):
-            return _read_hdf(name, calibration)
-        if suffix == ".xml":
-            return _read_trackmate_xml(name, calibration)
-    except InputError as error:
-        message = str(error)
-        raise InputError(message if message.startswith(name) else f"{name}: {message}") from None
-    raise InputError(
-        f"{name}: unknown table format {suffix!r}; expected .parquet, .csv, .h5 (trackpy) or "
-        ".xml (TrackMate)"
-    )
-
-
 def read_table(
     path: str | os.PathLike[str],
     *,
@@ -187,14 +125,40 @@ def read_table(
     time_unit : {"s", "frame"}, optional
         ``"frame"`` for statistics per frame when no frame rate is known.
 
+    Returns
+    -------
+    DataFrame
+        The trajectory table, validated.
+
     Raises
     ------
     InputError
-        A table without units and without calibration (naming the flags), calibration
-        that contradicts the file's, a broken table (naming the column).
+        Unknown format, missing columns, a table without units and without calibration
+        (naming the flags), calibration that contradicts the file's, an optional reader
+        not installed (naming the extra).
     """
-    return read_any_table(
-        path, pixel_size=pixel_size, fps=fps, length_unit=length_unit, time_unit=time_unit
+    name = os.fspath(path)
+    if not os.path.exists(name):
+        raise InputError(f"{name}: no such file")
+    if os.path.isdir(name):
+        raise InputError(f"{name}: is a folder; expected a trajectory table file")
+    calibration = Calibration(pixel_size, fps, length_unit, time_unit)
+    suffix = Path(name).suffix.lower()
+    try:
+        if suffix == ".parquet":
+            return _read_parquet(name, calibration)
+        if suffix in (".csv", ".tsv", ".txt"):
+            return _read_csv(name, calibration)
+        if suffix in (".h5", ".hdf5", ".hdf"):
+            return _read_hdf(name, calibration)
+        if suffix == ".xml":
+            return _read_trackmate_xml(name, calibration)
+    except InputError as error:
+        message = str(error)
+        raise InputError(message if message.startswith(name) else f"{name}: {message}") from None
+    raise InputError(
+        f"{name}: unknown table format {suffix!r}; expected .parquet, .csv, .h5 (trackpy) or "
+        ".xml (TrackMate)"
     )
 
 
