@@ -25,6 +25,7 @@ import math
 
 import numba
 import numpy as np
+from rollers.lattice.segmentation.fast_kernels import _norm
 from rollers.lattice.segmentation.profile import Profile, delta_columns, delta_map
 from scipy import ndimage
 
@@ -82,7 +83,7 @@ def area_map(centres, radius, height, width, x_offset, y_offset):  # pragma: no 
                     c = gy * ncx + gx
                     for m in range(start[c], start[c + 1]):
                         k = members[m]
-                        d = math.hypot(x - centres[k, 0], y - centres[k, 1])
+                        d = _norm(x - centres[k, 0], y - centres[k, 1])
                         if d < radius - 0.75:
                             inside = True
                         elif d < radius + 0.75 and n_near < _MAX_NEAR:
@@ -101,7 +102,7 @@ def area_map(centres, radius, height, width, x_offset, y_offset):  # pragma: no 
                     best = 0.0
                     for q in range(n_near):
                         k = near[q]
-                        v = (radius - math.hypot(xx - centres[k, 0], yy - centres[k, 1])) / h
+                        v = (radius - _norm(xx - centres[k, 0], yy - centres[k, 1])) / h
                         if v + 0.5 > best:
                             best = v + 0.5
                     total += min(best, 1.0)
@@ -130,7 +131,7 @@ def stamp_area(centres, radius, height, width, x_offset, y_offset):  # pragma: n
         i1 = min(height - 1, math.ceil(cy + radius + 1))
         for i in range(i0, i1 + 1):
             for j in range(j0, j1 + 1):
-                d = math.hypot(j - cx, i - cy)
+                d = _norm(j - cx, i - cy)
                 if d < radius - 0.75:
                     full[i, j] = True
                     continue
@@ -140,7 +141,7 @@ def stamp_area(centres, radius, height, width, x_offset, y_offset):  # pragma: n
                     yy = i - 0.5 + (a + 0.5) * h - cy
                     for b in range(SUB):
                         xx = j - 0.5 + (b + 0.5) * h - cx
-                        v = (radius - math.hypot(xx, yy)) / h + 0.5
+                        v = (radius - _norm(xx, yy)) / h + 0.5
                         q = a * SUB + b
                         if v > best[i, j, q]:
                             best[i, j, q] = v
@@ -179,7 +180,7 @@ def stamped_jacobian(centres, movable, best, arg, x_offset, y_offset):  # pragma
                 b = t % SUB
                 dx = x_offset + j - 0.5 + (b + 0.5) * h - centres[k, 0]
                 dy = y_offset + i - 0.5 + (a + 0.5) * h - centres[k, 1]
-                d = math.hypot(dx, dy) + 1e-12
+                d = _norm(dx, dy) + 1e-12
                 out[slot[k], 0, i, j] += dx / (d * h) / n_sub
                 out[slot[k], 1, i, j] += dy / (d * h) / n_sub
     return out
@@ -256,8 +257,7 @@ def picture_model(
     height, width = int(shape[0]), int(shape[1])
     x0, y0 = map(float, offset)
     if height * width > 250_000:
-        area = area_map(_c(centres), float(radius), height, width, x0, y0)
-        model = ndimage.gaussian_filter(area, sigma, mode="nearest", truncate=4.0)
+        model = _blurred_area(_c(centres), float(radius), float(sigma), height, width, x0, y0)
     else:
         area, _, _ = stamp_area(_c(centres), float(radius), height, width, x0, y0)
         model = blur(area, sigma)
@@ -265,6 +265,27 @@ def picture_model(
         values, step = profile.values, profile.step
         model += delta_map(_c(centres), values, step, height, width, x0, y0)[0]
     return model
+
+
+def _blurred_area(centres, radius, sigma, height, width, x0, y0) -> np.ndarray:
+    """``G_sigma * A`` on a whole picture. The last one is kept (until
+    :func:`forget_picture_model`): a segmentation asks for the same discs' map several
+    times in a row (profile, calibration, first exact round: 0.5-0.8 s each at 2048^2)."""
+    key = (centres.tobytes(), radius, sigma, height, width, x0, y0)
+    entry = _LAST_PICTURE_MODEL[0]
+    if entry is None or entry[0] != key:
+        area = area_map(centres, radius, height, width, x0, y0)
+        entry = (key, ndimage.gaussian_filter(area, sigma, mode="nearest", truncate=4.0))
+        _LAST_PICTURE_MODEL[0] = entry
+    return entry[1].copy()
+
+
+_LAST_PICTURE_MODEL: list = [None]
+
+
+def forget_picture_model() -> None:
+    """Drop the picture model kept by :func:`picture_model` (memory of one picture)."""
+    _LAST_PICTURE_MODEL[0] = None
 
 
 def fit_psf_sigma(

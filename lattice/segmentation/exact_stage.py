@@ -15,8 +15,9 @@ from rollers.lattice.segmentation.exact_model import (
     gaussian_kernel,
     picture_model,
 )
+from rollers.lattice.segmentation.fast_fit import gain_convolution
 from rollers.lattice.segmentation.hidden import visible_edge_fractions
-from rollers.lattice.segmentation.profile import Profile
+from rollers.lattice.segmentation.profile import Profile, delta_map
 from scipy import ndimage
 from scipy.spatial import cKDTree
 from skimage.feature import peak_local_max
@@ -187,27 +188,23 @@ def _addition_gain(coverage, model, radius, sigma, profile=None) -> np.ndarray:
     """Squared-misfit drop of one more disc at each pixel, the others held: a disc ``K``
     (the exact model of one disc) changes the model by about ``(1 - M) K``, so the gain is
     ``2 K * [r (1 - M)] - K^2 * (1 - M)^2`` (``*``: convolution, ``K`` symmetric)."""
-    from scipy.signal import fftconvolve
-
     half = math.ceil(radius + 4.0 * sigma + 1.0)
     if profile is not None:
         half = max(half, math.ceil(profile.reach))
     one = np.zeros((1, 2))
     kernel = picture_model(one, radius, sigma, (2 * half + 1,) * 2, (-half, -half), profile)
     free = 1.0 - model
-    first = fftconvolve((coverage - model) * free, kernel, mode="same")
-    return 2.0 * first - fftconvolve(free * free, kernel**2, mode="same")
+    return gain_convolution((coverage - model) * free, free * free, kernel)
 
 
 def _edge_residual(coverage, centres, radius, sigma, profile):
     """The picture model and its residual outside the union's deep interior (zero there:
     it does not vote, see :class:`Crop`)."""
     plain = picture_model(centres, radius, sigma, coverage.shape)
-    model = (
-        plain
-        if profile is None
-        else picture_model(centres, radius, sigma, coverage.shape, profile=profile)
-    )
+    model = plain
+    if profile is not None:  # picture_model(..., profile=profile), without a second A
+        delta = delta_map(_c(centres), profile.values, profile.step, *coverage.shape, 0.0, 0.0)
+        model = plain + delta[0]
     return model, np.where(plain < DEEP_INTERIOR, coverage - model, 0.0)
 
 

@@ -47,8 +47,10 @@ def refine(
         start = cKDTree(changed).query(centres, distance_upper_bound=reach)[0] < np.inf
     elif changed is not None:
         start = np.zeros(len(centres), dtype=bool)
+    logfree = None
     for _outer in range(4):
-        logfree = model.log_free_map(centres, active, radius, s, *coverage.shape)
+        if logfree is None:
+            logfree = model.log_free_map(centres, active, radius, s, *coverage.shape)
         moving = start.copy()
         for _ in range(sweeps):
             order = np.flatnonzero(moving).astype(np.int64)
@@ -64,7 +66,7 @@ def refine(
             moving = (neighbours @ moved) > 0
         if not fit_globals:
             break
-        new_radius, new_s = _global_step(
+        new_radius, new_s, accepted = _global_step(
             coverage, centres, active, radius, s, logfree, estimate_radius
         )
         # a change of R or s far below the centre tolerance moves no centre by more than it
@@ -73,6 +75,7 @@ def refine(
         if abs(new_radius - radius) > 0.02 or abs(new_s - s) > 0.02:
             start = np.ones(len(centres), dtype=bool)  # a new R or s moves every disc
         radius, s = new_radius, new_s
+        logfree = accepted  # the map of the new R and s (None: unchanged, recomputed)
         if converged:
             break
     return centres, radius, s
@@ -91,7 +94,9 @@ def _neighbour_matrix(centres: np.ndarray, reach: float):
 
 
 def _global_step(coverage, centres, active, radius, s, logfree, estimate_radius):
-    """Damped Gauss-Newton step of (R, s), or of s alone when R is given; cost checked."""
+    """Damped Gauss-Newton step of (R, s), or of s alone when R is given; cost checked.
+
+    Returns the new ``(R, s)`` and their ``L`` map (None when the step was refused)."""
     normal, rhs = model.global_normal_equations(centres, active, radius, s, coverage, logfree)
     cost = model.squared_residual(coverage, logfree)
     if estimate_radius:
@@ -105,9 +110,9 @@ def _global_step(coverage, centres, active, radius, s, logfree, estimate_radius)
         trial_s = min(max(s + step[1], 0.3), 5.0)
         trial = model.log_free_map(centres, active, trial_radius, trial_s, *coverage.shape)
         if model.squared_residual(coverage, trial) < cost:
-            return trial_radius, trial_s
+            return trial_radius, trial_s, trial
         step = 0.5 * step
-    return radius, s
+    return radius, s, None
 
 
 def remove_weak(coverage, centres, radius, s, threshold) -> tuple[np.ndarray, int]:
@@ -125,28 +130,38 @@ def remove_weak(coverage, centres, radius, s, threshold) -> tuple[np.ndarray, in
     return centres[active], int(removed)
 
 
-def _convolve_same(image: np.ndarray, kernel: np.ndarray) -> np.ndarray:
-    """``scipy.signal.fftconvolve(image, kernel, mode="same")`` for odd square kernels,
-    through scipy.fft (scipy.signal alone costs a second of import)."""
+def free_map(coverage, centres, radius, s) -> np.ndarray:
+    """``L = sum_i log(1 - c_i)`` of every disc of ``centres`` over the picture."""
+    centres = np.ascontiguousarray(centres, dtype=np.float64).reshape(-1, 2)
+    active = np.ones(len(centres), dtype=np.bool_)
+    return model.log_free_map(centres, active, radius, s, *coverage.shape)
+
+
+def gain_convolution(first: np.ndarray, second: np.ndarray, kernel: np.ndarray) -> np.ndarray:
+    """``2 K * first - K^2 * second`` (``*``: ``mode="same"`` convolution, ``K`` odd,
+    square and symmetric) with one inverse FFT for both terms."""
     half = kernel.shape[0] // 2
-    shape = [fft.next_fast_len(n + 2 * half, real=True) for n in image.shape]
-    product = fft.rfft2(image, shape) * fft.rfft2(kernel, shape)
-    full = fft.irfft2(product, shape)
-    return full[half : half + image.shape[0], half : half + image.shape[1]]
+    shape = [fft.next_fast_len(n + 2 * half, real=True) for n in first.shape]
+    spectrum = fft.rfft2(first, shape) * fft.rfft2(2.0 * kernel, shape)
+    spectrum -= fft.rfft2(second, shape) * fft.rfft2(kernel**2, shape)
+    full = fft.irfft2(spectrum, shape)
+    return full[half : half + first.shape[0], half : half + first.shape[1]]
 
 
 def split_pairs(
-    coverage, centres, radius, s, threshold, changed=None
+    coverage, centres, radius, s, threshold, changed=None, logfree=None
 ) -> tuple[np.ndarray, np.ndarray]:
     """Replace each disc that two close discs explain better by that pair (see
     :func:`lattice.segmentation.fast_kernels.split_gains`); the next refit and removal decide.
     ``changed`` (positions of the last round's changes) limits the trials to the discs
-    within ``3 R`` of them (the others were tried on the same picture model); None: all."""
+    within ``3 R`` of them (the others were tried on the same picture model); None: all.
+    ``logfree``: the ``L`` map of ``centres`` when the caller has it (see :func:`free_map`)."""
     if len(centres) == 0:
         return centres, np.zeros((0, 2))
     centres = np.ascontiguousarray(centres, dtype=np.float64)
     active = np.ones(len(centres), dtype=np.bool_)
-    logfree = model.log_free_map(centres, active, radius, s, *coverage.shape)
+    if logfree is None:
+        logfree = free_map(coverage, centres, radius, s)
     tried = active.copy()
     if changed is not None:
         from scipy.spatial import cKDTree
@@ -167,21 +182,13 @@ def split_pairs(
     return centres[~chosen], pairs
 
 
-def _gain_peaks(coverage, centres, radius, s, threshold) -> np.ndarray:
+def _gain_peaks(coverage, centres, radius, s, threshold, logfree) -> np.ndarray:
     """Positions where one more disc lowers the squared residual by more than ``threshold``.
 
     For the product model a new disc ``K`` at ``q`` changes the model by ``(1 - M) K``, so
     the exact gain is ``2 (K * [r (1 - M)])(q) - (K^2 * (1 - M)^2)(q)`` (``*``: correlation),
-    computed at every pixel by FFT.
+    computed at every pixel by FFT (``logfree``: the ``L`` map of ``centres``).
     """
-    active = np.ones(len(centres), dtype=np.bool_)
-    logfree = model.log_free_map(
-        np.ascontiguousarray(centres, dtype=np.float64).reshape(-1, 2),
-        active,
-        radius,
-        s,
-        *coverage.shape,
-    )
     free = np.exp(logfree)  # 1 - M
     resid = coverage - (1.0 - free)
     reach = math.ceil(radius + 4 * s + 1)
@@ -191,7 +198,7 @@ def _gain_peaks(coverage, centres, radius, s, threshold) -> np.ndarray:
     pad = math.ceil(radius)
     first = np.pad(resid * free, pad)
     second = np.pad(free * free, pad)
-    gain = 2.0 * _convolve_same(first, kernel) - _convolve_same(second, kernel**2)
+    gain = gain_convolution(first, second, kernel)
     peaks = peak_local_max(
         gain, min_distance=max(1, int(radius / 3)), threshold_abs=threshold, exclude_border=False
     )
@@ -212,23 +219,18 @@ def _gain_peaks(coverage, centres, radius, s, threshold) -> np.ndarray:
     return positions[keep].reshape(-1, 2)
 
 
-def proposals(coverage, centres, radius, s, threshold) -> np.ndarray:
+def proposals(coverage, centres, radius, s, threshold, logfree=None) -> np.ndarray:
     """New discs: gain-map peaks, and Hough peaks of the unexplained post area.
 
     The residual Hough transform votes with the edges of the positive residual: the
     exposed arc of a post that no disc explains points at its centre even when
     neighbouring discs have drifted over most of its area (where the gain of a new disc
-    with the others held fixed is small).
+    with the others held fixed is small). ``logfree``: the ``L`` map of ``centres`` when
+    the caller has it (see :func:`free_map`).
     """
-    gain = _gain_peaks(coverage, centres, radius, s, threshold)
-    active = np.ones(len(centres), dtype=np.bool_)
-    logfree = model.log_free_map(
-        np.ascontiguousarray(centres, dtype=np.float64).reshape(-1, 2),
-        active,
-        radius,
-        s,
-        *coverage.shape,
-    )
+    if logfree is None:
+        logfree = free_map(coverage, centres, radius, s)
+    gain = _gain_peaks(coverage, centres, radius, s, threshold, logfree)
     unexplained = np.clip(coverage - (1.0 - np.exp(logfree)), 0.0, None)
     seeds = hough_seeds(unexplained, radius, min_votes=RESIDUAL_VOTES)
     if len(seeds) and len(centres):

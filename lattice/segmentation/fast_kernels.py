@@ -45,6 +45,13 @@ _TABLE_SCALE = _TABLE_STEPS / (2.0 * _BAND)
 
 
 @numba.njit(cache=True, inline="always")
+def _norm(dx, dy):  # pragma: no cover - numba
+    """``|(dx, dy)|``: ``math.hypot`` guards against overflow, which pixel offsets never
+    reach, at 2.5x the cost of the square root (most of the kernels' time is distances)."""
+    return math.sqrt(dx * dx + dy * dy)
+
+
+@numba.njit(cache=True, inline="always")
 def _table(values, u):  # pragma: no cover - numba
     """Linear interpolation of a band table at ``u`` in ``[-_BAND, _BAND]``."""
     position = (u + _BAND) * _TABLE_SCALE
@@ -99,7 +106,7 @@ def log_free_map(centres, active, radius, s, height, width):  # pragma: no cover
         i0, i1, j0, j1 = _bounds(x, y, reach, height, width)
         for i in range(i0, i1 + 1):
             for j in range(j0, j1 + 1):
-                out[i, j] += _log_free(math.hypot(j - x, i - y), radius, s)
+                out[i, j] += _log_free(_norm(j - x, i - y), radius, s)
     return out
 
 
@@ -128,7 +135,7 @@ def sweep_centres(centres, active, radius, s, cobs, logfree, order, damping, max
             for j in range(j0, j1 + 1):
                 dx = j - x
                 dy = i - y
-                d = math.hypot(dx, dy)
+                d = _norm(dx, dy)
                 if abs(d - radius) > band or d < 1e-9:
                     continue
                 u = (d - radius) / s
@@ -178,8 +185,8 @@ def _cost_change(x0, y0, x1, y1, radius, s, cobs, logfree):  # pragma: no cover 
     band = _BAND * s
     for i in range(i0, i1 + 1):
         for j in range(j0, j1 + 1):
-            d0 = math.hypot(j - x0, i - y0)
-            d1 = math.hypot(j - x1, i - y1)
+            d0 = _norm(j - x0, i - y0)
+            d1 = _norm(j - x1, i - y1)
             if (d0 - radius > band and d1 - radius > band) or (
                 radius - d0 > band and radius - d1 > band
             ):
@@ -208,8 +215,8 @@ def _move(x0, y0, x1, y1, radius, s, logfree):  # pragma: no cover - numba
     band = _BAND * s
     for i in range(i0, i1 + 1):
         for j in range(j0, j1 + 1):
-            d0 = math.hypot(j - x0, i - y0)
-            d1 = math.hypot(j - x1, i - y1)
+            d0 = _norm(j - x0, i - y0)
+            d1 = _norm(j - x1, i - y1)
             if (d0 - radius > band and d1 - radius > band) or (
                 radius - d0 > band and radius - d1 > band
             ):
@@ -227,7 +234,7 @@ def removal_cost(k, centres, radius, s, cobs, logfree):  # pragma: no cover - nu
     change = 0.0
     for i in range(i0, i1 + 1):
         for j in range(j0, j1 + 1):
-            lg = _log_free(math.hypot(j - x, i - y), radius, s)
+            lg = _log_free(_norm(j - x, i - y), radius, s)
             if lg == 0.0:
                 continue
             m0 = 1.0 - math.exp(logfree[i, j])
@@ -245,7 +252,7 @@ def add_disc(x, y, radius, s, logfree, sign):  # pragma: no cover - numba
     i0, i1, j0, j1 = _bounds(x, y, radius + _BAND * s + 1.0, height, width)
     for i in range(i0, i1 + 1):
         for j in range(j0, j1 + 1):
-            logfree[i, j] += sign * _log_free(math.hypot(j - x, i - y), radius, s)
+            logfree[i, j] += sign * _log_free(_norm(j - x, i - y), radius, s)
 
 
 @numba.njit(cache=True)
@@ -282,7 +289,7 @@ def global_normal_equations(centres, active, radius, s, cobs, logfree):  # pragm
         i0, i1, j0, j1 = _bounds(x, y, reach, height, width)
         for i in range(i0, i1 + 1):
             for j in range(j0, j1 + 1):
-                d = math.hypot(j - x, i - y)
+                d = _norm(j - x, i - y)
                 if abs(d - radius) > band:
                     continue
                 lg = _log_free(d, radius, s)
@@ -326,7 +333,7 @@ def radius_steps(centres, active, radius, s, cobs, logfree):  # pragma: no cover
         b = 0.0
         for i in range(i0, i1 + 1):
             for j in range(j0, j1 + 1):
-                d = math.hypot(j - x, i - y)
+                d = _norm(j - x, i - y)
                 if abs(d - radius) > band:
                     continue
                 lg = _log_free(d, radius, s)
@@ -408,7 +415,7 @@ def split_gains(
             changes = np.zeros(n_deltas)
             for i in range(i0, i1 + 1):
                 for j in range(j0, j1 + 1):
-                    d = math.hypot(j - x, i - y)
+                    d = _norm(j - x, i - y)
                     if abs(d - radius) > reach_band:
                         continue  # no edge of the three discs comes here
                     lg = _log_free(d, radius, s)
@@ -417,8 +424,8 @@ def split_gains(
                     for t in range(n_deltas):
                         dx = deltas[t] * ex
                         dy = deltas[t] * ey
-                        lga = _log_free(math.hypot(j - x + dx, i - y + dy), radius, s)
-                        lgb = _log_free(math.hypot(j - x - dx, i - y - dy), radius, s)
+                        lga = _log_free(_norm(j - x + dx, i - y + dy), radius, s)
+                        lgb = _log_free(_norm(j - x - dx, i - y - dy), radius, s)
                         if lg == lga and lg == lgb and (lg == 0.0 or lg == _LOG_FLOOR):
                             continue  # outside all three, or inside all three
                         m1 = 1.0 - others * math.exp(lga + lgb)

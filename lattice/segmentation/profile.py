@@ -30,6 +30,7 @@ from dataclasses import dataclass
 
 import numba
 import numpy as np
+from rollers.lattice.segmentation.fast_kernels import _norm
 from scipy.spatial import cKDTree
 
 PROFILE_STEP = 0.25  # px per bin of the distance to the centre
@@ -142,7 +143,7 @@ def delta_map(centres, values, step, height, width, x_offset, y_offset):  # prag
         i1 = min(height - 1, math.ceil(cy + reach))
         for i in range(i0, i1 + 1):
             for j in range(j0, j1 + 1):
-                d = math.hypot(j - cx, i - cy)
+                d = _norm(j - cx, i - cy)
                 if d < distance[i, j]:
                     distance[i, j] = d
                     nearest[i, j] = k
@@ -180,7 +181,7 @@ def delta_columns(nearest, slope, centres, slots, pad, x_offset, y_offset):  # p
                 continue
             dx = x_offset + j - centres[k, 0]
             dy = y_offset + i - centres[k, 1]
-            d = math.hypot(dx, dy) + 1e-12
+            d = _norm(dx, dy) + 1e-12
             row = (i - pad) * inner_w + (j - pad)
             # d/dx_k of Delta(|p - x_k|) = -Delta'(d) (p_x - x_k) / d
             out[row, 2 * slots[k]] = -slope[i, j] * dx / d

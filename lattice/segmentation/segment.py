@@ -46,6 +46,7 @@ from rollers.lattice.segmentation import fast_kernels as model
 from rollers.lattice.segmentation import hidden as hidden_posts
 from rollers.lattice.segmentation.fast_fit import (
     ADD_FRACTION,
+    free_map,
     proposals,
     refine,
     remove_weak,
@@ -162,16 +163,19 @@ def segment_posts(
             frame, pixel_size_um, post_radius_um, interaction_range_um, None, reason
         )
     coverage, used_polarity, noise = flat
-    fit = _fit_discs(
-        coverage,
-        radius_px,
-        noise,
-        min_exposed_fraction,
-        max_rounds,
-        progress,
-        int(exact_rounds),
-        bool(own_profile),
-    )
+    try:
+        fit = _fit_discs(
+            coverage,
+            radius_px,
+            noise,
+            min_exposed_fraction,
+            max_rounds,
+            progress,
+            int(exact_rounds),
+            bool(own_profile),
+        )
+    finally:
+        exact_model.forget_picture_model()
     if fit["centres"].shape[0] == 0:
         reason = "two intensity levels, but no post-sized disc fits them"
         return empty_result(
@@ -266,11 +270,14 @@ def _fit_discs(
         # propose generously (a disc between two close posts hides most of their gain,
         # and neighbours that drifted over a hidden post hide it): the refit and the
         # removal of the next round decide
-        added = proposals(coverage, centres, radius, s, ADD_FRACTION * threshold)
+        logfree = free_map(coverage, centres, radius, s)  # shared by the two below
+        added = proposals(coverage, centres, radius, s, ADD_FRACTION * threshold, logfree)
         # every disc in the first rounds (the edge width s is fitted from round 2 on),
         # then only around the last changes
         near = changed if round_index >= 2 else None
-        kept, pairs = split_pairs(coverage, centres, radius, s, ADD_FRACTION * threshold, near)
+        kept, pairs = split_pairs(
+            coverage, centres, radius, s, ADD_FRACTION * threshold, near, logfree
+        )
         info["added"] += len(added)
         info["removed"] += removed
         info["split"] += len(pairs) // 2
