@@ -26,7 +26,13 @@ import math
 import numba
 import numpy as np
 from rollers.lattice.segmentation.fast_kernels import _norm
-from rollers.lattice.segmentation.profile import Profile, delta_columns, delta_map
+from rollers.lattice.segmentation.profile import (
+    Profile,
+    delta_columns,
+    delta_map,
+    delta_onto,
+    nearest_fixed,
+)
 from scipy import ndimage
 
 SUB = 4  # sub-samples per pixel side in the area coverage
@@ -111,18 +117,11 @@ def area_map(centres, radius, height, width, x_offset, y_offset):  # pragma: no 
 
 
 @numba.njit(cache=True)
-def stamp_area(centres, radius, height, width, x_offset, y_offset):  # pragma: no cover - numba
-    """``A`` on a crop by stamping each disc over its own box, and, per sub-sample, the
-    ramp value and the disc that sets it (for :func:`stamped_jacobian`).
-
-    Same values as :func:`area_map`; faster on crops, where each pixel meets few discs.
-    """
-    n_sub = SUB * SUB
-    best = np.zeros((height, width, n_sub))
-    arg = np.full((height, width, n_sub), -1, dtype=np.int32)
-    full = np.zeros((height, width), dtype=np.bool_)
+def _stamp_discs(centres, which, radius, best, arg, full, x_offset, y_offset):  # pragma: no cover
+    """Stamp the discs ``which`` of ``centres`` into the buffers of :func:`stamp_area`."""
+    height, width = full.shape
     h = 1.0 / SUB
-    for k in range(centres.shape[0]):
+    for k in which:
         cx = centres[k, 0] - x_offset
         cy = centres[k, 1] - y_offset
         j0 = max(0, math.floor(cx - radius - 1))
@@ -146,6 +145,12 @@ def stamp_area(centres, radius, height, width, x_offset, y_offset):  # pragma: n
                         if v > best[i, j, q]:
                             best[i, j, q] = v
                             arg[i, j, q] = k
+
+
+@numba.njit(cache=True)
+def _finish_area(best, arg, full):  # pragma: no cover - numba
+    """``A`` from the stamped buffers (saturated pixels: no centre moves them)."""
+    height, width, n_sub = best.shape
     area = np.zeros((height, width))
     for i in range(height):
         for j in range(width):
@@ -157,7 +162,44 @@ def stamp_area(centres, radius, height, width, x_offset, y_offset):  # pragma: n
             for q in range(n_sub):
                 total += min(best[i, j, q], 1.0)
             area[i, j] = total / n_sub
-    return area, best, arg
+    return area
+
+
+@numba.njit(cache=True)
+def stamp_area(centres, radius, height, width, x_offset, y_offset):  # pragma: no cover - numba
+    """``A`` on a crop by stamping each disc over its own box, and, per sub-sample, the
+    ramp value and the disc that sets it (for :func:`stamped_jacobian`).
+
+    Same values as :func:`area_map`; faster on crops, where each pixel meets few discs.
+    """
+    best = np.zeros((height, width, SUB * SUB))
+    arg = np.full((height, width, SUB * SUB), -1, dtype=np.int32)
+    full = np.zeros((height, width), dtype=np.bool_)
+    which = np.arange(centres.shape[0])
+    _stamp_discs(centres, which, radius, best, arg, full, x_offset, y_offset)
+    return _finish_area(best, arg, full), best, arg
+
+
+@numba.njit(cache=True)
+def stamp_fixed(centres, fixed, radius, height, width, x_offset, y_offset):  # pragma: no cover
+    """The buffers of :func:`stamp_area` with only the discs ``fixed`` stamped (a refit
+    stamps them once; :func:`stamp_onto` adds the moving discs at every trial)."""
+    best = np.zeros((height, width, SUB * SUB))
+    arg = np.full((height, width, SUB * SUB), -1, dtype=np.int32)
+    full = np.zeros((height, width), dtype=np.bool_)
+    _stamp_discs(centres, fixed, radius, best, arg, full, x_offset, y_offset)
+    return best, arg, full
+
+
+@numba.njit(cache=True)
+def stamp_onto(centres, moving, radius, fixed_best, fixed_arg, fixed_full, x_offset, y_offset):
+    """:func:`stamp_area` of ``centres`` from the buffers of :func:`stamp_fixed` (every
+    disc not in ``moving``), stamping only the discs ``moving``."""  # pragma: no cover
+    best = fixed_best.copy()
+    arg = fixed_arg.copy()
+    full = fixed_full.copy()
+    _stamp_discs(centres, moving, radius, best, arg, full, x_offset, y_offset)
+    return _finish_area(best, arg, full), best, arg
 
 
 @numba.njit(cache=True)
@@ -374,36 +416,47 @@ class Crop:
         # disc model draws for sure (domes, dark centres). A pixel votes when it is off the
         # deep interior of the discs as cut or of the discs as they are now, so that a
         # change which uncovers a pixel pays for it
-        offset = (float(self.j0), float(self.i0))
-        area = stamp_area(_c(self.centres), float(radius), *self.data.shape, *offset)[0]
-        self._initial_band = (blur(area, sigma)[self._inner_rect] < DEEP_INTERIOR).ravel()
+        model, plain, _ = self._model(self.centres)
+        self._initial_band = (plain[self._inner_rect] < DEEP_INTERIOR).ravel()
+        resid = (self.data - model)[self._inner_rect].ravel()[self._initial_band]
+        self._initial_misfit = float(resid @ resid)  # every caller asks for it first
 
     def misfit(self, centres: np.ndarray) -> float:
+        if np.array_equal(centres, self.centres):
+            return self._initial_misfit
         return self._stamped(centres)[0]
 
-    def _stamped(self, centres: np.ndarray):
+    def _stamped(self, centres: np.ndarray, fixed=None):
         """The misfit, the inner residual and the buffers of :func:`stamp_area` and
         :func:`delta_map` (for the Jacobian of the next Gauss-Newton step: one stamping per
-        accepted step)."""
-        model, plain, buffers = self._model(centres)
+        accepted step). ``fixed``: :meth:`_fixed_buffers` of the discs that do not move."""
+        model, plain, buffers = self._model(centres, fixed)
         band = self._initial_band | (plain[self._inner_rect] < DEEP_INTERIOR).ravel()
         resid = (self.data - model)[self._inner_rect].ravel()[band]
         return float(resid @ resid), resid, (*buffers, band)
 
-    def _model(self, centres: np.ndarray):
+    def _model(self, centres: np.ndarray, fixed=None):
         """The picture model on the crop, the blurred discs alone, and the buffers of
-        :func:`stamp_area` and :func:`delta_map`."""
+        :func:`stamp_area` and :func:`delta_map` (from ``fixed``, :meth:`_fixed_buffers`,
+        when given: only the moving discs are drawn)."""
         offset = (float(self.j0), float(self.i0))
         centres = _c(centres)
-        area, best, arg = stamp_area(centres, float(self.radius), *self.data.shape, *offset)
+        radius = float(self.radius)
+        if fixed is None:
+            area, best, arg = stamp_area(centres, radius, *self.data.shape, *offset)
+        else:
+            area, best, arg = stamp_onto(centres, fixed[0], radius, *fixed[1:4], *offset)
         plain = blur(area, self.sigma)
         model = plain
         nearest = slope = None
         if self.profile is not None:
-            step = self.profile.step
-            delta, nearest, slope = delta_map(
-                centres, self.profile.values, step, *self.data.shape, *offset
-            )
+            values, step = self.profile.values, self.profile.step
+            if fixed is None:
+                delta, nearest, slope = delta_map(centres, values, step, *self.data.shape, *offset)
+            else:
+                delta, nearest, slope = delta_onto(
+                    centres, fixed[0], values, step, *fixed[4:6], *offset
+                )
             model = plain + delta
         return model, plain, (best, arg, nearest, slope)
 
@@ -425,10 +478,26 @@ class Crop:
         pad = self._inner_rect[0].start
         return _blurred_columns(jac, boxes, gaussian_kernel(self.sigma), pad)
 
+    def _fixed_buffers(self, centres: np.ndarray, movable: np.ndarray) -> tuple:
+        """The moving discs, and the buffers of :func:`stamp_fixed` and
+        :func:`nearest_fixed` of the others: a refit draws the discs it holds once."""
+        offset = (float(self.j0), float(self.i0))
+        centres = _c(centres)
+        moving = np.unique(np.asarray(movable, dtype=np.int64))
+        held = np.setdiff1d(np.arange(len(centres)), moving)
+        shape = self.data.shape
+        buffers = stamp_fixed(centres, held, float(self.radius), *shape, *offset)
+        nearest = (None, None)
+        if self.profile is not None:
+            values, step = self.profile.values, self.profile.step
+            nearest = nearest_fixed(centres, held, values, step, *shape, *offset)
+        return (moving, *buffers, *nearest)
+
     def refit(self, centres: np.ndarray, movable: np.ndarray, iterations: int = 5) -> float:
         """Gauss-Newton on the ``movable`` rows of ``centres`` (in place); the misfit."""
         offset = (float(self.j0), float(self.i0))
-        cost, resid, buffers = self._stamped(centres)
+        fixed = self._fixed_buffers(centres, movable)
+        cost, resid, buffers = self._stamped(centres, fixed)
         damping = 1e-3
         slots = np.full(len(centres), -1, dtype=np.int64)
         slots[movable] = np.arange(len(movable))
@@ -450,7 +519,7 @@ class Crop:
                 step = np.clip(step, -0.3 * self.radius, 0.3 * self.radius)
                 trial = centres.copy()
                 trial[movable] += step.reshape(-1, 2)
-                stamped = self._stamped(trial)
+                stamped = self._stamped(trial, fixed)
                 new_cost = stamped[0]
                 if new_cost < cost:
                     centres[movable] = trial[movable]

@@ -122,9 +122,7 @@ def remove_weak(coverage, centres, radius, s, threshold) -> tuple[np.ndarray, in
     centres = np.ascontiguousarray(centres, dtype=np.float64)
     active = np.ones(len(centres), dtype=np.bool_)
     logfree = model.log_free_map(centres, active, radius, s, *coverage.shape)
-    costs = np.array(
-        [model.removal_cost(k, centres, radius, s, coverage, logfree) for k in range(len(centres))]
-    )
+    costs = model.removal_costs(centres, radius, s, coverage, logfree)
     order = np.argsort(costs).astype(np.int64)
     removed = model.prune(centres, active, order, radius, s, coverage, logfree, threshold)
     return centres[active], int(removed)

@@ -246,6 +246,15 @@ def removal_cost(k, centres, radius, s, cobs, logfree):  # pragma: no cover - nu
 
 
 @numba.njit(cache=True)
+def removal_costs(centres, radius, s, cobs, logfree):  # pragma: no cover - numba
+    """:func:`removal_cost` of every disc."""
+    out = np.empty(centres.shape[0])
+    for k in range(centres.shape[0]):
+        out[k] = removal_cost(k, centres, radius, s, cobs, logfree)
+    return out
+
+
+@numba.njit(cache=True)
 def add_disc(x, y, radius, s, logfree, sign):  # pragma: no cover - numba
     """Add (sign = +1) or remove (sign = -1) one disc from ``logfree`` in place."""
     height, width = logfree.shape
@@ -295,7 +304,7 @@ def global_normal_equations(centres, active, radius, s, cobs, logfree):  # pragm
                 lg = _log_free(d, radius, s)
                 other = math.exp(logfree[i, j] - lg)
                 u = (radius - d) / s
-                phi = other * _INV_SQRT_2PI * math.exp(-0.5 * u * u)
+                phi = other * _table(_PDF, u)  # phi is even: the table of (d - R) / s serves
                 jac_r[i, j] += phi / s
                 jac_s[i, j] -= phi * u / s
     normal = np.zeros((2, 2))

@@ -93,10 +93,11 @@ def _poly_surface(image: np.ndarray, where: np.ndarray, degree: int) -> np.ndarr
     u = 2.0 * np.arange(width) / max(width - 1, 1) - 1.0
     v = 2.0 * np.arange(height) / max(height - 1, 1) - 1.0
     powers = [(a, b) for a in range(degree + 1) for b in range(degree + 1 - a)]
-    surface = np.zeros((height, width))
+    table = np.zeros((degree + 1, degree + 1))  # table[b, a]: coefficient of u^a v^b
     for c, (a, b) in zip(coef, powers, strict=True):
-        surface += c * np.outer(v**b, u**a)
-    return surface
+        table[b, a] = c
+    exponents = np.arange(degree + 1)
+    return (v[:, None] ** exponents) @ table @ (u[:, None] ** exponents).T
 
 
 def _one_sign(step: np.ndarray) -> bool:

@@ -125,16 +125,12 @@ def learn_profile(
 
 
 @numba.njit(cache=True)
-def delta_map(centres, values, step, height, width, x_offset, y_offset):  # pragma: no cover
-    """``Delta(d_nearest)`` on a crop, the nearest disc of each pixel (-1: none within the
-    profile's reach) and ``Delta'(d)`` there."""
-    out = np.zeros((height, width))
-    nearest = np.full((height, width), -1, dtype=np.int64)
-    slope = np.zeros((height, width))
-    reach = step * (values.shape[0] - 1)
-    n_values = values.shape[0]
-    distance = np.full((height, width), np.inf)
-    for k in range(centres.shape[0]):
+def _nearest_discs(
+    centres, which, reach, distance, nearest, x_offset, y_offset
+):  # pragma: no cover
+    """Lower ``distance`` (and set ``nearest``) with the discs ``which`` within ``reach``."""
+    height, width = distance.shape
+    for k in which:
         cx = centres[k, 0] - x_offset
         cy = centres[k, 1] - y_offset
         j0 = max(0, math.floor(cx - reach))
@@ -147,6 +143,14 @@ def delta_map(centres, values, step, height, width, x_offset, y_offset):  # prag
                 if d < distance[i, j]:
                     distance[i, j] = d
                     nearest[i, j] = k
+
+
+@numba.njit(cache=True)
+def _finish_delta(distance, nearest, values, step):  # pragma: no cover - numba
+    height, width = distance.shape
+    out = np.zeros((height, width))
+    slope = np.zeros((height, width))
+    n_values = values.shape[0]
     for i in range(height):
         for j in range(width):
             k = nearest[i, j]
@@ -161,6 +165,40 @@ def delta_map(centres, values, step, height, width, x_offset, y_offset):  # prag
             out[i, j] = values[b] + fraction * (values[b + 1] - values[b])
             slope[i, j] = (values[b + 1] - values[b]) / step
     return out, nearest, slope
+
+
+@numba.njit(cache=True)
+def delta_map(centres, values, step, height, width, x_offset, y_offset):  # pragma: no cover
+    """``Delta(d_nearest)`` on a crop, the nearest disc of each pixel (-1: none within the
+    profile's reach) and ``Delta'(d)`` there."""
+    nearest = np.full((height, width), -1, dtype=np.int64)
+    distance = np.full((height, width), np.inf)
+    reach = step * (values.shape[0] - 1)
+    which = np.arange(centres.shape[0])
+    _nearest_discs(centres, which, reach, distance, nearest, x_offset, y_offset)
+    return _finish_delta(distance, nearest, values, step)
+
+
+@numba.njit(cache=True)
+def nearest_fixed(centres, fixed, values, step, height, width, x_offset, y_offset):
+    """The distance and nearest-disc maps of :func:`delta_map` over the discs ``fixed``
+    alone (a refit computes them once; :func:`delta_onto` adds the moving discs)."""
+    nearest = np.full((height, width), -1, dtype=np.int64)
+    distance = np.full((height, width), np.inf)
+    reach = step * (values.shape[0] - 1)
+    _nearest_discs(centres, fixed, reach, distance, nearest, x_offset, y_offset)
+    return distance, nearest
+
+
+@numba.njit(cache=True)
+def delta_onto(centres, moving, values, step, fixed_distance, fixed_nearest, x_offset, y_offset):
+    """:func:`delta_map` of ``centres`` from :func:`nearest_fixed`'s maps (every disc not
+    in ``moving``), measuring only the discs ``moving``."""  # pragma: no cover
+    distance = fixed_distance.copy()
+    nearest = fixed_nearest.copy()
+    reach = step * (values.shape[0] - 1)
+    _nearest_discs(centres, moving, reach, distance, nearest, x_offset, y_offset)
+    return _finish_delta(distance, nearest, values, step)
 
 
 @numba.njit(cache=True)

@@ -74,7 +74,9 @@ def _splat(grid: np.ndarray, x: np.ndarray, y: np.ndarray, weight: np.ndarray) -
     ):
         i, j = i0 + di, j0 + dj
         ok = (i >= 0) & (i < height) & (j >= 0) & (j < width)
-        np.add.at(grid, (i[ok], j[ok]), weight[ok] * w[ok])
+        # np.bincount: the unbuffered sum of np.add.at, ~10x faster
+        flat = np.bincount(i[ok] * width + j[ok], weight[ok] * w[ok], minlength=height * width)
+        grid += flat.reshape(height, width)
 
 
 def _reference_peak(radius_px: float) -> float:
