@@ -120,6 +120,12 @@ def sweep_centres(centres, active, radius, s, cobs, logfree, order, damping, max
     reach = radius + _BAND * s + 1.0
     band = _BAND * s
     shifts = np.zeros(centres.shape[0])
+    # the pixels a trial move changes and by how much, so that an accepted move is applied
+    # without recomputing it (the box of _cost_change at the largest step)
+    side = 2 * math.ceil(reach + 0.5 * max_step) + 3
+    rows = np.empty(side * side, dtype=np.int64)
+    cols = np.empty(side * side, dtype=np.int64)
+    deltas = np.empty(side * side)
     for k in order:
         if not active[k]:
             continue
@@ -162,9 +168,12 @@ def sweep_centres(centres, active, radius, s, cobs, logfree, order, damping, max
             step_x *= max_step / norm
             step_y *= max_step / norm
         for _trial in range(4):
-            change = _cost_change(x, y, x + step_x, y + step_y, radius, s, cobs, logfree)
+            change, n_changed = _cost_change(
+                x, y, x + step_x, y + step_y, radius, s, cobs, logfree, rows, cols, deltas
+            )
             if change < 0.0:
-                _move(x, y, x + step_x, y + step_y, radius, s, logfree)
+                for t in range(n_changed):
+                    logfree[rows[t], cols[t]] += deltas[t]
                 centres[k, 0] = x + step_x
                 centres[k, 1] = y + step_y
                 shifts[k] = math.hypot(step_x, step_y)
@@ -175,13 +184,17 @@ def sweep_centres(centres, active, radius, s, cobs, logfree, order, damping, max
 
 
 @numba.njit(cache=True)
-def _cost_change(x0, y0, x1, y1, radius, s, cobs, logfree):  # pragma: no cover - numba
+def _cost_change(x0, y0, x1, y1, radius, s, cobs, logfree, rows, cols, deltas):  # pragma: no cover
+    """Change of the squared residual when one disc moves from ``(x0, y0)`` to
+    ``(x1, y1)``, and the number of pixels of ``L`` it changes (their rows, columns and
+    changes written into ``rows``, ``cols``, ``deltas``)."""
     height, width = cobs.shape
     reach = radius + _BAND * s + 1.0
     i0, i1, j0, j1 = _bounds(
         0.5 * (x0 + x1), 0.5 * (y0 + y1), reach + 0.5 * math.hypot(x1 - x0, y1 - y0), height, width
     )
     change = 0.0
+    n = 0
     band = _BAND * s
     for i in range(i0, i1 + 1):
         for j in range(j0, j1 + 1):
@@ -195,6 +208,8 @@ def _cost_change(x0, y0, x1, y1, radius, s, cobs, logfree):  # pragma: no cover 
             lg1 = _log_free(d1, radius, s)
             if lg0 == lg1:
                 continue
+            rows[n], cols[n], deltas[n] = i, j, lg1 - lg0
+            n += 1
             # one exp per pixel: the other discs' free factor, times this disc's before/after
             others = math.exp(logfree[i, j] - lg0)
             m0 = 1.0 - others * _free(d0, radius, s)
@@ -202,26 +217,7 @@ def _cost_change(x0, y0, x1, y1, radius, s, cobs, logfree):  # pragma: no cover 
             r0 = cobs[i, j] - m0
             r1 = cobs[i, j] - m1
             change += r1 * r1 - r0 * r0
-    return change
-
-
-@numba.njit(cache=True)
-def _move(x0, y0, x1, y1, radius, s, logfree):  # pragma: no cover - numba
-    height, width = logfree.shape
-    reach = radius + _BAND * s + 1.0
-    i0, i1, j0, j1 = _bounds(
-        0.5 * (x0 + x1), 0.5 * (y0 + y1), reach + 0.5 * math.hypot(x1 - x0, y1 - y0), height, width
-    )
-    band = _BAND * s
-    for i in range(i0, i1 + 1):
-        for j in range(j0, j1 + 1):
-            d0 = _norm(j - x0, i - y0)
-            d1 = _norm(j - x1, i - y1)
-            if (d0 - radius > band and d1 - radius > band) or (
-                radius - d0 > band and radius - d1 > band
-            ):
-                continue  # must match _cost_change exactly
-            logfree[i, j] += _log_free(d1, radius, s) - _log_free(d0, radius, s)
+    return change, n
 
 
 @numba.njit(cache=True)
