@@ -15,7 +15,8 @@ Printed per set-up:
 * the front of each engine: CPU time per roller per l/v0, median and 90th-percentile
   position error, work counters;
 * "at equal accuracy": for each baseline tolerance, the cheapest tolerance of this engine
-  whose median and 90 % errors are both no larger, and the speed ratio;
+  whose median and 90 % errors are both no larger, and the speed ratio (also net of each
+  engine's fixed cost of one call, timed with no steps to take: set-up, cell list, thread);
 * "at the paper's accuracy": the cheapest run of each engine at least as accurate as the
   paper's forward Euler (median and 90 %), and their ratio.
 
@@ -71,6 +72,13 @@ kw = dict(B=float(data["B"]), B_hc=float(data["B_hc"]), threads=1)
 xy, th, times = data["xy"], data["theta"], data["times"]
 simulate_trajectories(lattice, xy, th, times, **kw)
 out = {}
+best, spent = np.inf, 0.0
+while spent < float(data["min_s"]):
+    start = time.process_time()
+    simulate_trajectories(lattice, xy, th, [0.0, 1e-12], **kw)
+    elapsed = time.process_time() - start
+    best, spent = min(best, elapsed), spent + elapsed
+out["fixed"] = best
 for i, tol in enumerate(data["tols"]):
     best, spent = np.inf, 0.0
     while spent < float(data["min_s"]):
@@ -129,7 +137,7 @@ def _run_base(base: Path, lattice, xy, theta, times, model: dict) -> list[dict] 
             env=env,
         )
         data = np.load(outputs)
-        return [
+        rows = [
             {
                 "tol": tol,
                 "final": data[f"final{i}"],
@@ -139,6 +147,9 @@ def _run_base(base: Path, lattice, xy, theta, times, model: dict) -> list[dict] 
             }
             for i, tol in enumerate(TOLERANCES)
         ]
+        for row in rows:
+            row["fixed"] = float(data["fixed"])
+        return rows
 
 
 def compare(
@@ -169,6 +180,12 @@ def compare(
     converged = final(run(tol=1e-13))
     check = _errors(final(run(tol=1e-12)), converged)
     ref, ref_s = _timed(lambda: run("reference"), min_seconds=1.0)
+    # the cost of a call that does no work (set-up, cell list, thread): in every timing
+    _, fixed = _timed(
+        lambda: simulate_trajectories(
+            lattice, start_xy, start_theta, [0.0, 1e-12], B=params.B, threads=1
+        )
+    )
     new = []
     for tol in TOLERANCES:
         traj, seconds = _timed(lambda tol=tol: run(tol=tol))
@@ -180,6 +197,7 @@ def compare(
                 "seconds": seconds,
                 "attempts": attempts,
                 "events": traj.stats["events"],
+                "fixed": fixed,
             }
         )
     old = _run_base(base, lattice, start_xy, start_theta, times, model)
@@ -193,6 +211,10 @@ def compare(
         f"  paper's Euler: {ref_s / work * 1e6:8.1f} us per roller per l/v0, median |dr| "
         f"{ref_err[0]:.1e}, 90% {ref_err[1]:.1e}"
     )
+    fixed_note = f"this {fixed * 1e3:.2f} ms"
+    if old is not None:
+        fixed_note = f"base {old[0]['fixed'] * 1e3:.2f} ms, " + fixed_note
+    print(f"  fixed cost of one call (no steps), included below: {fixed_note}")
     print("  engine     tol     us/roller/(l/v0)  median |dr|  90% |dr|  attempts/l  events/l")
     fronts = {"this": new} if old is None else {"base": old, "this": new}
     for label, front in fronts.items():
@@ -213,10 +235,12 @@ def compare(
                 print(f"    base tol {row['tol']:.0e}: no run of this engine is as accurate")
                 continue
             ratio = row["seconds"] / match["seconds"]
+            net = (row["seconds"] - row["fixed"]) / (match["seconds"] - match["fixed"])
             ratios.append((row["tol"], ratio))
             print(
                 f"    base tol {row['tol']:.0e} ({row['seconds'] / work * 1e6:.2f} us): this tol "
-                f"{match['tol']:.0e} ({match['seconds'] / work * 1e6:.2f} us) -> {ratio:.1f}x"
+                f"{match['tol']:.0e} ({match['seconds'] / work * 1e6:.2f} us) -> {ratio:.1f}x "
+                f"({net:.1f}x net of the fixed cost)"
             )
         summary["ratios"] = ratios
     print("  at the paper's accuracy (cheapest run as accurate as its forward Euler):")

@@ -302,18 +302,42 @@ def _dense_g(dense, s, cx, cy, r2):
 
 
 @numba.njit(cache=True, nogil=True)
-def _scan_crossing(dense, cx, cy, r2, inside):
+def _chord_deviation(dense):
+    """Bound on the distance of the step's interpolated path from its chord.
+
+    Each coordinate is ``chord(s) + s (1 - s) (D2 + s D3 + s (1 - s) D4)``
+    (:func:`_dense_at`), with ``s (1 - s) <= 1/4`` and the bracket at most
+    ``max(|D2|, |D2 + D3|) + |D4| / 4`` in magnitude on [0, 1].
+    """
+    dev2 = 0.0
+    for i in range(2):
+        bracket = max(abs(dense[i, 2]), abs(dense[i, 2] + dense[i, 3])) + 0.25 * abs(dense[i, 4])
+        dev2 += (0.25 * bracket) ** 2
+    return math.sqrt(dev2)
+
+
+@numba.njit(cache=True, nogil=True)
+def _fill_samples(dense, samples):
+    """Interpolated positions at ``s = i / N_SAMPLES``, shared by every boundary scanned."""
+    for i in range(N_SAMPLES + 1):
+        s = i / N_SAMPLES
+        samples[i, 0] = _dense_at(dense, 0, s)
+        samples[i, 1] = _dense_at(dense, 1, s)
+
+
+@numba.njit(cache=True, nogil=True)
+def _scan_crossing(dense, samples, cx, cy, r2, inside):
     """First crossing of one boundary on the step's interpolant: ``s`` in (0, 1], or 2.
 
-    ``N_SAMPLES`` samples bracket the first sign change; Illinois (regula falsi) iterations
-    then locate it to rounding, and the post-crossing end of the bracket is returned, so
-    that the flipped flag agrees with the position.
+    The ``N_SAMPLES`` samples (:func:`_fill_samples`) bracket the first sign change;
+    Illinois (regula falsi) iterations then locate it to rounding, and the post-crossing
+    end of the bracket is returned, so that the flipped flag agrees with the position.
     """
     s_prev = 0.0
-    g_prev = _dense_g(dense, 0.0, cx, cy, r2)
+    g_prev = (samples[0, 0] - cx) ** 2 + (samples[0, 1] - cy) ** 2 - r2
     for i in range(1, N_SAMPLES + 1):
         s = i / N_SAMPLES
-        g = _dense_g(dense, s, cx, cy, r2)
+        g = (samples[i, 0] - cx) ** 2 + (samples[i, 1] - cy) ** 2 - r2
         if _is_post(g, inside):
             lo, g_lo, hi, g_hi = s_prev, g_prev, s, g
             side = 0
@@ -341,77 +365,97 @@ def _scan_crossing(dense, cx, cy, r2, inside):
 
 
 @numba.njit(cache=True, nogil=True)
-def _boundary_crossing(x0, y0, x1, y1, d0sq, cx, cy, r2, radius, inside, delta, dense):
-    """First crossing in a step of one reachable boundary: ``s`` in [0, 1], or 2 if none.
+def _needs_scan(x0, y0, x1, y1, d0sq, cx, cy, r2, radius, inside, delta):
+    """Whether the interpolated path may cross one boundary in the step (-1: crossed at
+    the start already, flag out of date; 1: scan; 0: it cannot).
 
-    ``0`` flags a boundary already crossed at the start (flag out of date).
+    The path lies within ``delta`` of its chord: a disc left must have an end of the
+    chord within ``delta`` of the boundary, a disc entered must have the chord come within
+    ``delta`` of it.
     """
     if _is_post(d0sq - r2, inside) and abs(d0sq - r2) > G_SLACK:
-        return 0.0
+        return -1
     d1sq = (x1 - cx) ** 2 + (y1 - cy) ** 2
-    search = _is_post(d1sq - r2, inside)
-    if not search and not inside:
-        ux, uy = x1 - x0, y1 - y0
-        chord2 = ux * ux + uy * uy
-        u = 0.0
-        if chord2 > 0.0:
-            u = min(1.0, max(0.0, ((cx - x0) * ux + (cy - y0) * uy) / chord2))
-        dmin2 = (x0 + u * ux - cx) ** 2 + (y0 + u * uy - cy) ** 2
-        search = dmin2 < (radius + delta) ** 2
-    elif not search:
-        search = max(d0sq, d1sq) > (radius - delta) ** 2
-    if search:
-        return _scan_crossing(dense, cx, cy, r2, inside)
-    return 2.0
+    if _is_post(d1sq - r2, inside):
+        return 1
+    if inside:
+        return 1 if delta >= radius or max(d0sq, d1sq) > (radius - delta) ** 2 else 0
+    ux, uy = x1 - x0, y1 - y0
+    chord2 = ux * ux + uy * uy
+    u = 0.0
+    if chord2 > 0.0:
+        u = min(1.0, max(0.0, ((cx - x0) * ux + (cy - y0) * uy) / chord2))
+    dmin2 = (x0 + u * ux - cx) ** 2 + (y0 + u * uy - cy) ** 2
+    return 1 if dmin2 < (radius + delta) ** 2 else 0
 
 
 @numba.njit(cache=True, nogil=True)
-def _earliest_event(x0, y0, x1, y1, h, kappa, dense, ccx, ccy, in_l, in_b, n, b):
+def _earliest_event(x0, y0, x1, y1, h, dense, samples, ccx, ccy, in_l, in_b, n, b):
     """Earliest boundary crossing in a step: ``(s_cross, k, which)``; k = -1 if none.
 
     ``which`` is 0 for the interaction disc (radius 1) and 1 for the hard core (radius b).
     ``s_cross = 0`` flags a boundary already crossed at the start (flag out of date).
-    A boundary that the chord of the step misses by less than the curvature bound
-    ``kappa h^2 / 8`` (path length h, curvature <= kappa) is searched for a graze.
-    The path is h long, so ``|d(tau) - d0| <= h``: a boundary farther than h from the start
-    is neither reachable nor can its flag be out of date, and costs one comparison.
+    A boundary that the chord of the step misses by less than the interpolant's distance
+    from the chord (:func:`_chord_deviation`) is searched for a graze. The path is h long,
+    so ``|d(tau) - d0| <= h``: a boundary farther than h from the start (outside the
+    annulus ``|d0 - R| <= h``) is not reachable, and costs two comparisons; flags are out
+    of date only by rounding at a located boundary, inside the annulus. The samples are
+    computed once per step, for the first boundary that needs them.
     """
-    delta = 0.125 * kappa * h * h + 1e-13
+    delta = _chord_deviation(dense) + 1e-13
     best_s, best_k, best_w = 2.0, -1, -1
-    reach_out_l = (1.0 + h) ** 2
-    reach_in_l = (1.0 - h) ** 2 if h < 1.0 else -1.0
-    reach_out_b = (b + h) ** 2
-    reach_in_b = (b - h) ** 2 if h < b else -1.0
+    near_l, far_l = (1.0 - h) ** 2 if h < 1.0 else -1.0, (1.0 + h) ** 2
+    near_b, far_b = (b - h) ** 2 if h < b else -1.0, (b + h) ** 2
     b2 = b * b
+    sampled = False
     for k in range(n):
         cx, cy = ccx[k], ccy[k]
         d0sq = (x0 - cx) ** 2 + (y0 - cy) ** 2
-        inside = in_l[k]
-        if (d0sq >= reach_in_l) if inside else (d0sq <= reach_out_l):
-            s = _boundary_crossing(x0, y0, x1, y1, d0sq, cx, cy, 1.0, 1.0, inside, delta, dense)
-            if s == 0.0:
-                return 0.0, k, 0
+        # one test for both sides of the boundary: rarely true, so well predicted
+        disc = near_l <= d0sq <= far_l
+        core = b > 0.0 and near_b <= d0sq <= far_b
+        if not (disc or core):
+            continue
+        for which in range(2):
+            if which == 0:
+                if not disc:
+                    continue
+                inside, r2, radius = in_l[k], 1.0, 1.0
+            else:
+                if not core:
+                    continue
+                inside, r2, radius = in_b[k], b2, b
+            need = _needs_scan(x0, y0, x1, y1, d0sq, cx, cy, r2, radius, inside, delta)
+            if need < 0:
+                return 0.0, k, which
+            if need == 0:
+                continue
+            if not sampled:
+                _fill_samples(dense, samples)
+                sampled = True
+            s = _scan_crossing(dense, samples, cx, cy, r2, inside)
             if s < best_s:
-                best_s, best_k, best_w = s, k, 0
-        if b > 0.0:
-            inside = in_b[k]
-            if (d0sq >= reach_in_b) if inside else (d0sq <= reach_out_b):
-                s = _boundary_crossing(x0, y0, x1, y1, d0sq, cx, cy, b2, b, inside, delta, dense)
-                if s == 0.0:
-                    return 0.0, k, 1
-                if s < best_s:
-                    best_s, best_k, best_w = s, k, 1
+                best_s, best_k, best_w = s, k, which
     return best_s, best_k, best_w
 
 
 @numba.njit(cache=True, nogil=True)
 def _build_list(x, y, carry, n_old, obstacles, b2, v):
-    """Verlet list of obstacles within 1 + SKIN of (x, y); flags carried over by id."""
+    """Verlet list of obstacles within 1 + SKIN of (x, y); flags carried over by id.
+
+    With ``carry``, the list is rebuilt within SKIN of the previous one's centre, so every
+    disc or core holding the roller was a candidate there: the raised flags are carried
+    over (not recomputed, which would move a located boundary by rounding) and every
+    other flag is down.
+    """
+    n_keep = 0
     if carry:
         for o in range(n_old):
-            v.oid[o] = v.cid[o]
-            v.oin_l[o] = v.in_l[o]
-            v.oin_b[o] = v.in_b[o]
+            if v.in_l[o] or v.in_b[o]:
+                v.oid[n_keep] = v.cid[o]
+                v.oin_l[n_keep] = v.in_l[o]
+                v.oin_b[n_keep] = v.in_b[o]
+                n_keep += 1
     o = obstacles
     m = neighbors_within(
         x, y, 1.0 + SKIN, o.centers, o.lx, o.ly, o.nx, o.ny, o.cstart, o.cobst, v.qidx, v.qdisp
@@ -420,15 +464,15 @@ def _build_list(x, y, carry, n_old, obstacles, b2, v):
         v.cid[q] = v.qidx[q]
         v.ccx[q] = x + v.qdisp[q, 0]
         v.ccy[q] = y + v.qdisp[q, 1]
-        found = False
         if carry:
-            for o in range(n_old):
+            v.in_l[q] = False
+            v.in_b[q] = False
+            for o in range(n_keep):
                 if v.oid[o] == v.cid[q]:
                     v.in_l[q] = v.oin_l[o]
                     v.in_b[q] = v.oin_b[o]
-                    found = True
                     break
-        if not found:
+        else:
             d2 = v.qdisp[q, 0] ** 2 + v.qdisp[q, 1] ** 2
             v.in_l[q] = d2 < 1.0
             v.in_b[q] = b2 > 0.0 and d2 < b2
@@ -500,11 +544,11 @@ def _fill_active(in_l, n, act):
 
 
 @numba.njit(cache=True, nogil=True)
-def _kappa(in_l, in_b, n, bl, bb):
+def _kappa(act, n_active, in_b, bl, bb):
+    """Total torque strength of the active discs: a bound on the path's curvature."""
     total = 0.0
-    for k in range(n):
-        if in_l[k]:
-            total += bl + bb if in_b[k] else bl
+    for m in range(n_active):
+        total += bl + bb if in_b[act[m]] else bl
     return total
 
 
@@ -519,6 +563,7 @@ def fast_particle(p, starts, obstacles, model, control, output, msd):
     v = _new_verlet(control.cap)
     in_l, in_b, act, ccx, ccy = v.in_l, v.in_b, v.act, v.ccx, v.ccy
     dense = np.empty((3, 5))
+    samples = np.empty((N_SAMPLES + 1, 2))
     b2 = b * b if b > 0.0 else 0.0
     n_out = times.shape[0]
     kick_sigma = math.sqrt(2.0 * D * noise_dt)
@@ -602,9 +647,8 @@ def fast_particle(p, starts, obstacles, model, control, output, msd):
         grow = 5.0 if ratio == 0.0 else min(5.0, 0.9 * ratio**-0.2)
         if not last:
             h = h_try * grow
-        kappa = _kappa(in_l, in_b, n, bl, bb)
         s_cross, k, which = _earliest_event(
-            x, y, x1, y1, h_try, kappa, dense, ccx, ccy, in_l, in_b, n, b
+            x, y, x1, y1, h_try, dense, samples, ccx, ccy, in_l, in_b, n, b
         )
         if k < 0:
             x, y, th, w1 = x1, y1, th1, w7
@@ -617,13 +661,15 @@ def fast_particle(p, starts, obstacles, model, control, output, msd):
             y = _dense_at(dense, 1, s_cross)
             th = _dense_at(dense, 2, s_cross)
             t = t_stop if (last and s_cross >= 1.0) else t + s_cross * h_try
+        kappa = _kappa(act, n_active, in_b, bl, bb)
         if which == 0:
             in_l[k] = not in_l[k]
         else:
             in_b[k] = not in_b[k]
+        # in candidate order (not appended): the torque sums in the same order as before
         n_active = _fill_active(in_l, n, act)
         # the torque jumps at the boundary: keep kappa h, the step's turning scale, unchanged
-        kappa_new = _kappa(in_l, in_b, n, bl, bb)
+        kappa_new = _kappa(act, n_active, in_b, bl, bb)
         if kappa_new > 0.0:
             h *= kappa / kappa_new
         w1_valid = False
