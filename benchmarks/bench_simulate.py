@@ -25,10 +25,17 @@ best of repeats lasting >= 0.3 s: the machine is shared, and waiting for a core 
 done by the engine. Finally the wall time of the paper's B l/v0 = 100 study (1000 rollers
 to t = 1e4 at one density) on 2 cores is extrapolated from a shorter run (``--full``: run).
 
+``--kernels HORIZON`` instead imports both engines into this process and times them
+alternately over a longer horizon from the same stationary starts (minimum and median of
+``--repeats``): the kernels alone, without the fixed cost of a call or the wait between
+two processes that the shared machine adds to the front above.
+
 Usage::
 
     NUMBA_NUM_THREADS=1 .venv/bin/python benchmarks/bench_simulate.py \
         [--particles 32] [--horizon 5] [--setups dense] [--base /work/base] [--full]
+    NUMBA_NUM_THREADS=1 .venv/bin/python benchmarks/bench_simulate.py --setups dense \
+        --kernels 20 [--repeats 9]
 """
 
 from __future__ import annotations
@@ -304,6 +311,59 @@ def paper_study(full: bool, n_particles: int = 100, t_max: float = 1000.0) -> No
     print(f"  peak resident memory of this process: {peak:.0f} MB")
 
 
+def _stationary_starts(model: dict, n_particles: int, warmup: float):
+    """The set-up's lattice and the states after ``warmup`` l/v0 (as in :func:`compare`)."""
+    params = SimParams(**model, box=50.0, n_particles=n_particles, t_max=1.0, dt_out=1.0)
+    lattice, start_xy, start_theta, _ = realization_setup(params, 0)
+    warm = simulate_trajectories(
+        lattice, start_xy, start_theta, [0.0, warmup], B=params.B, threads=1, tol=1e-12
+    )
+    return lattice, np.c_[warm.x[:, -1], warm.y[:, -1]], warm.theta[:, -1]
+
+
+def kernels_side_by_side(
+    name: str, model: dict, n_particles: int, warmup: float, base: Path, horizon: float, reps: int
+) -> None:
+    """Both engines in this process, alternating, on the same starts: the kernels' CPU time
+    per roller per l/v0 over ``horizon`` (minimum and median of ``reps``), with the
+    baseline imported from its checkout (its top-level ``simulate`` and ``lattice``)."""
+    lattice, xy, theta = _stationary_starts(model, n_particles, warmup)
+    if str(base) not in sys.path:
+        sys.path.insert(0, str(base))
+    from lattice import Lattice as BaseLattice  # 14002d7's top-level packages
+    from simulate import simulate_trajectories as base_simulate
+
+    base_lattice = BaseLattice(
+        centers=lattice.centers, l=lattice.l, b=lattice.b, box=tuple(lattice.box)
+    )
+    engines = {"base": (base_simulate, base_lattice), "this": (simulate_trajectories, lattice)}
+    work = n_particles * horizon
+    print(
+        f"\n{name}: kernels side by side, {n_particles} rollers x {horizon:g} l/v0, {reps} repeats"
+    )
+    for tol in (1e-9, 1e-6, 1e-4):
+        seconds: dict[str, list[float]] = {"base": [], "this": []}
+        counts = {}
+        for rep in range(reps + 1):
+            order = ("base", "this") if rep % 2 == 0 else ("this", "base")
+            for label in order:
+                run, lat = engines[label]
+                start = time.process_time()
+                traj = run(lat, xy, theta, [0.0, horizon], B=model["B"], threads=1, tol=tol)
+                if rep > 0:  # the first round compiles
+                    seconds[label].append(time.process_time() - start)
+                counts[label] = (traj.stats["steps"], traj.stats["events"])
+        best = {k: min(v) / work * 1e6 for k, v in seconds.items()}
+        median = {k: float(np.median(v)) / work * 1e6 for k, v in seconds.items()}
+        same = "same" if counts["base"] == counts["this"] else "DIFFERENT"
+        print(
+            f"  tol {tol:.0e}: base {best['base']:.2f} / {median['base']:.2f} us, this "
+            f"{best['this']:.2f} / {median['this']:.2f} us (min / median) -> "
+            f"{best['base'] / best['this']:.2f}x / {median['base'] / median['this']:.2f}x; "
+            f"steps and crossings {same}"
+        )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--particles", type=int, default=32)
@@ -316,7 +376,27 @@ def main() -> None:
     parser.add_argument("--json", type=Path, default=None, help="write the summary here")
     parser.add_argument("--no-study", action="store_true", help="skip the 2-core study")
     parser.add_argument("--full", action="store_true", help="run the paper study for real")
+    parser.add_argument(
+        "--kernels",
+        type=float,
+        default=None,
+        metavar="HORIZON",
+        help="instead: both kernels in this process, alternating, over HORIZON l/v0",
+    )
+    parser.add_argument("--repeats", type=int, default=9, help="with --kernels")
     args = parser.parse_args()
+    if args.kernels is not None:
+        for name in GROUPS[args.setups]:
+            kernels_side_by_side(
+                name,
+                SETUPS[name],
+                args.particles,
+                args.warmup,
+                args.base,
+                args.kernels,
+                args.repeats,
+            )
+        return
     summaries = [
         compare(name, SETUPS[name], args.particles, args.horizon, args.base, args.warmup)
         for name in GROUPS[args.setups]
