@@ -52,6 +52,18 @@ def _norm(dx, dy):  # pragma: no cover - numba
 
 
 @numba.njit(cache=True, inline="always")
+def _span(x, dy, reach, j0, j1):  # pragma: no cover - numba
+    """The columns of ``j0..j1`` in a row ``dy`` from a centre at column ``x`` that may lie
+    within ``reach`` of it (one pixel of slack each side; empty when none): the kernels
+    skip the corners of a disc's box, where every pixel is beyond its edge band."""
+    left = reach * reach - dy * dy
+    if left < 0.0:
+        return j1 + 1, j0 - 1  # empty, and neutral in a min / max union of two spans
+    half = math.sqrt(left)
+    return max(j0, math.floor(x - half) - 1), min(j1, math.ceil(x + half) + 1)
+
+
+@numba.njit(cache=True, inline="always")
 def _table(values, u):  # pragma: no cover - numba
     """Linear interpolation of a band table at ``u`` in ``[-_BAND, _BAND]``."""
     position = (u + _BAND) * _TABLE_SCALE
@@ -105,7 +117,8 @@ def log_free_map(centres, active, radius, s, height, width):  # pragma: no cover
         y = centres[k, 1]
         i0, i1, j0, j1 = _bounds(x, y, reach, height, width)
         for i in range(i0, i1 + 1):
-            for j in range(j0, j1 + 1):
+            first, last = _span(x, i - y, radius + _BAND * s, j0, j1)
+            for j in range(first, last + 1):
                 out[i, j] += _log_free(_norm(j - x, i - y), radius, s)
     return out
 
@@ -138,7 +151,8 @@ def sweep_centres(centres, active, radius, s, cobs, logfree, order, damping, max
         b0 = 0.0
         b1 = 0.0
         for i in range(i0, i1 + 1):
-            for j in range(j0, j1 + 1):
+            first, last = _span(x, i - y, radius + band, j0, j1)
+            for j in range(first, last + 1):
                 dx = j - x
                 dy = i - y
                 d = _norm(dx, dy)
@@ -197,7 +211,9 @@ def _cost_change(x0, y0, x1, y1, radius, s, cobs, logfree, rows, cols, deltas): 
     n = 0
     band = _BAND * s
     for i in range(i0, i1 + 1):
-        for j in range(j0, j1 + 1):
+        first0, last0 = _span(x0, i - y0, radius + band, j0, j1)
+        first1, last1 = _span(x1, i - y1, radius + band, j0, j1)
+        for j in range(min(first0, first1), max(last0, last1) + 1):
             d0 = _norm(j - x0, i - y0)
             d1 = _norm(j - x1, i - y1)
             if (d0 - radius > band and d1 - radius > band) or (
@@ -229,7 +245,8 @@ def removal_cost(k, centres, radius, s, cobs, logfree):  # pragma: no cover - nu
     i0, i1, j0, j1 = _bounds(x, y, radius + _BAND * s + 1.0, height, width)
     change = 0.0
     for i in range(i0, i1 + 1):
-        for j in range(j0, j1 + 1):
+        first, last = _span(x, i - y, radius + _BAND * s, j0, j1)
+        for j in range(first, last + 1):
             lg = _log_free(_norm(j - x, i - y), radius, s)
             if lg == 0.0:
                 continue
@@ -256,7 +273,8 @@ def add_disc(x, y, radius, s, logfree, sign):  # pragma: no cover - numba
     height, width = logfree.shape
     i0, i1, j0, j1 = _bounds(x, y, radius + _BAND * s + 1.0, height, width)
     for i in range(i0, i1 + 1):
-        for j in range(j0, j1 + 1):
+        first, last = _span(x, i - y, radius + _BAND * s, j0, j1)
+        for j in range(first, last + 1):
             logfree[i, j] += sign * _log_free(_norm(j - x, i - y), radius, s)
 
 
@@ -293,7 +311,8 @@ def global_normal_equations(centres, active, radius, s, cobs, logfree):  # pragm
         y = centres[k, 1]
         i0, i1, j0, j1 = _bounds(x, y, reach, height, width)
         for i in range(i0, i1 + 1):
-            for j in range(j0, j1 + 1):
+            first, last = _span(x, i - y, radius + band, j0, j1)
+            for j in range(first, last + 1):
                 d = _norm(j - x, i - y)
                 if abs(d - radius) > band:
                     continue
@@ -337,7 +356,8 @@ def radius_steps(centres, active, radius, s, cobs, logfree):  # pragma: no cover
         a = 0.0
         b = 0.0
         for i in range(i0, i1 + 1):
-            for j in range(j0, j1 + 1):
+            first, last = _span(x, i - y, radius + band, j0, j1)
+            for j in range(first, last + 1):
                 d = _norm(j - x, i - y)
                 if abs(d - radius) > band:
                     continue
@@ -419,7 +439,8 @@ def split_gains(
             ey = math.sin(angle)
             changes = np.zeros(n_deltas)
             for i in range(i0, i1 + 1):
-                for j in range(j0, j1 + 1):
+                first, last = _span(x, i - y, radius + reach_band, j0, j1)
+                for j in range(first, last + 1):
                     d = _norm(j - x, i - y)
                     if abs(d - radius) > reach_band:
                         continue  # no edge of the three discs comes here
