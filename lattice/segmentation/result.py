@@ -29,9 +29,11 @@ class Segmentation:
     covered_fraction : float
         Fraction of the picture covered by posts: of the pixels whose coverage is above the
         level that a single post of this picture shows at its radius ``b`` (the exact
-        model of one disc plus the picture's own profile there; ~0.5 for a blurred disc).
-        The level set of a post is then its disc, whatever its interior (domed,
-        dark-centred) or its halo; the posts' centres do not enter it.
+        model of one disc plus the picture's own profile there; ~0.5 for a blurred disc),
+        less the excess that blur gives such a level set where posts overlap, measured on
+        the model of the found discs (:func:`~.segment.threshold_bias`; the fraction
+        before it is ``lattice.meta["covered_fraction_thresholded"]``). The level set of a
+        post is then its disc, whatever its interior (domed, dark-centred) or its halo.
     rho_pi_b2_covered : float
         ``-ln(1 - covered_fraction)``: the second estimate of ``rho pi b^2``, exact on
         average for Poisson posts (paper: posts placed uniformly at random).
@@ -130,7 +132,9 @@ def build_result(
     window = window_um(coverage.shape, pixel_size_um)
     area = (window[1] - window[0]) * (window[3] - window[2])
     rho = float(inside.sum()) / area
-    covered = float(np.mean(coverage > fit.get("edge_level", 0.5)))
+    thresholded = float(np.mean(coverage > fit.get("edge_level", 0.5)))
+    blur_bias = float(fit.get("info", {}).get("covered_blur_bias", 0.0))
+    covered = min(max(thresholded - blur_bias, 0.0), 1.0)
     keep = np.ones(len(centres), bool) if keep_outside else inside
     rho_pi_b2 = rho * math.pi * b_um**2
     corrected, hidden = hidden_posts.corrected_rho_pi_b2(rho_pi_b2)
@@ -143,6 +147,7 @@ def build_result(
         "edge_width_px": fit["s"],
         "polarity": polarity,
         "covered_fraction": covered,
+        "covered_fraction_thresholded": thresholded,
         "rho_pi_b2_covered": _minus_log_free(covered),
         "rho_pi_b2_count_corrected": corrected,
         "hidden_fraction": hidden,

@@ -1,0 +1,91 @@
+"""The covered fraction's blur correction (``segment.threshold_bias``) on pictures with a
+known union: a convolution fills the corners where posts overlap, a distance-drawn edge
+does not; the estimator must tell them apart on the true discs."""
+
+import math
+
+import numpy as np
+import pytest
+from rollers.lattice.segmentation.segment import threshold_bias
+from scipy import ndimage
+
+RADIUS, SIGMA, SIZE, FINE = 8.0, 1.2, 256, 4
+
+
+def _poisson(rho_pi_b2: float, seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    margin = 2 * RADIUS
+    side = SIZE + 2 * margin
+    n = rng.poisson(rho_pi_b2 * side**2 / (math.pi * RADIUS**2))
+    return rng.uniform(-margin, SIZE + margin, size=(n, 2))
+
+
+def _fine_distance(centres: np.ndarray) -> np.ndarray:
+    """Distance (px) of every fine sample to the nearest centre, on a FINE x FINE grid."""
+    from scipy.spatial import cKDTree
+
+    axis = (np.arange(SIZE * FINE) + 0.5) / FINE - 0.5
+    xx, yy = np.meshgrid(axis, axis)
+    nearest, _ = cKDTree(centres).query(np.column_stack([xx.ravel(), yy.ravel()]))
+    return nearest.reshape(xx.shape)
+
+
+def _pixels(fine: np.ndarray) -> np.ndarray:
+    return fine.reshape(SIZE, FINE, SIZE, FINE).mean(axis=(1, 3))
+
+
+def _convolved(nearest: np.ndarray) -> np.ndarray:
+    union = (nearest < RADIUS).astype(float)
+    return _pixels(ndimage.gaussian_filter(union, SIGMA * FINE, mode="nearest"))
+
+
+def _isolated_profile() -> tuple[np.ndarray, np.ndarray]:
+    """Radial profile of one disc blurred on the fine grid: value against distance (px)."""
+    half = int(RADIUS + 5 * SIGMA) * FINE
+    axis = (np.arange(-half, half + 1)) / FINE
+    distance = np.hypot(*np.meshgrid(axis, axis))
+    one = ndimage.gaussian_filter((distance < RADIUS).astype(float), SIGMA * FINE)
+    return axis[half:], one[half, half:]
+
+
+def _distance_drawn(nearest: np.ndarray) -> np.ndarray:
+    # every pixel shows the isolated post's profile at its distance to the nearest post:
+    # the same edge on an isolated post, nothing filled where posts overlap
+    distances, values = _isolated_profile()
+    return _pixels(np.interp(nearest, distances, values))
+
+
+def _level() -> float:
+    distances, values = _isolated_profile()
+    return float(np.interp(RADIUS, distances, values))
+
+
+@pytest.mark.parametrize("rho_pi_b2", [0.75, 1.1])
+def test_convolved_picture_is_corrected_to_its_union(rho_pi_b2):
+    centres = _poisson(rho_pi_b2, seed=11)
+    nearest = _fine_distance(centres)
+    picture = _convolved(nearest)
+    union = float(np.mean(nearest < RADIUS))
+    level = _level()
+    bias, fraction = threshold_bias(picture, centres, RADIUS, SIGMA, None, level)
+    thresholded = float(np.mean(picture > level))
+    assert fraction > 0.9
+    # the threshold's own excess is a few 1e-3; the corrected fraction within 1e-3
+    assert thresholded - union > 3e-3
+    assert abs(thresholded - bias - union) < 1e-3
+
+
+@pytest.mark.parametrize("rho_pi_b2", [0.75, 1.1])
+def test_distance_drawn_picture_is_left_alone(rho_pi_b2):
+    centres = _poisson(rho_pi_b2, seed=12)
+    nearest = _fine_distance(centres)
+    picture = _distance_drawn(nearest)
+    bias, fraction = threshold_bias(picture, centres, RADIUS, SIGMA, None, _level())
+    assert fraction < 0.2
+    assert abs(bias) < 1e-3
+
+
+def test_too_few_posts_give_no_correction():
+    picture = np.zeros((64, 64))
+    bias, fraction = threshold_bias(picture, np.array([[30.0, 30.0]]), RADIUS, SIGMA, None, 0.5)
+    assert bias == 0.0 and math.isnan(fraction)
