@@ -108,6 +108,8 @@ def local_sweep(tmp_path_factory, tests_on_path):
     finished_first = {p.name: p.read_bytes() for p in out.glob("[!.]*.parquet")}
     assert 3 <= len(finished_first) < N_TASKS
     lines_first = len(_log_lines(log))
+    journal = out / "journal.log"
+    journal_first = journal.read_text().splitlines() if journal.exists() else []
     # A result damaged after the fact and a leftover temporary file must not survive.
     damaged = sorted(finished_first)[0]
     (out / damaged).write_bytes(finished_first[damaged][:100])
@@ -122,6 +124,7 @@ def local_sweep(tmp_path_factory, tests_on_path):
         "finished_first": finished_first,
         "damaged": damaged,
         "lines_first": lines_first,
+        "journal_first": journal_first,
     }
 
 
@@ -149,9 +152,14 @@ def test_killed_sweep_resumes_without_running_a_finished_task_twice(local_sweep)
     assert not list(out.glob(".*.part.*"))
     assert (out / f"{damaged}.damaged").exists()
     written = [line.split()[2] for line in (out / "journal.log").read_text().splitlines()]
-    # Each task written once, except the one damaged on purpose (written again).
+    # The kill can fall between a result's rename and its journal line: what the journal
+    # held then, plus one line for every task the second run wrote (not the kept ones).
+    before = [line.split()[2] for line in local_sweep["journal_first"]]
+    assert all(before.count(ident) <= 1 for ident in seed_of)
     counts = {ident: written.count(ident) for ident in seed_of}
-    assert counts == {i: 2 if f"{i}.parquet" == damaged else 1 for i in seed_of}
+    rerun = {ident: f"{ident}.parquet" not in kept for ident in seed_of}
+    assert counts == {i: before.count(i) + rerun[i] for i in seed_of}
+    assert counts[damaged.removesuffix(".parquet")] >= 1
     # A further run finds nothing to do.
     again = run_sweep(config, out, progress=False)
     assert again.n_run == 0 and again.n_skipped == N_TASKS
