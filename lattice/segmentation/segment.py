@@ -382,15 +382,7 @@ def _fit_discs(
 def _edge_level(radius: float, sigma: float, profile) -> float:
     """The coverage a single post shows at distance ``radius`` from its centre: the exact
     model of one disc there (mean over a ring of samples), plus the picture's profile."""
-    angles = np.linspace(0.0, 2 * math.pi, 64, endpoint=False)
-    half = math.ceil(radius + 4.0 * sigma + 2.0)
-    one = exact_model.picture_model(
-        np.zeros((1, 2)), radius, sigma, (2 * half + 1,) * 2, (-half, -half)
-    )
-    ring = ndimage.map_coordinates(
-        one, [half + radius * np.sin(angles), half + radius * np.cos(angles)], order=1
-    )
-    level = float(ring.mean())
+    level = float(_single_post_rings(radius, sigma, np.array([radius]))[0])
     if profile is not None:
         level += float(profile.at(radius))
     return level
@@ -453,15 +445,21 @@ def threshold_bias(
 def _single_post_profile(radius: float, sigma: float) -> tuple[np.ndarray, np.ndarray]:
     """Distance from the centre and the exact model of one blurred disc there (ring means)."""
     half = math.ceil(radius + 4.0 * sigma + 2.0)
+    distances = np.linspace(0.0, half - 1.0, 8 * half)
+    return distances, _single_post_rings(radius, sigma, distances)
+
+
+def _single_post_rings(radius: float, sigma: float, distances: np.ndarray) -> np.ndarray:
+    """The exact model of one blurred disc, averaged over rings at ``distances`` (px)."""
+    half = math.ceil(radius + 4.0 * sigma + 2.0)
     one = exact_model.picture_model(
         np.zeros((1, 2)), radius, sigma, (2 * half + 1,) * 2, (-half, -half)
     )
-    distances = np.linspace(0.0, half - 1.0, 8 * half)
     angles = np.linspace(0.0, 2 * math.pi, 64, endpoint=False)
     ys = half + distances[:, None] * np.sin(angles)
     xs = half + distances[:, None] * np.cos(angles)
     ring = ndimage.map_coordinates(one, [ys.ravel(), xs.ravel()], order=1).reshape(ys.shape)
-    return distances, ring.mean(axis=1)
+    return ring.mean(axis=1)
 
 
 def merge_close_pairs(centres: np.ndarray, distance: float) -> tuple[np.ndarray, int]:
