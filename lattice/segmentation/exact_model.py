@@ -28,9 +28,10 @@ import numpy as np
 from rollers.lattice.segmentation.fast_kernels import _norm
 from rollers.lattice.segmentation.profile import (
     Profile,
+    _finish_delta,
+    _nearest_discs,
     delta_columns,
     delta_map,
-    delta_onto,
     nearest_fixed,
 )
 from scipy import ndimage
@@ -192,17 +193,6 @@ def stamp_fixed(centres, fixed, radius, height, width, x_offset, y_offset):  # p
 
 
 @numba.njit(cache=True)
-def stamp_onto(centres, moving, radius, fixed_best, fixed_arg, fixed_full, x_offset, y_offset):
-    """:func:`stamp_area` of ``centres`` from the buffers of :func:`stamp_fixed` (every
-    disc not in ``moving``), stamping only the discs ``moving``."""  # pragma: no cover
-    best = fixed_best.copy()
-    arg = fixed_arg.copy()
-    full = fixed_full.copy()
-    _stamp_discs(centres, moving, radius, best, arg, full, x_offset, y_offset)
-    return _finish_area(best, arg, full), best, arg
-
-
-@numba.njit(cache=True)
 def stamped_jacobian(centres, movable, best, arg, x_offset, y_offset):  # pragma: no cover
     """``dA / d(x_k, y_k)`` of the discs ``movable`` from :func:`stamp_area`'s buffers."""
     height, width, n_sub = best.shape
@@ -229,25 +219,43 @@ def stamped_jacobian(centres, movable, best, arg, x_offset, y_offset):  # pragma
 
 
 @numba.njit(cache=True)
-def _blur_rows(image, kernel):  # pragma: no cover - numba
-    """Convolution of each row with a symmetric 1-D kernel, edges repeated (``nearest``)."""
+def _blur(image, kernel):  # pragma: no cover - numba
+    """Separable convolution with a symmetric 1-D kernel, edges repeated (``nearest``):
+    the rows, then the columns. Zero rows and the zero ends of rows are skipped (their
+    terms are exact zeros), so that a disc's derivative, zero off its edge, blurs fast."""
     height, width = image.shape
     half = kernel.shape[0] // 2
-    out = np.empty((height, width))
+    rows = np.zeros((height, width))
+    nonzero = np.zeros(height, dtype=np.bool_)
     for i in range(height):
+        first, last = -1, -1
         for j in range(width):
+            if image[i, j] != 0.0:
+                if first < 0:
+                    first = j
+                last = j
+        if first < 0:
+            continue
+        nonzero[i] = True
+        for j in range(max(first - half, 0), min(last + half + 1, width)):
             total = 0.0
-            for t in range(-half, half + 1):
-                total += kernel[t + half] * image[i, min(max(j + t, 0), width - 1)]
-            out[i, j] = total
+            if j >= half and j + half < width:
+                for t in range(kernel.shape[0]):
+                    total += kernel[t] * image[i, j - half + t]
+            else:
+                for t in range(-half, half + 1):
+                    total += kernel[t + half] * image[i, min(max(j + t, 0), width - 1)]
+            rows[i, j] = total
+    out = np.zeros((height, width))
+    for i in range(height):
+        for t in range(-half, half + 1):
+            source = min(max(i + t, 0), height - 1)
+            if not nonzero[source]:
+                continue
+            weight = kernel[t + half]
+            for j in range(width):
+                out[i, j] += weight * rows[source, j]
     return out
-
-
-@numba.njit(cache=True)
-def _blur(image, kernel):  # pragma: no cover - numba
-    """Separable convolution: the rows, then the columns (as rows of the transpose)."""
-    rows = _blur_rows(image, kernel)
-    return _blur_rows(np.ascontiguousarray(rows.T), kernel).T
 
 
 @numba.njit(cache=True)
@@ -267,6 +275,179 @@ def _blurred_columns(jac, boxes, kernel, pad):  # pragma: no cover - numba
                 for j in range(max(j0, pad), min(j1, width - pad)):
                     out[(i - pad) * inner_w + (j - pad), 2 * q + t] = box[i - i0, j - j0]
     return out
+
+
+# --- one exact-model refit of a crop in one compiled call -------------------------------
+# Crop.refit used to run each Gauss-Newton step as ~30 small numpy / numba calls (stamp,
+# blur, profile term, Jacobian, its blur, normal equations, solve, trial): half of the
+# exact stage's time was Python-level. The functions below do the same arithmetic in one
+# call; ``values`` of length 0 means no profile term.
+
+
+@numba.njit(cache=True)
+def _evaluate(data, centres, moving, radius, kernel, values, step, x0, y0, pad, fixed, band0):
+    """Model of the crop with the discs ``moving`` stamped onto ``fixed`` (the buffers of
+    :func:`stamp_fixed` and :func:`nearest_fixed` of the other discs): the misfit over the
+    voting pixels (``band0`` or off the deep interior), their residual, the voting mask
+    and the buffers the Jacobian needs."""  # pragma: no cover - numba
+    fixed_best, fixed_arg, fixed_full, fixed_distance, fixed_nearest = fixed
+    best = fixed_best.copy()
+    arg = fixed_arg.copy()
+    full = fixed_full.copy()
+    _stamp_discs(centres, moving, radius, best, arg, full, x0, y0)
+    plain = _blur(_finish_area(best, arg, full), kernel)
+    height, width = data.shape
+    if values.shape[0] > 0:
+        distance = fixed_distance.copy()
+        nearest = fixed_nearest.copy()
+        reach = step * (values.shape[0] - 1)
+        _nearest_discs(centres, moving, reach, distance, nearest, x0, y0)
+        delta, nearest, slope = _finish_delta(distance, nearest, values, step)
+    else:
+        delta = np.zeros((height, width))
+        nearest = np.full((height, width), -1, dtype=np.int64)
+        slope = np.zeros((height, width))
+    inner_w = max(width - 2 * pad, 0)
+    n_inner = max(height - 2 * pad, 0) * inner_w
+    band = np.zeros(n_inner, dtype=np.bool_)
+    resid = np.empty(n_inner)
+    n_band = 0
+    cost = 0.0
+    for i in range(pad, height - pad):
+        for j in range(pad, width - pad):
+            r = (i - pad) * inner_w + (j - pad)
+            if band0[r] or plain[i, j] < DEEP_INTERIOR:
+                band[r] = True
+                value = data[i, j] - (plain[i, j] + delta[i, j])
+                resid[n_band] = value
+                n_band += 1
+                cost += value * value
+    return cost, resid[:n_band], band, best, arg, nearest, slope, plain
+
+
+@numba.njit(cache=True)
+def _no_fixed(height, width, n_sub, with_profile):  # pragma: no cover - numba
+    """Empty fixed buffers (every disc moving)."""
+    side = (height, width) if with_profile else (1, 1)
+    return (
+        np.zeros((height, width, n_sub)),
+        np.full((height, width, n_sub), -1, dtype=np.int32),
+        np.zeros((height, width), dtype=np.bool_),
+        np.full(side, np.inf),
+        np.full(side, -1, dtype=np.int64),
+    )
+
+
+@numba.njit(cache=True)
+def crop_misfit(data, centres, radius, kernel, values, step, x0, y0, pad, band0):
+    """Misfit of every disc of ``centres`` on a crop (voting pixels: ``band0`` or off the
+    deep interior) and the blurred discs alone (without the profile term)."""  # pragma: no cover
+    height, width = data.shape
+    fixed = _no_fixed(height, width, SUB * SUB, values.shape[0] > 0)
+    moving = np.arange(centres.shape[0])
+    state = _evaluate(
+        data, centres, moving, radius, kernel, values, step, x0, y0, pad, fixed, band0
+    )
+    return state[0], state[7]
+
+
+@numba.njit(cache=True)
+def _normal_equations(columns, band, resid):  # pragma: no cover - numba
+    """``C^T C`` and ``C^T r`` over the voting rows of ``columns``."""
+    n = columns.shape[1]
+    normal = np.zeros((n, n))
+    rhs = np.zeros(n)
+    q = 0
+    for r in range(columns.shape[0]):
+        if not band[r]:
+            continue
+        row = columns[r]
+        value = resid[q]
+        q += 1
+        for a in range(n):
+            if row[a] == 0.0:
+                continue
+            rhs[a] += row[a] * value
+            for b in range(n):
+                normal[a, b] += row[a] * row[b]
+    return normal, rhs
+
+
+@numba.njit(cache=True)
+def crop_refit(
+    data, centres, movable, radius, sigma, kernel, values, step, x0, y0, pad, band0, iterations
+):  # pragma: no cover - numba
+    """:meth:`Crop.refit` in one call: damped Gauss-Newton on the rows ``movable`` of
+    ``centres`` (in place), the other discs stamped once; returns the misfit."""
+    height, width = data.shape
+    n = centres.shape[0]
+    is_moving = np.zeros(n, dtype=np.bool_)
+    for k in movable:
+        is_moving[k] = True
+    moving = np.flatnonzero(is_moving)
+    held = np.flatnonzero(~is_moving)
+    fixed_best, fixed_arg, fixed_full = stamp_fixed(centres, held, radius, height, width, x0, y0)
+    if values.shape[0] > 0:
+        fixed_distance, fixed_nearest = nearest_fixed(
+            centres, held, values, step, height, width, x0, y0
+        )
+    else:
+        fixed_distance = np.full((1, 1), np.inf)
+        fixed_nearest = np.full((1, 1), -1, dtype=np.int64)
+    fixed = (fixed_best, fixed_arg, fixed_full, fixed_distance, fixed_nearest)
+    state = _evaluate(
+        data, centres, moving, radius, kernel, values, step, x0, y0, pad, fixed, band0
+    )
+    cost = state[0]
+    m = movable.shape[0]
+    slots = np.full(n, -1, dtype=np.int64)
+    for q in range(m):
+        slots[movable[q]] = q
+    reach = radius + 1.0 + 4.0 * sigma + 1.0
+    boxes = np.empty((m, 4), dtype=np.int64)
+    damping = 1e-3
+    limit = 0.3 * radius
+    for _ in range(iterations):
+        _, resid, band, best, arg, nearest, slope, _ = state
+        jac = stamped_jacobian(centres, movable, best, arg, x0, y0)
+        for q in range(m):
+            x = centres[movable[q], 0] - x0
+            y = centres[movable[q], 1] - y0
+            boxes[q, 0] = max(0, math.floor(y - reach))
+            boxes[q, 1] = min(height, math.ceil(y + reach) + 1)
+            boxes[q, 2] = max(0, math.floor(x - reach))
+            boxes[q, 3] = min(width, math.ceil(x + reach) + 1)
+        columns = _blurred_columns(jac, boxes, kernel, pad)
+        if values.shape[0] > 0:
+            columns += delta_columns(nearest, slope, centres, slots, pad, x0, y0)
+        normal, rhs = _normal_equations(columns, band, resid)
+        improved = False
+        for _trial in range(4):
+            damped = normal.copy()
+            for a in range(2 * m):
+                damped[a, a] += damping * normal[a, a] + 1e-9
+            shift = np.linalg.solve(damped, rhs)
+            trial = centres.copy()
+            for q in range(m):
+                trial[movable[q], 0] += min(max(shift[2 * q], -limit), limit)
+                trial[movable[q], 1] += min(max(shift[2 * q + 1], -limit), limit)
+            new_state = _evaluate(
+                data, trial, moving, radius, kernel, values, step, x0, y0, pad, fixed, band0
+            )
+            new_cost = new_state[0]
+            if new_cost < cost:
+                for q in range(m):
+                    centres[movable[q], 0] = trial[movable[q], 0]
+                    centres[movable[q], 1] = trial[movable[q], 1]
+                state = new_state
+                improved = abs(cost - new_cost) > 1e-6 * cost
+                cost = new_cost
+                damping = max(damping / 3, 1e-4)
+                break
+            damping *= 10
+        if not improved:
+            break
+    return cost
 
 
 @functools.lru_cache(maxsize=16)
@@ -416,119 +597,55 @@ class Crop:
         # disc model draws for sure (domes, dark centres). A pixel votes when it is off the
         # deep interior of the discs as cut or of the discs as they are now, so that a
         # change which uncovers a pixel pays for it
-        model, plain, _ = self._model(self.centres)
+        self._data = np.ascontiguousarray(self.data, dtype=np.float64)
+        self._pad = pad
+        self._kernel = gaussian_kernel(sigma)
+        self._values = np.zeros(0) if profile is None else profile.values
+        self._step = 1.0 if profile is None else float(profile.step)
+        n_inner = max(self.data.shape[0] - 2 * pad, 0) * max(self.data.shape[1] - 2 * pad, 0)
+        misfit, plain = self._misfit(self.centres, np.zeros(n_inner, dtype=np.bool_))
         self._initial_band = (plain[self._inner_rect] < DEEP_INTERIOR).ravel()
-        resid = (self.data - model)[self._inner_rect].ravel()[self._initial_band]
-        self._initial_misfit = float(resid @ resid)  # every caller asks for it first
+        self._initial_misfit = misfit  # every caller asks for it first
+
+    def _misfit(self, centres: np.ndarray, band: np.ndarray):
+        """The misfit over the pixels ``band`` and those off the deep interior, and the
+        blurred discs alone (:func:`crop_misfit`)."""
+        return crop_misfit(
+            self._data,
+            _c(centres),
+            float(self.radius),
+            self._kernel,
+            self._values,
+            self._step,
+            float(self.j0),
+            float(self.i0),
+            self._pad,
+            band,
+        )
 
     def misfit(self, centres: np.ndarray) -> float:
         if np.array_equal(centres, self.centres):
             return self._initial_misfit
-        return self._stamped(centres)[0]
-
-    def _stamped(self, centres: np.ndarray, fixed=None):
-        """The misfit, the inner residual and the buffers of :func:`stamp_area` and
-        :func:`delta_map` (for the Jacobian of the next Gauss-Newton step: one stamping per
-        accepted step). ``fixed``: :meth:`_fixed_buffers` of the discs that do not move."""
-        model, plain, buffers = self._model(centres, fixed)
-        band = self._initial_band | (plain[self._inner_rect] < DEEP_INTERIOR).ravel()
-        resid = (self.data - model)[self._inner_rect].ravel()[band]
-        return float(resid @ resid), resid, (*buffers, band)
-
-    def _model(self, centres: np.ndarray, fixed=None):
-        """The picture model on the crop, the blurred discs alone, and the buffers of
-        :func:`stamp_area` and :func:`delta_map` (from ``fixed``, :meth:`_fixed_buffers`,
-        when given: only the moving discs are drawn)."""
-        offset = (float(self.j0), float(self.i0))
-        centres = _c(centres)
-        radius = float(self.radius)
-        if fixed is None:
-            area, best, arg = stamp_area(centres, radius, *self.data.shape, *offset)
-        else:
-            area, best, arg = stamp_onto(centres, fixed[0], radius, *fixed[1:4], *offset)
-        plain = blur(area, self.sigma)
-        model = plain
-        nearest = slope = None
-        if self.profile is not None:
-            values, step = self.profile.values, self.profile.step
-            if fixed is None:
-                delta, nearest, slope = delta_map(centres, values, step, *self.data.shape, *offset)
-            else:
-                delta, nearest, slope = delta_onto(
-                    centres, fixed[0], values, step, *fixed[4:6], *offset
-                )
-            model = plain + delta
-        return model, plain, (best, arg, nearest, slope)
-
-    def _blurred_columns(self, jac: np.ndarray, centres: np.ndarray) -> np.ndarray:
-        """``G * dA/dx_k`` on the inner pixels, one column per coordinate, blurring only
-        the box of each disc's edge (the derivative is zero elsewhere)."""
-        reach = self.radius + 1.0 + 4.0 * self.sigma + 1.0
-        height, width = jac.shape[2:]
-        x, y = centres[:, 0] - self.j0, centres[:, 1] - self.i0
-        boxes = np.stack(
-            [
-                np.maximum(0, np.floor(y - reach)),
-                np.minimum(height, np.ceil(y + reach) + 1),
-                np.maximum(0, np.floor(x - reach)),
-                np.minimum(width, np.ceil(x + reach) + 1),
-            ],
-            axis=1,
-        ).astype(np.int64)
-        pad = self._inner_rect[0].start
-        return _blurred_columns(jac, boxes, gaussian_kernel(self.sigma), pad)
-
-    def _fixed_buffers(self, centres: np.ndarray, movable: np.ndarray) -> tuple:
-        """The moving discs, and the buffers of :func:`stamp_fixed` and
-        :func:`nearest_fixed` of the others: a refit draws the discs it holds once."""
-        offset = (float(self.j0), float(self.i0))
-        centres = _c(centres)
-        moving = np.unique(np.asarray(movable, dtype=np.int64))
-        held = np.setdiff1d(np.arange(len(centres)), moving)
-        shape = self.data.shape
-        buffers = stamp_fixed(centres, held, float(self.radius), *shape, *offset)
-        nearest = (None, None)
-        if self.profile is not None:
-            values, step = self.profile.values, self.profile.step
-            nearest = nearest_fixed(centres, held, values, step, *shape, *offset)
-        return (moving, *buffers, *nearest)
+        return float(self._misfit(centres, self._initial_band)[0])
 
     def refit(self, centres: np.ndarray, movable: np.ndarray, iterations: int = 5) -> float:
-        """Gauss-Newton on the ``movable`` rows of ``centres`` (in place); the misfit."""
-        offset = (float(self.j0), float(self.i0))
-        fixed = self._fixed_buffers(centres, movable)
-        cost, resid, buffers = self._stamped(centres, fixed)
-        damping = 1e-3
-        slots = np.full(len(centres), -1, dtype=np.int64)
-        slots[movable] = np.arange(len(movable))
-        pad = self._inner_rect[0].start
-        for _ in range(iterations):
-            best, arg, nearest, slope, band = buffers
-            jac = stamped_jacobian(_c(centres), movable.astype(np.int64), best, arg, *offset)
-            columns = self._blurred_columns(jac, centres[movable])
-            if nearest is not None:
-                columns += delta_columns(nearest, slope, _c(centres), slots, pad, *offset)
-            columns = columns[band]
-            normal = columns.T @ columns
-            rhs = columns.T @ resid
-            improved = False
-            for _trial in range(4):
-                step = np.linalg.solve(
-                    normal + damping * np.diag(np.diag(normal)) + 1e-9 * np.eye(len(rhs)), rhs
-                )
-                step = np.clip(step, -0.3 * self.radius, 0.3 * self.radius)
-                trial = centres.copy()
-                trial[movable] += step.reshape(-1, 2)
-                stamped = self._stamped(trial, fixed)
-                new_cost = stamped[0]
-                if new_cost < cost:
-                    centres[movable] = trial[movable]
-                    _, resid, buffers = stamped
-                    improved = abs(cost - new_cost) > 1e-6 * cost
-                    cost = new_cost
-                    damping = max(damping / 3, 1e-4)
-                    break
-                damping *= 10
-            if not improved:
-                break
-        return cost
+        """Damped Gauss-Newton on the ``movable`` rows of ``centres`` (in place), the other
+        discs held; the misfit (:func:`crop_refit`: one compiled call)."""
+        work = _c(centres).copy()
+        cost = crop_refit(
+            self._data,
+            work,
+            np.ascontiguousarray(movable, dtype=np.int64),
+            float(self.radius),
+            float(self.sigma),
+            self._kernel,
+            self._values,
+            self._step,
+            float(self.j0),
+            float(self.i0),
+            self._pad,
+            self._initial_band,
+            int(iterations),
+        )
+        centres[...] = work.reshape(np.shape(centres))
+        return float(cost)
