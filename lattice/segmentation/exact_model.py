@@ -568,29 +568,40 @@ def _c(centres) -> np.ndarray:
     return np.ascontiguousarray(np.asarray(centres, dtype=np.float64).reshape(-1, 2))
 
 
+def _crop_box(shape, low, high):
+    """Rows ``i0..i1`` and columns ``j0..j1`` of the crop whose margin-widened focus spans
+    ``low..high`` (x, y), clipped to the picture (scalars, or arrays of many crops)."""
+    height, width = shape
+    return (
+        np.maximum(low[1], 0),
+        np.minimum(high[1], height - 1),
+        np.maximum(low[0], 0),
+        np.minimum(high[0], width - 1),
+    )
+
+
 class Crop:
     """A window of the picture around some discs, with every disc that touches it."""
 
     def __init__(self, coverage, centres, tree, focus, radius, sigma, profile=None):
         margin = radius + 4.0 * sigma + 6.0
-        height, width = coverage.shape
-        low = np.floor(focus.min(axis=0) - margin).astype(int)
-        high = np.ceil(focus.max(axis=0) + margin).astype(int)
-        self.j0, self.i0 = max(low[0], 0), max(low[1], 0)
-        self.j1, self.i1 = min(high[0], width - 1), min(high[1], height - 1)
+        if len(focus) == 1:  # the common case, without numpy's per-call overheads
+            low = [math.floor(float(v) - margin) for v in focus[0]]
+            high = [math.ceil(float(v) + margin) for v in focus[0]]
+        else:
+            low = np.floor(focus.min(axis=0) - margin).astype(int).tolist()
+            high = np.ceil(focus.max(axis=0) + margin).astype(int).tolist()
+        self.i0, self.i1, self.j0, self.j1 = _crop_box(coverage.shape, low, high)
         self.data = coverage[self.i0 : self.i1 + 1, self.j0 : self.j1 + 1]
-        centre = 0.5 * (low + high)
-        reach = 0.5 * math.hypot(*(high - low)) + radius + 1.0
+        centre = [0.5 * (low[0] + high[0]), 0.5 * (low[1] + high[1])]
+        reach = 0.5 * math.hypot(high[0] - low[0], high[1] - low[1]) + radius + 1.0
         if profile is not None:
             reach += profile.reach - radius  # a post's halo reaches beyond its edge
         self.members = np.array(tree.query_ball_point(centre, reach), dtype=np.int64)
         self.centres = centres[self.members]  # as they were when the crop was cut
         # the misfit is summed away from the crop's border (the blur is cut there)
-        inner = np.zeros(self.data.shape, bool)
         pad = math.ceil(3.0 * sigma) + 1
-        inner[pad:-pad, pad:-pad] = True
-        self.inner = inner
-        self._inner_rect = (slice(pad, -pad), slice(pad, -pad))  # the same pixels, as slices
+        self._inner_rect = (slice(pad, -pad), slice(pad, -pad))
         self.radius, self.sigma, self.profile = radius, sigma, profile
         # the deep interior of the union does not vote: there a second disc changes nothing
         # of the blurred discs, and what the picture shows is the post's interior, which no
@@ -649,3 +660,95 @@ class Crop:
         )
         centres[...] = work.reshape(np.shape(centres))
         return float(cost)
+
+
+@numba.njit(cache=True)
+def _removal_screens(
+    coverage, centres, which, boxes, start, members, radius, kernel, values, step, pad
+):  # pragma: no cover - numba
+    """Per disc ``which[q]``: the misfit of its crop (``boxes[q]``: i0, i1, j0, j1, with the
+    discs ``members[start[q]:start[q + 1]]``) without it, less the misfit with it; the
+    other discs are stamped once for both."""
+    out = np.empty(which.shape[0])
+    for q in range(which.shape[0]):
+        i0, i1, j0, j1 = boxes[q, 0], boxes[q, 1], boxes[q, 2], boxes[q, 3]
+        height, width = i1 - i0 + 1, j1 - j0 + 1
+        data = np.empty((height, width))  # border pixels repeated beyond the picture's
+        for i in range(height):
+            source = min(max(i0 + i, 0), coverage.shape[0] - 1)
+            for j in range(width):
+                data[i, j] = coverage[source, min(max(j0 + j, 0), coverage.shape[1] - 1)]
+        local = np.empty((start[q + 1] - start[q], 2))
+        slot = -1
+        for t in range(local.shape[0]):
+            k = members[start[q] + t]
+            local[t, 0] = centres[k, 0]
+            local[t, 1] = centres[k, 1]
+            if k == which[q]:
+                slot = t
+        held = np.array([t for t in range(local.shape[0]) if t != slot], dtype=np.int64)
+        moving = np.array([slot], dtype=np.int64)
+        x0, y0 = float(j0), float(i0)
+        best, arg, full = stamp_fixed(local, held, radius, height, width, x0, y0)
+        if values.shape[0] > 0:
+            distance, nearest = nearest_fixed(local, held, values, step, height, width, x0, y0)
+        else:
+            distance = np.full((1, 1), np.inf)
+            nearest = np.full((1, 1), -1, dtype=np.int64)
+        fixed = (best, arg, full, distance, nearest)
+        n_inner = max(height - 2 * pad, 0) * max(width - 2 * pad, 0)
+        none = np.zeros(n_inner, dtype=np.bool_)
+        state = _evaluate(
+            data, local, moving, radius, kernel, values, step, x0, y0, pad, fixed, none
+        )
+        plain = state[7]
+        band = np.zeros(n_inner, dtype=np.bool_)
+        inner_w = max(width - 2 * pad, 0)
+        for i in range(pad, height - pad):
+            for j in range(pad, width - pad):
+                band[(i - pad) * inner_w + (j - pad)] = plain[i, j] < DEEP_INTERIOR
+        without = _evaluate(
+            data, local, moving[:0], radius, kernel, values, step, x0, y0, pad, fixed, band
+        )
+        out[q] = without[0] - state[0]
+    return out
+
+
+def removal_screens(coverage, centres, tree, which, radius, sigma, profile=None) -> np.ndarray:
+    """``Crop(..., centres[k : k + 1], ...).misfit`` of the discs without ``k``, less that
+    with it, for every ``k`` of ``which`` (the same crops and pixels as :class:`Crop`; one
+    compiled call)."""
+    which = np.asarray(which, dtype=np.int64)
+    if len(which) == 0:
+        return np.zeros(0)
+    centres = _c(centres)
+    height, width = coverage.shape
+    margin = radius + 4.0 * sigma + 6.0
+    focus = centres[which]
+    low = np.floor(focus - margin).astype(np.int64)
+    high = np.ceil(focus + margin).astype(np.int64)
+    boxes = np.column_stack(_crop_box((height, width), low.T, high.T)).astype(np.int64)
+    side = high - low
+    reach = 0.5 * np.hypot(side[:, 0], side[:, 1]) + radius + 1.0
+    if profile is not None:
+        reach = reach + (profile.reach - radius)
+    found = tree.query_ball_point(0.5 * (low + high), reach)
+    start = np.zeros(len(which) + 1, dtype=np.int64)
+    start[1:] = np.cumsum([len(f) for f in found])
+    members = np.fromiter((k for f in found for k in f), dtype=np.int64, count=int(start[-1]))
+    values = np.zeros(0) if profile is None else profile.values
+    step = 1.0 if profile is None else float(profile.step)
+    pad = math.ceil(3.0 * sigma) + 1
+    return _removal_screens(
+        np.ascontiguousarray(coverage, dtype=np.float64),
+        centres,
+        which,
+        boxes,
+        start,
+        members,
+        float(radius),
+        gaussian_kernel(sigma),
+        values,
+        step,
+        pad,
+    )

@@ -14,6 +14,7 @@ from rollers.lattice.segmentation.exact_model import (
     fit_psf_sigma,
     gaussian_kernel,
     picture_model,
+    removal_screens,
 )
 from rollers.lattice.segmentation.fast_fit import gain_convolution
 from rollers.lattice.segmentation.hidden import visible_edge_fractions
@@ -301,10 +302,8 @@ def _remove_weak_exact(coverage, centres, radius, sigma, threshold, judged, prof
     # (a disc beside another shares its edge: always judged)
     visible = visible_edge_fractions(centres, radius, n_angles=256)
     close = tree.query(centres, k=2)[0][:, 1] < 0.5 * radius if len(centres) > 1 else visible < 0
-    for k in np.flatnonzero(judged & ((visible < SCREEN_VISIBLE_EDGE) | close)):
-        crop = Crop(coverage, centres, tree, centres[k : k + 1], radius, sigma, profile)
-        local = centres[crop.members]
-        screen[k] = crop.misfit(local[crop.members != k]) - crop.misfit(local)
+    screened = np.flatnonzero(judged & ((visible < SCREEN_VISIBLE_EDGE) | close))
+    screen[screened] = removal_screens(coverage, centres, tree, screened, radius, sigma, profile)
     for k in np.argsort(screen):
         if screen[k] >= threshold:
             break
