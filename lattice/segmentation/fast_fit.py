@@ -124,7 +124,7 @@ def remove_weak(coverage, centres, radius, s, threshold) -> tuple[np.ndarray, in
     logfree = model.log_free_map(centres, active, radius, s, *coverage.shape)
     costs = model.removal_costs(centres, radius, s, coverage, logfree)
     order = np.argsort(costs).astype(np.int64)
-    removed = model.prune(centres, active, order, radius, s, coverage, logfree, threshold)
+    removed = model.prune(centres, active, order, radius, s, coverage, logfree, threshold, costs)
     return centres[active], int(removed)
 
 

@@ -279,16 +279,54 @@ def add_disc(x, y, radius, s, logfree, sign):  # pragma: no cover - numba
 
 
 @numba.njit(cache=True)
-def prune(centres, active, order, radius, s, cobs, logfree, threshold):  # pragma: no cover
-    """Drop, in ``order``, every disc whose removal costs less than ``threshold``."""
+def prune(centres, active, order, radius, s, cobs, logfree, threshold, costs):  # pragma: no cover
+    """Drop, in ``order``, every disc whose removal costs less than ``threshold``.
+
+    ``costs``: :func:`removal_costs` on this ``logfree``; a disc's cost is recomputed only
+    when a disc whose box meets its box was removed before it (elsewhere it is the same
+    number)."""
     removed = 0
+    reach = radius + _BAND * s + 1.0
+    cell = 2.0 * reach + 2.0  # farther apart than this, two discs' boxes never meet
+    n = centres.shape[0]
+    x0 = y0 = np.inf
+    x1 = y1 = -np.inf
+    for k in range(n):
+        x0, x1 = min(x0, centres[k, 0]), max(x1, centres[k, 0])
+        y0, y1 = min(y0, centres[k, 1]), max(y1, centres[k, 1])
+    ncx = int((x1 - x0) / cell) + 1 if n else 1
+    ncy = int((y1 - y0) / cell) + 1 if n else 1
+    cells = np.empty(n, dtype=np.int64)
+    count = np.zeros(ncx * ncy + 1, dtype=np.int64)
+    for k in range(n):
+        cells[k] = int((centres[k, 1] - y0) / cell) * ncx + int((centres[k, 0] - x0) / cell)
+        count[cells[k] + 1] += 1
+    start = np.cumsum(count)
+    fill = start[:-1].copy()
+    members = np.empty(n, dtype=np.int64)
+    for k in range(n):
+        members[fill[cells[k]]] = k
+        fill[cells[k]] += 1
+    stale = np.zeros(n, dtype=np.bool_)
     for k in order:
         if not active[k]:
             continue
-        if removal_cost(k, centres, radius, s, cobs, logfree) < threshold:
+        cost = costs[k]
+        if stale[k]:
+            cost = removal_cost(k, centres, radius, s, cobs, logfree)
+        if cost < threshold:
             add_disc(centres[k, 0], centres[k, 1], radius, s, logfree, -1.0)
             active[k] = False
             removed += 1
+            cx, cy = cells[k] % ncx, cells[k] // ncx
+            for gy in range(max(cy - 1, 0), min(cy + 2, ncy)):
+                for gx in range(max(cx - 1, 0), min(cx + 2, ncx)):
+                    c = gy * ncx + gx
+                    for m in range(start[c], start[c + 1]):
+                        other = members[m]
+                        dx = abs(centres[other, 0] - centres[k, 0])
+                        if dx <= cell and abs(centres[other, 1] - centres[k, 1]) <= cell:
+                            stale[other] = True
     return removed
 
 
