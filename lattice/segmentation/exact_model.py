@@ -581,9 +581,10 @@ def _crop_box(shape, low, high):
 
 
 class Crop:
-    """A window of the picture around some discs, with every disc that touches it."""
+    """A window of the picture around some discs, with every disc that touches it (of
+    those ``alive``, when given: a mask over ``centres``)."""
 
-    def __init__(self, coverage, centres, tree, focus, radius, sigma, profile=None):
+    def __init__(self, coverage, centres, tree, focus, radius, sigma, profile=None, alive=None):
         margin = radius + 4.0 * sigma + 6.0
         if len(focus) == 1:  # the common case, without numpy's per-call overheads
             low = [math.floor(float(v) - margin) for v in focus[0]]
@@ -598,6 +599,8 @@ class Crop:
         if profile is not None:
             reach += profile.reach - radius  # a post's halo reaches beyond its edge
         self.members = np.array(tree.query_ball_point(centre, reach), dtype=np.int64)
+        if alive is not None:  # the tree holds discs since removed (``alive`` False)
+            self.members = self.members[alive[self.members]]
         self.centres = centres[self.members]  # as they were when the crop was cut
         # the misfit is summed away from the crop's border (the blur is cut there)
         pad = math.ceil(3.0 * sigma) + 1

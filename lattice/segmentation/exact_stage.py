@@ -304,17 +304,12 @@ def _remove_weak_exact(coverage, centres, radius, sigma, threshold, judged, prof
     close = tree.query(centres, k=2)[0][:, 1] < 0.5 * radius if len(centres) > 1 else visible < 0
     screened = np.flatnonzero(judged & ((visible < SCREEN_VISIBLE_EDGE) | close))
     screen[screened] = removal_screens(coverage, centres, tree, screened, radius, sigma, profile)
-    live = None
     for k in np.argsort(screen):
         if screen[k] >= threshold:
             break
-        if live is None:  # the tree of the live discs, rebuilt only after a removal
-            live = np.flatnonzero(alive)
-            live_centres = centres[live]
-            tree = cKDTree(live_centres)
-        crop = Crop(coverage, live_centres, tree, centres[k : k + 1], radius, sigma, profile)
-        local = live_centres[crop.members].copy()
-        position = np.flatnonzero(live[crop.members] == k)
+        crop = Crop(coverage, centres, tree, centres[k : k + 1], radius, sigma, profile, alive)
+        local = centres[crop.members].copy()
+        position = np.flatnonzero(crop.members == k)
         if len(position) == 0:
             continue
         before = crop.misfit(local)
@@ -324,7 +319,6 @@ def _remove_weak_exact(coverage, centres, radius, sigma, threshold, judged, prof
         if after - before < threshold:
             alive[k] = False
             removed += 1
-            live = None
     return alive, removed
 
 

@@ -180,14 +180,13 @@ def split_pairs(
     return centres[~chosen], pairs
 
 
-def _gain_peaks(coverage, centres, radius, s, threshold, logfree) -> np.ndarray:
+def _gain_peaks(coverage, centres, radius, s, threshold, free) -> np.ndarray:
     """Positions where one more disc lowers the squared residual by more than ``threshold``.
 
     For the product model a new disc ``K`` at ``q`` changes the model by ``(1 - M) K``, so
     the exact gain is ``2 (K * [r (1 - M)])(q) - (K^2 * (1 - M)^2)(q)`` (``*``: correlation),
-    computed at every pixel by FFT (``logfree``: the ``L`` map of ``centres``).
+    computed at every pixel by FFT (``free``: ``1 - M = exp(L)`` of ``centres``).
     """
-    free = np.exp(logfree)  # 1 - M
     resid = coverage - (1.0 - free)
     reach = math.ceil(radius + 4 * s + 1)
     offsets = np.arange(-reach, reach + 1)
@@ -228,8 +227,9 @@ def proposals(coverage, centres, radius, s, threshold, logfree=None) -> np.ndarr
     """
     if logfree is None:
         logfree = free_map(coverage, centres, radius, s)
-    gain = _gain_peaks(coverage, centres, radius, s, threshold, logfree)
-    unexplained = np.clip(coverage - (1.0 - np.exp(logfree)), 0.0, None)
+    free = np.exp(logfree)  # 1 - M, for both kinds of proposal
+    gain = _gain_peaks(coverage, centres, radius, s, threshold, free)
+    unexplained = np.clip(coverage - (1.0 - free), 0.0, None)
     seeds = hough_seeds(unexplained, radius, min_votes=RESIDUAL_VOTES)
     if len(seeds) and len(centres):
         from scipy.spatial import cKDTree
