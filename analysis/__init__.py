@@ -17,6 +17,7 @@ function                                  figure of the paper
 :func:`local_exponent`                    3b: alpha(t) = dlog MSD / dlog t
 :func:`windowed_exponent`                 2d: alpha from 7 windowed power-law fits
 :func:`cluster_extent`                    1b-e: explored clusters, l_c / L
+:func:`exit_times`, :func:`tail_exponent`  4b: residences in cages, whether alpha -> 1
 :func:`radial_density`,                   1a: density around isolated posts, range l
 :func:`plateau_range`
 :func:`summarize`                         the numbers of ``rollers analyze``
@@ -45,6 +46,7 @@ from rollers.analysis.density import (
     radial_density,
 )
 from rollers.analysis.drift import DriftReport, compute_drift, drift_summary, subtract_drift
+from rollers.analysis.escape import TailExponent, exit_times, tail_exponent
 from rollers.analysis.exponent import WindowedExponent, local_exponent, windowed_exponent
 from rollers.analysis.formats import read_table
 from rollers.analysis.kinematics import speed_pdf, typical_speed, velocities
@@ -78,6 +80,7 @@ __all__ = [
     "DriftReport",
     "LinearFit",
     "PerParticle",
+    "TailExponent",
     "WindowedExponent",
     "analyze_table",
     "angular_diffusivity",
@@ -89,6 +92,7 @@ __all__ = [
     "disc_rectangle_area",
     "drift_summary",
     "emsd",
+    "exit_times",
     "frame_times",
     "from_trackpy",
     "half_time",
@@ -109,6 +113,7 @@ __all__ = [
     "subtract_drift",
     "summarize",
     "table_meta",
+    "tail_exponent",
     "typical_speed",
     "vacf",
     "vacf_per_particle",
