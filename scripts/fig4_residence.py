@@ -8,8 +8,9 @@ scan with bootstrap errors over rollers). mu > 1 at the largest t_min means a fi
 residence: the walk of exit points becomes diffusive and 1 - alpha(t) decays like
 t^(1 - mu); mu < 1 would mean subdiffusion for ever (docs/reproduction.md, Fig. 4).
 
-    .venv/bin/python scripts/fig4_residence.py --seeds 202 203 204 --rollers 64 --t-max 1e5
-    .venv/bin/python scripts/fig4_residence.py --tables runs/residence/*.parquet
+    python scripts/fig4_residence.py --seeds 202 203 204 --rollers 64 --t-max 1e5
+    python scripts/fig4_residence.py --tables runs/residence/*.parquet
+    python scripts/fig4_residence.py --seeds 101 --t-max 1000 --radius 2 --engine reference
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ from rollers.analysis import concat_tables, exit_times, tail_exponent, write_tab
 from rollers.analysis.formats import read_table
 from rollers.simulate import SimParams, simulate
 
-T_MINS = (100.0, 300.0, 1000.0, 3000.0, 10000.0)
+T_MINS = (10.0, 30.0, 100.0, 300.0, 1000.0, 3000.0, 10000.0)
 
 
 def simulate_tables(args: argparse.Namespace) -> list[pd.DataFrame]:
@@ -44,7 +45,7 @@ def simulate_tables(args: argparse.Namespace) -> list[pd.DataFrame]:
             tol=args.tol,
         )
         start = time.process_time()
-        table = simulate(params, progress=False, threads=1)
+        table = simulate(params, engine=args.engine, progress=False, threads=1)
         cpu = time.process_time() - start
         per_roller = 1e6 * cpu / (args.rollers * args.t_max)
         print(f"seed {seed}: {cpu:.0f} s CPU ({per_roller:.0f} us per roller per l/v0)")
@@ -65,6 +66,12 @@ def main() -> None:
     parser.add_argument("--dt-out", type=float, default=1.0)
     parser.add_argument("--tol", type=float, default=1e-6)
     parser.add_argument("--box", type=float, default=200.0)
+    parser.add_argument(
+        "--engine",
+        choices=("fast", "reference"),
+        default="fast",
+        help="reference: the paper's Euler scheme",
+    )
     parser.add_argument("--radius", type=float, nargs="+", default=[3.0, 5.0])
     parser.add_argument("--save", help="folder to keep the simulated tables in")
     parser.add_argument("--tables", nargs="+", help="read these tables instead of simulating")
