@@ -1,12 +1,16 @@
-"""The covered fraction's blur correction (``segment.threshold_bias``) on pictures with a
-known union: a convolution fills the corners where posts overlap, a distance-drawn edge
-does not; the estimator must tell them apart on the true discs."""
+"""The covered fraction's level and blur correction (``rollers.lattice.segmentation.area``)
+on pictures with a known union: a convolution fills the corners where posts overlap, a
+distance-drawn edge does not; the estimator must tell them apart on the true discs, on
+discs with centre errors, and on the discs that ``segment_posts`` fits."""
 
 import math
 
+import independent_posts as ip
 import numpy as np
 import pytest
-from rollers.lattice.segmentation.segment import threshold_bias
+from rollers.lattice.segmentation import segment_posts
+from rollers.lattice.segmentation.area import measured_edge_level, threshold_bias
+from rollers.simulate.post_image import poisson_post_picture
 from scipy import ndimage
 
 RADIUS, SIGMA, SIZE, FINE = 8.0, 1.2, 256, 4
@@ -89,3 +93,49 @@ def test_too_few_posts_give_no_correction():
     picture = np.zeros((64, 64))
     bias, fraction = threshold_bias(picture, np.array([[30.0, 30.0]]), RADIUS, SIGMA, None, 0.5)
     assert bias == 0.0 and math.isnan(fraction)
+
+
+@pytest.mark.parametrize("kind", ["convolved", "distance-drawn"])
+def test_measured_level_is_free_of_centre_errors(kind):
+    # centre errors of 0.3 px (the fitted discs' RMS at rho pi b^2 = 1.1) move the
+    # picture's value at distance R from them to first order on arcs; the level must not
+    centres = _poisson(1.1, seed=13)
+    nearest = _fine_distance(centres)
+    picture = _convolved(nearest) if kind == "convolved" else _distance_drawn(nearest)
+    exact, _ = measured_edge_level(picture, centres, RADIUS, SIGMA)
+    shifted = centres + np.random.default_rng(14).normal(0.0, 0.3, centres.shape)
+    level, n_pixels = measured_edge_level(picture, shifted, RADIUS, SIGMA)
+    assert n_pixels > 1000
+    assert abs(level - exact) < 2e-3
+    if kind == "distance-drawn":  # drawn from a profile: its value at R is known
+        assert abs(exact - _level()) < 2e-3
+
+
+def test_measured_level_needs_pixels():
+    picture = np.zeros((64, 64))
+    level, n_pixels = measured_edge_level(picture, np.array([[30.0, 30.0]]), RADIUS, SIGMA)
+    assert math.isnan(level) and n_pixels == 0
+
+
+def _fitted(kind: str, seed: int):
+    """A 320^2 picture at rho pi b^2 = 1.1, its true union, and what segment_posts found."""
+    if kind == "convolved":  # our renderer: a Gaussian PSF
+        picture = poisson_post_picture(1.1, 320, seed=seed)
+        result = segment_posts(picture.image, 1.15, 10.0, progress=False)
+        return picture.covered_fraction, result
+    truth = ip.render("gaussian-blur", 1.1, 320, seed)  # edge drawn from the distance
+    return truth.covered_fraction, segment_posts(truth.image, ip.PIXEL_UM, ip.B_UM, progress=False)
+
+
+@pytest.mark.parametrize(("kind", "seed"), [("convolved", 41), ("distance-drawn", 41)])
+def test_fitted_discs_give_the_union(kind, seed):
+    """On the discs segment_posts fits (centre RMS ~0.5 px for posts with a neighbour),
+    f stays near 1 on a convolved picture and near 0 on a distance-drawn one (the first
+    estimator gave 0.65-0.74 there), and the area estimate is within 1 % of the union."""
+    union, result = _fitted(kind, seed)
+    fraction = result.info["convolved_fraction"]
+    if kind == "convolved":
+        assert fraction > 0.8
+    else:
+        assert fraction < 0.4
+    assert result.rho_pi_b2_covered == pytest.approx(-math.log1p(-union), rel=0.01)

@@ -28,10 +28,10 @@ class Segmentation:
         ``rho pi b^2`` from the count.
     covered_fraction : float
         Fraction of the picture covered by posts: of the pixels whose coverage is above the
-        level that a single post of this picture shows at its radius ``b`` (the exact
-        model of one disc plus the picture's own profile there; ~0.5 for a blurred disc),
+        level that a single post of this picture shows at its radius ``b`` (read on the
+        picture's lone edges, :func:`~.area.measured_edge_level`; ~0.5 for a blurred disc),
         less the excess that blur gives such a level set where posts overlap, measured on
-        the model of the found discs (:func:`~.segment.threshold_bias`; the fraction
+        the model of the found discs (:func:`~.area.threshold_bias`; the fraction
         before it is ``lattice.meta["covered_fraction_thresholded"]``). The level set of a
         post is then its disc, whatever its interior (domed, dark-centred) or its halo.
     rho_pi_b2_covered : float

@@ -44,6 +44,7 @@ import numpy as np
 from rollers.lattice.segmentation import exact_model, exact_stage
 from rollers.lattice.segmentation import fast_kernels as model
 from rollers.lattice.segmentation import hidden as hidden_posts
+from rollers.lattice.segmentation.area import covered_area
 from rollers.lattice.segmentation.fast_fit import (
     ADD_FRACTION,
     free_map,
@@ -363,103 +364,22 @@ def _fit_discs(
     info["residual_rms"] = math.sqrt(model.squared_residual(coverage, logfree) / coverage.size)
     info["noise"] = noise
     sigma = info.get("psf_sigma") or exact_model.fit_psf_sigma(coverage, centres, radius)
-    edge_level = _edge_level(radius, sigma, profile)
-    info["edge_level"] = edge_level
-    info["covered_blur_bias"], info["convolved_fraction"] = threshold_bias(
-        coverage, centres, radius, sigma, profile, edge_level
-    )
+    covered = covered_area(coverage, centres, radius, sigma, profile)
+    level = covered.level
+    info["edge_level"] = level
+    info["edge_level_model"] = covered.model_level
+    info["edge_level_pixels"] = covered.level_pixels
+    info["covered_blur_bias"] = covered.bias
+    info["convolved_fraction"] = covered.convolved_fraction
     return {
         "centres": centres,
-        "edge_level": edge_level,
+        "edge_level": level,
         "radius": radius,
         "s": s,
         "radius_steps": steps,
         "radius_weights": weights,
         "info": info,
     }
-
-
-def _edge_level(radius: float, sigma: float, profile) -> float:
-    """The coverage a single post shows at distance ``radius`` from its centre: the exact
-    model of one disc there (mean over a ring of samples), plus the picture's profile."""
-    level = float(_single_post_rings(radius, sigma, np.array([radius]))[0])
-    if profile is not None:
-        level += float(profile.at(radius))
-    return level
-
-
-def threshold_bias(
-    coverage: np.ndarray, centres: np.ndarray, radius: float, sigma: float, profile, level: float
-) -> tuple[float, float]:
-    """How much more of a picture the level set at ``level`` covers than its discs do.
-
-    Optical blur (a convolution) fills the concave corners and narrow gaps where posts
-    overlap, so the level set of a dense picture is larger than the union of its posts (at
-    rho pi b^2 = 1.1, a Gaussian blur of 1 px on posts of 8.7 px: covered 0.686 for a union
-    of 0.679, +2 % on ``-ln(1 - covered)``). A sloped resist wall, whose brightness is a
-    function of the distance to the nearest post, gives the same edge on an isolated post
-    but fills nothing. Which of the two a picture has is measured on the picture, outside
-    the found discs, where the two models of them differ by ``g`` (the nearest post's own
-    profile minus the blurred union): the residual of the picture from the blurred union,
-    regressed on ``g``, has the slope ``1 - f``, ``f`` the convolved fraction. The bias is
-    ``f`` times the blurred model's excess of its level set over its exact union. The
-    covered fraction stays a measurement of the picture; the model only sizes the blur's
-    bias. On the true discs ``f`` is 0.98-1.03 for convolved pictures and -0.04-0.14 for
-    distance-drawn ones; on fitted discs, whose errors the regression partly reads as
-    filling, 1.0 and 0.6-0.75 (tests/independent_posts.py at rho pi b^2 = 1.1), so a
-    distance-drawn picture is over-corrected, by 1.5-2 % of ``rho pi b^2`` there.
-
-    Returns
-    -------
-    bias : float
-        Covered fraction to subtract from the picture's level set.
-    convolved_fraction : float
-        ``f``, clipped to [0, 1]; NaN (and no correction) where the models do not differ.
-    """
-    from scipy.spatial import cKDTree
-
-    height, width = coverage.shape
-    if len(centres) < 2:
-        return 0.0, math.nan
-    blurred = exact_model.picture_model(centres, radius, sigma, coverage.shape, profile=profile)
-    # the picture's profile term is the same in both models: it cancels in g
-    plain = exact_model.picture_model(centres, radius, sigma, coverage.shape)
-    edge = (plain > 1e-3) & (plain < 1.0 - 1e-3)
-    rows, cols = np.nonzero(edge)
-    nearest, _ = cKDTree(centres).query(np.column_stack([cols, rows]).astype(float))
-    # outside every disc only: inside, the picture's own interior (domed, dark-centred,
-    # the higher of two overlapping posts) departs from both models
-    outside = nearest > radius
-    rows, cols, nearest = rows[outside], cols[outside], nearest[outside]
-    distances, values = _single_post_profile(radius, sigma)
-    g = np.interp(nearest, distances, values) - plain[rows, cols]
-    spread = float(np.sum(g * g))
-    if spread <= 0:
-        return 0.0, math.nan
-    residual = coverage[rows, cols] - blurred[rows, cols]
-    fraction = min(max(1.0 - float(np.sum(residual * g)) / spread, 0.0), 1.0)
-    union = exact_model.area_map(exact_model._c(centres), float(radius), height, width, 0.0, 0.0)
-    return fraction * float(np.mean(blurred > level) - np.mean(union)), fraction
-
-
-def _single_post_profile(radius: float, sigma: float) -> tuple[np.ndarray, np.ndarray]:
-    """Distance from the centre and the exact model of one blurred disc there (ring means)."""
-    half = math.ceil(radius + 4.0 * sigma + 2.0)
-    distances = np.linspace(0.0, half - 1.0, 8 * half)
-    return distances, _single_post_rings(radius, sigma, distances)
-
-
-def _single_post_rings(radius: float, sigma: float, distances: np.ndarray) -> np.ndarray:
-    """The exact model of one blurred disc, averaged over rings at ``distances`` (px)."""
-    half = math.ceil(radius + 4.0 * sigma + 2.0)
-    one = exact_model.picture_model(
-        np.zeros((1, 2)), radius, sigma, (2 * half + 1,) * 2, (-half, -half)
-    )
-    angles = np.linspace(0.0, 2 * math.pi, 64, endpoint=False)
-    ys = half + distances[:, None] * np.sin(angles)
-    xs = half + distances[:, None] * np.cos(angles)
-    ring = ndimage.map_coordinates(one, [ys.ravel(), xs.ravel()], order=1).reshape(ys.shape)
-    return ring.mean(axis=1)
 
 
 def merge_close_pairs(centres: np.ndarray, distance: float) -> tuple[np.ndarray, int]:

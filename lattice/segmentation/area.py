@@ -1,0 +1,383 @@
+"""The covered fraction of a post picture: the level a single post shows at its edge, and
+the excess that blur gives that level set where posts overlap.
+
+The headline density of a post picture is ``-ln(1 - covered)`` (paper: posts placed
+uniformly at random), ``covered`` the fraction of pixels above the level that a single post
+of the picture shows at its radius ``b``. Optical blur (a convolution) fills the concave
+corners and narrow gaps where posts overlap, so the level set of a dense picture is larger
+than the union of its posts; a sloped resist wall imaged by a sharp lens (brightness a
+function of the distance to the nearest post) gives the same edge on an isolated post and
+fills nothing. :func:`threshold_bias` measures on the picture which of the two it shows.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+from rollers.lattice.segmentation import exact_model
+from rollers.lattice.segmentation.profile import delta_map
+from scipy import ndimage
+from scipy.spatial import cKDTree
+
+KINK_REACH = 1.5  # px: pixels where the two nearest posts are this close in distance
+KINK_SUB = 4  # sub-samples per pixel side there
+MIN_LEVEL_PIXELS = 200  # fewer pixels showing a lone edge: the model's level
+OUTLIER_FLOOR = 0.025  # coverage units: 4 of these (a tenth of the post step) is no outlier
+
+
+def edge_level(radius: float, sigma: float, profile) -> float:
+    """The coverage a single post shows at distance ``radius`` from its centre: the exact
+    model of one disc there (mean over a ring of samples), plus the picture's profile."""
+    level = float(single_post_rings(radius, sigma, np.array([radius]))[0])
+    if profile is not None:
+        level += float(profile.at(radius))
+    return level
+
+
+@dataclass(frozen=True)
+class CoveredArea:
+    """What :func:`covered_area` measured.
+
+    Attributes
+    ----------
+    level : float
+        Coverage a single post of the picture shows at its radius, measured on the
+        picture (:func:`measured_edge_level`); the model's ``model_level`` where too few
+        pixels show it.
+    model_level : float
+        The same from the model (:func:`edge_level`): one blurred disc plus the picture's
+        learned profile.
+    bias : float
+        Covered fraction that blur adds to the level set where posts overlap
+        (:func:`threshold_bias`), to subtract from the picture's fraction above ``level``.
+    convolved_fraction : float
+        ``f`` of :func:`threshold_bias`.
+    level_pixels : int
+        Pixels that the measured level read.
+    """
+
+    level: float
+    model_level: float
+    bias: float
+    convolved_fraction: float
+    level_pixels: int
+
+
+def covered_area(
+    coverage: np.ndarray, centres: np.ndarray, radius: float, sigma: float, profile
+) -> CoveredArea:
+    """The level at which a picture is thresholded for its covered fraction, and the bias
+    of that level set, from the found discs (one pass over the pixels near their edges)."""
+    model_level = edge_level(radius, sigma, profile)
+    if len(centres) < 2:
+        return CoveredArea(model_level, model_level, 0.0, math.nan, 0)
+    area, plain = _union_maps(centres, radius, sigma, coverage.shape)
+    pixels = _EdgePixels.of(plain, centres)
+    level, n_pixels = measured_edge_level(coverage, centres, radius, sigma, plain, pixels)
+    bias, fraction = _threshold_bias(
+        coverage, centres, radius, sigma, profile, model_level, area, plain, pixels
+    )
+    if not math.isfinite(level):
+        level = model_level
+    return CoveredArea(level, model_level, bias, fraction, n_pixels)
+
+
+def measured_edge_level(
+    coverage: np.ndarray,
+    centres: np.ndarray,
+    radius: float,
+    sigma: float,
+    plain: np.ndarray | None = None,
+    pixels=None,
+) -> tuple[float, int]:
+    """The coverage the picture's posts show at distance ``radius`` from their centres,
+    read on the picture (NaN and 0 pixels where fewer than ``MIN_LEVEL_PIXELS`` show it).
+
+    The pixels within 1 px of a found disc's edge that no other disc's edge reaches
+    (``3 sigma + 2`` px beyond its radius) are fitted by a cubic in ``d - R``, common to
+    all posts, whose constant term is the level; each post's pixels are first freed of
+    what a shift of its centre would explain (``cos``, ``sin`` of the direction, also
+    times ``d - R``). Without that the level reads the fitted centres' errors: a post
+    with a neighbour shows only the arc away from it, and its centre drifts along the
+    pair's axis (on our renderer's pictures, rho pi b^2 = 0.45, the learned profile's level
+    was 0.483 on the found discs for 0.4767 on the true ones; 0.480 here). The model's
+    level (:func:`edge_level`) needs the posts that only one post reaches to learn the
+    profile, which a dense picture lacks (512^2 at rho pi b^2 = 1.1, an erf edge of 1.7 px:
+    0.4645, for 0.4904 on the true discs; 0.4914 here).
+    """
+    if len(centres) < 2:
+        return math.nan, 0
+    if plain is None:
+        plain = exact_model.picture_model(centres, radius, sigma, coverage.shape)
+    if pixels is None:
+        pixels = _EdgePixels.of(plain, centres)
+    offset = pixels.nearest - radius
+    alone = (np.abs(offset) < 1.0) & (pixels.second > radius + 3.0 * sigma + 2.0)
+    if alone.sum() < MIN_LEVEL_PIXELS:
+        return math.nan, int(alone.sum())
+    offset, owner, towards = offset[alone], pixels.owner[alone], pixels.towards[alone]
+    values = coverage[pixels.rows[alone], pixels.cols[alone]]
+    cubic = np.column_stack([np.ones_like(offset), offset, offset**2, offset**3])
+    # the edge of a post the discs miss (buried posts, ~8 % at rho pi b^2 = 1.1) brightens
+    # a few of these pixels far beyond the noise: out before the fit, judged on the
+    # residual from the model once the centres' errors are out of it
+    residual = values - plain[pixels.rows[alone], pixels.cols[alone]]
+    kept = _not_outliers(*_level_fit_arrays(offset, owner, towards, residual, cubic, len(centres)))
+    values, cubic = _level_fit_arrays(
+        offset[kept], owner[kept], towards[kept], values[kept], cubic[kept], len(centres)
+    )
+    level = float(np.linalg.lstsq(cubic, values, rcond=None)[0][0])
+    return level, int(alone.sum())
+
+
+def _level_fit_arrays(offset, owner, towards, values, cubic, n_discs):
+    """``values`` and the cubic's columns freed, post by post, of a shift of the centre
+    (``cos``, ``sin`` of the direction, also times ``d - R``)."""
+    shifts = np.column_stack(
+        [towards[:, 0], towards[:, 1], towards[:, 0] * offset, towards[:, 1] * offset]
+    )
+    freed = _without_disc_errors(shifts, owner, np.column_stack([values, cubic]), n_discs)
+    return freed[:, 0], freed[:, 1:]
+
+
+def threshold_bias(
+    coverage: np.ndarray, centres: np.ndarray, radius: float, sigma: float, profile, level: float
+) -> tuple[float, float]:
+    """How much more of a picture the level set at ``level`` covers than its discs do.
+
+    At rho pi b^2 = 1.1, a Gaussian blur of 1 px on posts of 8.7 px covers 0.686 of the
+    picture for a union of 0.679 (+2 % on ``-ln(1 - covered)``). Which share ``f`` of that
+    filling the picture has (1 for a convolution, 0 for an edge drawn from the distance to
+    the nearest post) is measured outside the found discs, where the two models of them
+    differ by ``g``, the nearest post's own profile less the blurred union: the picture's
+    residual from the blurred union, regressed on ``g``, has the slope ``1 - f``. The bias
+    is ``f`` times the blurred model's excess of its level set (at ``level``, the model's
+    own: :func:`edge_level`) over its exact union.
+
+    The discs are fitted ones, and a fit to the blurred-union model moves them to absorb
+    part of ``g`` (a distance-drawn picture's corners are darker than the model's), which a
+    plain regression reads as filling (``f`` 0.65-0.74 on distance-drawn pictures at
+    rho pi b^2 = 1.1, 0.0-0.24 on their true discs). So both the residual and ``g`` are
+    first freed, post by post, of what a shift of the post's centre and of its radius would
+    explain (:func:`_without_disc_errors`), and ``g`` holds the pixel's own average where
+    the nearest post changes inside it (:func:`_kink_excess`): ``f`` 0.14-0.26 there (0.02-
+    0.08 on the true discs); 0.89-1.0 on convolved pictures (our renderer, a defocus
+    pillbox).
+
+    Returns
+    -------
+    bias : float
+        Covered fraction to subtract from the picture's level set.
+    convolved_fraction : float
+        ``f``, clipped to [0, 1]; NaN (and no correction) where the models do not differ.
+    """
+    if len(centres) < 2:
+        return 0.0, math.nan
+    area, plain = _union_maps(centres, radius, sigma, coverage.shape)
+    pixels = _EdgePixels.of(plain, centres)
+    return _threshold_bias(coverage, centres, radius, sigma, profile, level, area, plain, pixels)
+
+
+def _union_maps(centres, radius, sigma, shape) -> tuple[np.ndarray, np.ndarray]:
+    """The exact union's area fraction per pixel, and that blurred (the exact model)."""
+    area = exact_model.area_map(
+        exact_model._c(centres), float(radius), int(shape[0]), int(shape[1]), 0.0, 0.0
+    )
+    return area, ndimage.gaussian_filter(area, sigma, mode="nearest", truncate=4.0)
+
+
+@dataclass(frozen=True)
+class _EdgePixels:
+    """The pixels where the blurred union is neither 0 nor 1, with their two nearest
+    disc centres."""
+
+    rows: np.ndarray
+    cols: np.ndarray
+    points: np.ndarray  # (x, y)
+    nearest: np.ndarray
+    second: np.ndarray
+    owner: np.ndarray
+    second_owner: np.ndarray
+    towards: np.ndarray  # unit vector from the nearest centre
+
+    @classmethod
+    def of(cls, plain: np.ndarray, centres: np.ndarray) -> _EdgePixels:
+        rows, cols = np.nonzero((plain > 1e-3) & (plain < 1.0 - 1e-3))
+        points = np.column_stack([cols, rows]).astype(float)
+        distance, owner = cKDTree(centres).query(points, k=2)
+        nearest = np.maximum(distance[:, 0], 1e-9)
+        towards = (points - centres[owner[:, 0]]) / nearest[:, None]
+        return cls(rows, cols, points, nearest, distance[:, 1], owner[:, 0], owner[:, 1], towards)
+
+    def subset(self, keep: np.ndarray) -> _EdgePixels:
+        return _EdgePixels(*(getattr(self, name)[keep] for name in self.__dataclass_fields__))
+
+
+def _threshold_bias(coverage, centres, radius, sigma, profile, level, area, plain, pixels):
+    height, width = coverage.shape
+    blurred = plain
+    if profile is not None:
+        blurred = (
+            plain
+            + delta_map(
+                exact_model._c(centres), profile.values, profile.step, height, width, 0.0, 0.0
+            )[0]
+        )
+    # outside every disc only: inside, the picture's own interior (domed, dark-centred,
+    # the higher of two overlapping posts) departs from both models
+    out = pixels.subset(pixels.nearest > radius)
+    distances, values = single_post_profile(radius, sigma)
+    # the picture's profile term is the same in both models: it cancels in g
+    g = np.interp(out.nearest, distances, values) - plain[out.rows, out.cols]
+    g += _kink_excess(out, centres, distances, values)
+    residual = coverage[out.rows, out.cols] - blurred[out.rows, out.cols]
+    columns = _shift_columns(out, distances, values)
+    g, residual = _without_disc_errors(
+        columns, out.owner, np.column_stack([g, residual]), len(centres)
+    ).T
+    spread = float(np.sum(g * g))
+    if spread <= 0:
+        return 0.0, math.nan
+    fraction = min(max(1.0 - float(np.sum(residual * g)) / spread, 0.0), 1.0)
+    return fraction * float(np.mean(blurred > level) - np.mean(area)), fraction
+
+
+def _not_outliers(residual: np.ndarray, basis: np.ndarray, limit: float = 4.0) -> np.ndarray:
+    """The pixels whose residual, less its least-squares fit on ``basis``, is within
+    ``limit`` robust standard deviations (1.4826 MAD) of its median, or within
+    ``limit * OUTLIER_FLOOR`` (a noise-free picture's small systematic departures stay)."""
+    trend = basis @ np.linalg.lstsq(basis, residual, rcond=None)[0]
+    scatter = residual - trend
+    centre = np.median(scatter)
+    spread = max(1.4826 * float(np.median(np.abs(scatter - centre))), OUTLIER_FLOOR)
+    return np.abs(scatter - centre) <= limit * spread
+
+
+def _shift_columns(pixels: _EdgePixels, distances, values) -> np.ndarray:
+    """How a pixel's value ``P(d)`` changes when its nearest disc moves by ``(dx, dy)`` or
+    its radius by ``dR``, to second order in the shift:
+    ``-P' u.delta + (P'' (u.delta)^2 + P'/d (u_perp.delta)^2) / 2``, one column per
+    coefficient (the fitted centres are off by 0.3-0.9 px at rho pi b^2 = 1.1, where the
+    second order is as large as the corners' filling)."""
+    first = np.gradient(values, distances)
+    slope = np.interp(pixels.nearest, distances, first)
+    curvature = np.interp(pixels.nearest, distances, np.gradient(first, distances))
+    bend = slope / pixels.nearest
+    ux, uy = pixels.towards[:, 0], pixels.towards[:, 1]
+    return np.column_stack(
+        [
+            slope * ux,
+            slope * uy,
+            slope,
+            curvature * ux * ux,
+            curvature * ux * uy,
+            curvature * uy * uy,
+            bend * uy * uy,
+            bend * ux * uy,
+            bend * ux * ux,
+        ]
+    )
+
+
+def _kink_excess(pixels: _EdgePixels, centres, distances, values) -> np.ndarray:
+    """What a pixel's own area adds to the distance-drawn picture where the nearest post
+    changes inside it: the pixel mean of the nearer post's profile exceeds the higher of
+    the two posts' pixel means (the profile of one post already holds its pixel average).
+    Left out, that excess (a few 1e-3 at the kinks) reads as filling: ``f`` 0.14 on the
+    true discs of a noise-free distance-drawn picture, 0.04 with it."""
+    excess = np.zeros(len(pixels.points))
+    kink = np.nonzero(pixels.second - pixels.nearest < KINK_REACH)[0]
+    if len(kink) == 0:
+        return excess
+    step = float(distances[1] - distances[0])
+    excess[kink] = _kink_kernel(
+        pixels.points[kink],
+        np.ascontiguousarray(centres[pixels.owner[kink]]),
+        np.ascontiguousarray(centres[pixels.second_owner[kink]]),
+        np.ascontiguousarray(values, dtype=np.float64),
+        step,
+        KINK_SUB,
+    )
+    return excess
+
+
+@numba.njit(cache=True)
+def _on_grid(values, step, distance):  # pragma: no cover - numba
+    """``np.interp`` on the uniform grid ``0, step, 2 step, ...`` (ends held)."""
+    t = distance / step
+    last = values.shape[0] - 1
+    if t >= last:
+        return values[last]
+    i = int(t)
+    return values[i] + (t - i) * (values[i + 1] - values[i])
+
+
+@numba.njit(cache=True)
+def _kink_kernel(points, first, second, values, step, sub):  # pragma: no cover - numba
+    out = np.empty(points.shape[0])
+    for p in range(points.shape[0]):
+        drawn = 0.0
+        own_first = 0.0
+        own_second = 0.0
+        for a in range(sub):
+            y = points[p, 1] + (a + 0.5) / sub - 0.5
+            for b in range(sub):
+                x = points[p, 0] + (b + 0.5) / sub - 0.5
+                d1 = math.sqrt((x - first[p, 0]) ** 2 + (y - first[p, 1]) ** 2)
+                d2 = math.sqrt((x - second[p, 0]) ** 2 + (y - second[p, 1]) ** 2)
+                drawn += _on_grid(values, step, min(d1, d2))
+                own_first += _on_grid(values, step, d1)
+                own_second += _on_grid(values, step, d2)
+        out[p] = (drawn - max(own_first, own_second)) / (sub * sub)
+    return out
+
+
+def _without_disc_errors(
+    columns: np.ndarray, owner: np.ndarray, values: np.ndarray, n_discs: int
+) -> np.ndarray:
+    """``values`` (one vector, or one per column of a 2-D array) less their least-squares
+    fit, over each disc's pixels, by that disc's ``columns`` (how its profile changes when
+    its centre or radius moves)."""
+    flat = values.ndim == 1
+    values = values[:, None] if flat else values
+    n_columns = columns.shape[1]
+    normal = np.zeros((n_discs, n_columns, n_columns))
+    right = np.zeros((n_discs, n_columns, values.shape[1]))
+    for a in range(n_columns):
+        for b in range(a, n_columns):
+            normal[:, a, b] = np.bincount(owner, columns[:, a] * columns[:, b], minlength=n_discs)
+            normal[:, b, a] = normal[:, a, b]
+        for j in range(values.shape[1]):
+            right[:, a, j] = np.bincount(owner, columns[:, a] * values[:, j], minlength=n_discs)
+    # a disc with fewer pixels than columns (a sliver): a small ridge keeps it solvable
+    ridge = 1e-6 * np.trace(normal, axis1=1, axis2=2) / n_columns + 1e-12
+    normal += ridge[:, None, None] * np.eye(n_columns)
+    weights = np.linalg.solve(normal, right)
+    freed = values.copy()
+    for j in range(values.shape[1]):
+        for a in range(n_columns):
+            freed[:, j] -= columns[:, a] * weights[owner, a, j]
+    return freed[:, 0] if flat else freed
+
+
+def single_post_profile(radius: float, sigma: float) -> tuple[np.ndarray, np.ndarray]:
+    """Distance from the centre and the exact model of one blurred disc there (ring means)."""
+    half = math.ceil(radius + 4.0 * sigma + 2.0)
+    distances = np.linspace(0.0, half - 1.0, 8 * half)
+    return distances, single_post_rings(radius, sigma, distances)
+
+
+def single_post_rings(radius: float, sigma: float, distances: np.ndarray) -> np.ndarray:
+    """The exact model of one blurred disc, averaged over rings at ``distances`` (px)."""
+    half = math.ceil(radius + 4.0 * sigma + 2.0)
+    one = exact_model.picture_model(
+        np.zeros((1, 2)), radius, sigma, (2 * half + 1,) * 2, (-half, -half)
+    )
+    angles = np.linspace(0.0, 2 * math.pi, 64, endpoint=False)
+    ys = half + distances[:, None] * np.sin(angles)
+    xs = half + distances[:, None] * np.cos(angles)
+    ring = ndimage.map_coordinates(one, [ys.ravel(), xs.ravel()], order=1).reshape(ys.shape)
+    return ring.mean(axis=1)
