@@ -24,7 +24,7 @@ from rollers.analysis import concat_tables, exit_times, tail_exponent, write_tab
 from rollers.analysis.formats import read_table
 from rollers.simulate import SimParams, simulate
 
-T_MINS = (10.0, 30.0, 100.0, 300.0, 1000.0, 3000.0, 10000.0)
+T_MINS = (10.0, 30.0, 100.0, 300.0, 1000.0, 3000.0, 10000.0, 30000.0)
 
 
 def simulate_tables(args: argparse.Namespace) -> list[pd.DataFrame]:
