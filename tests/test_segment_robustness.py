@@ -109,14 +109,14 @@ GRID_SHORT: dict[tuple[str, float], str] = {
     ("defocus", 0.45): "recall of the findable posts 0.9870",
     ("defocus", 0.75): "precision 0.9867",
     ("defocus", 1.1): "precision 0.9857",
-    ("domed", 1.1): "precision 0.9899; corrected count -5.2%; area -3.4%",
+    ("domed", 1.1): "precision 0.9899; corrected count -5.2%",
     ("dust", 1.1): "precision 0.9868",
     ("erf-wide", 0.45): "recall of the findable posts 0.9872",
     ("erf-wide", 0.75): "precision 0.9789",
     ("erf-wide", 1.1): "recall of the findable posts 0.9416; precision 0.9839; "
     "RMS with a neighbour 0.856 px; corrected count -6.2%",
     ("fluorescence-rim-halo-dome", 1.1): "recall of the findable posts 0.9371; precision 0.9836; "
-    "RMS with a neighbour 0.753 px; corrected count -4.3%; area -3.4%",
+    "RMS with a neighbour 0.753 px; corrected count -4.3%",
     ("halo", 1.1): "corrected count -4.5%",
     ("jpeg-8bit", 0.75): "precision 0.9896",
     ("jpeg-8bit", 1.1): "precision 0.9837; corrected count -5.1%",

@@ -57,6 +57,12 @@ class CoveredArea:
         ``f`` of :func:`threshold_bias`.
     level_pixels : int
         Pixels that the measured level read.
+    blur_excess : float
+        The found discs' blurred model's level set less their exact union (covered
+        fraction); ``bias = convolved_fraction * blur_excess``.
+    unfreed_fraction : float
+        ``f`` by the plain regression, before the disc errors are taken out (the first
+        estimator, for comparison: biased towards 1 on fitted discs).
     """
 
     level: float
@@ -64,6 +70,8 @@ class CoveredArea:
     bias: float
     convolved_fraction: float
     level_pixels: int
+    blur_excess: float = math.nan
+    unfreed_fraction: float = math.nan
 
 
 def covered_area(
@@ -77,12 +85,12 @@ def covered_area(
     area, plain = _union_maps(centres, radius, sigma, coverage.shape)
     pixels = _EdgePixels.of(plain, centres)
     level, n_pixels = measured_edge_level(coverage, centres, radius, sigma, plain, pixels)
-    bias, fraction = _threshold_bias(
+    bias, fraction, excess, unfreed = _threshold_bias(
         coverage, centres, radius, sigma, profile, model_level, area, plain, pixels
     )
     if not math.isfinite(level):
         level = model_level
-    return CoveredArea(level, model_level, bias, fraction, n_pixels)
+    return CoveredArea(level, model_level, bias, fraction, n_pixels, excess, unfreed)
 
 
 def measured_edge_level(
@@ -162,10 +170,11 @@ def threshold_bias(
     plain regression reads as filling (``f`` 0.65-0.74 on distance-drawn pictures at
     rho pi b^2 = 1.1, 0.0-0.24 on their true discs). So both the residual and ``g`` are
     first freed, post by post, of what a shift of the post's centre and of its radius would
-    explain (:func:`_without_disc_errors`), and ``g`` holds the pixel's own average where
-    the nearest post changes inside it (:func:`_kink_excess`): ``f`` 0.14-0.26 there (0.02-
-    0.08 on the true discs); 0.89-1.0 on convolved pictures (our renderer, a defocus
-    pillbox).
+    explain to second order (:func:`_shift_columns`, :func:`_without_disc_errors`), and
+    ``g`` holds the pixel's own average where the nearest post changes inside it
+    (:func:`_kink_excess`): ``f`` 0.07-0.21 there at rho pi b^2 = 0.75-1.1 (0.0-0.08 on the
+    true discs); 0.96-1.0 on convolved pictures (our renderer, a defocus pillbox;
+    docs/segmentation_robustness.md).
 
     Returns
     -------
@@ -178,7 +187,10 @@ def threshold_bias(
         return 0.0, math.nan
     area, plain = _union_maps(centres, radius, sigma, coverage.shape)
     pixels = _EdgePixels.of(plain, centres)
-    return _threshold_bias(coverage, centres, radius, sigma, profile, level, area, plain, pixels)
+    bias, fraction, _, _ = _threshold_bias(
+        coverage, centres, radius, sigma, profile, level, area, plain, pixels
+    )
+    return bias, fraction
 
 
 def _union_maps(centres, radius, sigma, shape) -> tuple[np.ndarray, np.ndarray]:
@@ -232,17 +244,26 @@ def _threshold_bias(coverage, centres, radius, sigma, profile, level, area, plai
     distances, values = single_post_profile(radius, sigma)
     # the picture's profile term is the same in both models: it cancels in g
     g = np.interp(out.nearest, distances, values) - plain[out.rows, out.cols]
-    g += _kink_excess(out, centres, distances, values)
     residual = coverage[out.rows, out.cols] - blurred[out.rows, out.cols]
+    unfreed = _convolved_fraction(g, residual)
+    g += _kink_excess(out, centres, distances, values)
     columns = _shift_columns(out, distances, values)
     g, residual = _without_disc_errors(
         columns, out.owner, np.column_stack([g, residual]), len(centres)
     ).T
+    fraction = _convolved_fraction(g, residual)
+    if not math.isfinite(fraction):
+        return 0.0, math.nan, math.nan, unfreed
+    excess = float(np.mean(blurred > level) - np.mean(area))
+    return fraction * excess, fraction, excess, unfreed
+
+
+def _convolved_fraction(g: np.ndarray, residual: np.ndarray) -> float:
+    """``1 - slope`` of ``residual`` regressed on ``g``, clipped to [0, 1]; NaN for g = 0."""
     spread = float(np.sum(g * g))
     if spread <= 0:
-        return 0.0, math.nan
-    fraction = min(max(1.0 - float(np.sum(residual * g)) / spread, 0.0), 1.0)
-    return fraction * float(np.mean(blurred > level) - np.mean(area)), fraction
+        return math.nan
+    return min(max(1.0 - float(np.sum(residual * g)) / spread, 0.0), 1.0)
 
 
 def _not_outliers(residual: np.ndarray, basis: np.ndarray, limit: float = 4.0) -> np.ndarray:

@@ -371,6 +371,8 @@ def _fit_discs(
     info["edge_level_pixels"] = covered.level_pixels
     info["covered_blur_bias"] = covered.bias
     info["convolved_fraction"] = covered.convolved_fraction
+    info["convolved_fraction_unfreed"] = covered.unfreed_fraction
+    info["covered_blur_excess"] = covered.blur_excess
     return {
         "centres": centres,
         "edge_level": level,
