@@ -156,6 +156,15 @@ def test_rerun_recomputes_only_what_depends_on_a_change(tmp_path):
     assert first.report.read_text() == "<html>m0,m1</html>"
 
 
+def _finished_manifests(cache: Path) -> list[Path]:
+    """Manifests of the stages that finished: a SIGKILL can land after a stage wrote its
+    manifest into its .tmp- folder and before the rename that publishes it; such a stage
+    did not finish and is recomputed."""
+    if not cache.exists():
+        return []
+    return [p for p in cache.glob("*/manifest.json") if not p.parent.name.startswith(".tmp-")]
+
+
 def test_killed_run_restarts_without_redoing_finished_stages(tmp_path):
     stages_file = tmp_path / "fake_stages.py"
     stages_file.write_text(FAKE_STAGES)
@@ -186,8 +195,7 @@ def test_killed_run_restarts_without_redoing_finished_stages(tmp_path):
     deadline = time.monotonic() + 60
     try:
         while time.monotonic() < deadline:
-            finished = list(cache.glob("*/manifest.json")) if cache.exists() else []
-            if len(finished) >= 3:
+            if len(_finished_manifests(cache)) >= 3:
                 break
             time.sleep(0.05)
         process.send_signal(signal.SIGKILL)
@@ -196,7 +204,7 @@ def test_killed_run_restarts_without_redoing_finished_stages(tmp_path):
     assert process.returncode == -signal.SIGKILL
     assert not (out / "report.html").exists(), "the run was killed too late to test anything"
     finished_before = {
-        p.parent.name: read_manifest(p.parent)["finished"] for p in cache.glob("*/manifest.json")
+        p.parent.name: read_manifest(p.parent)["finished"] for p in _finished_manifests(cache)
     }
     assert 3 <= len(finished_before) < 8
     # Every final folder is complete: the killed stage can only have left a .tmp- folder.
