@@ -2084,6 +2084,13 @@ def _simulating(pid: int) -> bool:
     return any("numba" in m.path for m in files) and psutil.Process(pid).cpu_times().user > 3
 
 
+def _default_sigint() -> None:
+    """In the child before exec: SIGINT back to its default. A suite started in the
+    background of a non-interactive shell (``nohup bash scripts/test.sh &``) inherits
+    SIGINT ignored, and Python then keeps ignoring it (as it should: nohup's meaning)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def test_ctrl_c_during_simulate_leaves_nothing(tmp_path):
     out = tmp_path / "sim.parquet"
     # The progress bar is drawn on a terminal only; here stderr is a pipe, so wait until
@@ -2100,7 +2107,10 @@ def test_ctrl_c_during_simulate_leaves_nothing(tmp_path):
         "5",
     ]
     process = subprocess.Popen(
-        [sys.executable, "-m", "rollers", *argv], stderr=subprocess.PIPE, cwd=tmp_path
+        [sys.executable, "-m", "rollers", *argv],
+        stderr=subprocess.PIPE,
+        cwd=tmp_path,
+        preexec_fn=_default_sigint,
     )
     try:
         deadline = time.monotonic() + 60
