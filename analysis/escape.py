@@ -56,15 +56,15 @@ def exit_times(table: pd.DataFrame, radius: float) -> pd.DataFrame:
     bounds = np.flatnonzero(np.diff(particle)) + 1
     rows = []
     for lo, hi in zip(np.r_[0, bounds], np.r_[bounds, len(particle)], strict=True):
-        starts, censored_start = _exit_indices(x[lo:hi], y[lo:hi], radius)
+        starts = _exit_indices(x[lo:hi], y[lo:hi], radius)
         t = times[lo:hi]
-        ends = starts[1:]
+        ends = starts[1:]  # the last start opens the censored residence
         rows.append(
             pd.DataFrame(
                 {
                     "particle": particle[lo],
-                    "start": np.r_[t[starts[:-1]], t[censored_start]],
-                    "duration": np.r_[t[ends] - t[starts[:-1]], t[-1] - t[censored_start]],
+                    "start": t[starts],
+                    "duration": np.r_[t[ends], t[-1]] - t[starts],
                     "censored": np.r_[np.zeros(len(ends), bool), True],
                 }
             )
@@ -74,8 +74,8 @@ def exit_times(table: pd.DataFrame, radius: float) -> pd.DataFrame:
     return pd.concat(rows, ignore_index=True)
 
 
-def _exit_indices(x: np.ndarray, y: np.ndarray, radius: float) -> tuple[np.ndarray, int]:
-    """Sample indices of the successive starts (the first is 0) and of the last start.
+def _exit_indices(x: np.ndarray, y: np.ndarray, radius: float) -> np.ndarray:
+    """Sample indices of the successive starts (the first is 0; each later one an exit).
 
     The search from each start reads a window that doubles until it holds an exit, so a
     trajectory of S samples costs O(S) whatever its residences."""
@@ -94,9 +94,9 @@ def _exit_indices(x: np.ndarray, y: np.ndarray, radius: float) -> tuple[np.ndarr
                 starts.append(i)
                 break
             if end == n:
-                return np.asarray(starts), i
+                return np.asarray(starts)
             width *= 2
-    return np.asarray(starts), i
+    return np.asarray(starts)
 
 
 @dataclass(frozen=True)
