@@ -24,6 +24,8 @@ PLACEMENTS = ("outside", "anywhere")
 #: Integrators of :func:`rollers.simulate.simulate`: exact free flight with adaptive
 #: Dormand-Prince steps, or the paper's forward Euler.
 ENGINES = ("fast", "reference")
+#: Loosest step tolerance of the fast engine (see ``SimParams.tol``).
+MAX_TOL = 1e-3
 
 
 @dataclass(frozen=True)
@@ -67,7 +69,9 @@ class SimParams:
         Seed of everything random (obstacles, starts, noise).
     tol : float
         Absolute error tolerance per step of the fast engine's adaptive integrator
-        (positions in ``l``, heading in rad).
+        (positions in ``l``, heading in rad), at most ``MAX_TOL`` = 1e-3: looser steps let a
+        roller pushed against one boundary by two overlapping discs cross it at every step
+        (measured at rho pi l^2 = 7.8: 18 us per roller per l/v0 at 1e-3, 2000 at 1e-2).
     noise_dt : float
         Grid step of the fast engine's Gaussian heading increments when ``D > 0``, in
         ``l / v0``; the output times are on this grid's refinement (see Notes).
@@ -135,6 +139,12 @@ class SimParams:
         if not isinstance(self.seed, numbers.Integral) or self.seed < 0:
             raise InputError(f"seed must be a non-negative integer, got {self.seed!r}")
         check_positive("tol", self.tol)
+        if self.tol > MAX_TOL:
+            raise InputError(
+                f"tol = {self.tol:g} is looser than {MAX_TOL:g}: in overlapping discs the fast "
+                "engine then chatters along a disc boundary (every step a crossing, ~100x "
+                f"slower); use tol <= {MAX_TOL:g}"
+            )
         check_positive("noise_dt", self.noise_dt)
         check_positive("dt_scale", self.dt_scale)
         if self.msd_dt is not None:

@@ -26,6 +26,8 @@ SMALL = {"box": 12.0, "n_particles": 6, "t_max": 3.0, "dt_out": 0.5, "rho_pi_l2"
         ({"dt_out": None}, "exactly one of dt_out"),
         ({"points_per_decade": 5}, "exactly one of dt_out"),
         ({"rho_pi_l2": 30.0}, "free area fraction"),
+        ({"tol": 1e-2}, "tol = 0.01 is looser than 0.001"),
+        ({"tol": 0.0}, "tol"),
     ],
 )
 def test_bad_parameters_say_which_and_why(kwargs, words):

@@ -150,7 +150,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         type=float,
         default=_DEFAULTS.tol,
         metavar="TOL",
-        help=f"fast engine: step tolerance, dimensionless ({_DEFAULTS.tol:g})",
+        help=f"fast engine: step tolerance, dimensionless, at most 1e-3 ({_DEFAULTS.tol:g})",
     )
     engine.add_argument(
         "--noise-dt",
