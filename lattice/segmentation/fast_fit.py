@@ -28,15 +28,22 @@ def refine(
     sweeps=15,
     tol=2e-2,
     fit_globals=True,
+    logfree=None,
+    return_map=False,
 ):
     """Least-squares refinement: centres by Gauss-Seidel sweeps, then ``R`` and ``s``.
 
     ``changed`` (positions of added or removed discs) limits the first sweep to the discs
     near them; None sweeps all. ``fit_globals=False`` keeps ``R`` and ``s`` (one pass).
+    ``logfree``: the ``L`` map of ``centres`` at ``radius`` and ``s`` when the caller has
+    it (see :func:`free_map`; updated in place). ``return_map``: also return the ``L`` map
+    of the refined discs, ``(centres, radius, s, logfree)``.
     """
     centres = np.ascontiguousarray(centres, dtype=np.float64).reshape(-1, 2).copy()
     active = np.ones(len(centres), dtype=np.bool_)
     if len(centres) == 0:
+        if return_map:
+            return centres, radius, s, free_map(coverage, centres, radius, s)
         return centres, radius, s
     reach = 2.0 * radius + 8.0 * s + 2.0
     neighbours = _neighbour_matrix(centres, reach)
@@ -47,7 +54,6 @@ def refine(
         start = cKDTree(changed).query(centres, distance_upper_bound=reach)[0] < np.inf
     elif changed is not None:
         start = np.zeros(len(centres), dtype=bool)
-    logfree = None
     for _outer in range(4):
         if logfree is None:
             logfree = model.log_free_map(centres, active, radius, s, *coverage.shape)
@@ -75,9 +81,14 @@ def refine(
         if abs(new_radius - radius) > 0.02 or abs(new_s - s) > 0.02:
             start = np.ones(len(centres), dtype=bool)  # a new R or s moves every disc
         radius, s = new_radius, new_s
-        logfree = accepted  # the map of the new R and s (None: unchanged, recomputed)
+        if accepted is not None:
+            logfree = accepted  # the map of the new R and s (None: R, s and map unchanged)
         if converged:
             break
+    if return_map:
+        if logfree is None:
+            logfree = model.log_free_map(centres, active, radius, s, *coverage.shape)
+        return centres, radius, s, logfree
     return centres, radius, s
 
 
@@ -115,16 +126,24 @@ def _global_step(coverage, centres, active, radius, s, logfree, estimate_radius)
     return radius, s, None
 
 
-def remove_weak(coverage, centres, radius, s, threshold) -> tuple[np.ndarray, int]:
-    """Drop discs that explain less than ``threshold`` of squared residual (weakest first)."""
+def remove_weak(
+    coverage, centres, radius, s, threshold, logfree=None, return_map=False
+) -> tuple[np.ndarray, int] | tuple[np.ndarray, int, np.ndarray]:
+    """Drop discs that explain less than ``threshold`` of squared residual (weakest first).
+
+    ``logfree``: the ``L`` map of ``centres`` when the caller has it (updated in place);
+    ``return_map``: also return the ``L`` map of the discs kept."""
+    centres = np.ascontiguousarray(centres, dtype=np.float64).reshape(-1, 2)
+    if logfree is None:
+        logfree = free_map(coverage, centres, radius, s)
     if len(centres) == 0:
-        return centres, 0
-    centres = np.ascontiguousarray(centres, dtype=np.float64)
+        return (centres, 0, logfree) if return_map else (centres, 0)
     active = np.ones(len(centres), dtype=np.bool_)
-    logfree = model.log_free_map(centres, active, radius, s, *coverage.shape)
     costs = model.removal_costs(centres, radius, s, coverage, logfree)
     order = np.argsort(costs).astype(np.int64)
     removed = model.prune(centres, active, order, radius, s, coverage, logfree, threshold, costs)
+    if return_map:
+        return centres[active], int(removed), logfree
     return centres[active], int(removed)
 
 

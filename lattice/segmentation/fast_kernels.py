@@ -25,6 +25,12 @@ _INV_SQRT_2PI = 1.0 / math.sqrt(2.0 * math.pi)
 _LOG_FLOOR = -50.0  # log(1 - c) inside a disc: deep enough that exp() of it is zero
 _BAND = 4.0  # edge half-width in units of s beyond which a disc is a hard step
 _TABLE_STEPS = 8192  # samples of the edge profile over u in [-_BAND, _BAND]
+# log of the other discs' free factor below which a pixel is covered: a disc's change moves
+# the model there by less than 1e-12 (squared-residual changes below 1e-12 per pixel)
+_NEGLIGIBLE_LOG = math.log(1e-12)
+# in a disc's edge band its own log(1 - c) is >= log Phi(-_BAND) = -10.4: a pixel whose L is
+# below this holds the other discs' free factor below 1e-12
+_COVERED_IN_BAND = _NEGLIGIBLE_LOG - 10.5
 
 
 def _edge_tables() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -158,6 +164,8 @@ def sweep_centres(centres, active, radius, s, cobs, logfree, order, damping, max
                 d = _norm(dx, dy)
                 if abs(d - radius) > band or d < 1e-9:
                     continue
+                if logfree[i, j] < _COVERED_IN_BAND:
+                    continue  # another disc covers the pixel: no slope of this one shows
                 u = (d - radius) / s
                 free = math.exp(logfree[i, j])
                 resid = cobs[i, j] - (1.0 - free)
@@ -226,6 +234,8 @@ def _cost_change(x0, y0, x1, y1, radius, s, cobs, logfree, rows, cols, deltas): 
                 continue
             rows[n], cols[n], deltas[n] = i, j, lg1 - lg0
             n += 1
+            if logfree[i, j] - lg0 < _NEGLIGIBLE_LOG:
+                continue  # another disc covers the pixel: the model stays 1 there
             # one exp per pixel: the other discs' free factor, times this disc's before/after
             others = math.exp(logfree[i, j] - lg0)
             m0 = 1.0 - others * _free(d0, radius, s)
@@ -248,8 +258,8 @@ def removal_cost(k, centres, radius, s, cobs, logfree):  # pragma: no cover - nu
         first, last = _span(x, i - y, radius + _BAND * s, j0, j1)
         for j in range(first, last + 1):
             lg = _log_free(_norm(j - x, i - y), radius, s)
-            if lg == 0.0:
-                continue
+            if lg == 0.0 or logfree[i, j] - lg < _NEGLIGIBLE_LOG:
+                continue  # outside the disc, or covered by another disc with or without it
             m0 = 1.0 - math.exp(logfree[i, j])
             m1 = 1.0 - math.exp(logfree[i, j] - lg)
             r0 = cobs[i, j] - m0
@@ -276,6 +286,13 @@ def add_disc(x, y, radius, s, logfree, sign):  # pragma: no cover - numba
         first, last = _span(x, i - y, radius + _BAND * s, j0, j1)
         for j in range(first, last + 1):
             logfree[i, j] += sign * _log_free(_norm(j - x, i - y), radius, s)
+
+
+@numba.njit(cache=True)
+def add_discs(centres, radius, s, logfree, sign):  # pragma: no cover - numba
+    """:func:`add_disc` of every row of ``centres``."""
+    for k in range(centres.shape[0]):
+        add_disc(centres[k, 0], centres[k, 1], radius, s, logfree, sign)
 
 
 @numba.njit(cache=True)
@@ -483,6 +500,8 @@ def split_gains(
                     if abs(d - radius) > reach_band:
                         continue  # no edge of the three discs comes here
                     lg = _log_free(d, radius, s)
+                    if logfree[i, j] - lg < _NEGLIGIBLE_LOG:
+                        continue  # deep inside another disc: no split changes the model here
                     others = math.exp(logfree[i, j] - lg)  # once per pixel, for every delta
                     r0 = cobs[i, j] - (1.0 - others * _free(d, radius, s))
                     for t in range(n_deltas):

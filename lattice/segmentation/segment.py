@@ -47,7 +47,6 @@ from rollers.lattice.segmentation import hidden as hidden_posts
 from rollers.lattice.segmentation.area import covered_area
 from rollers.lattice.segmentation.fast_fit import (
     ADD_FRACTION,
-    free_map,
     proposals,
     refine,
     remove_weak,
@@ -241,6 +240,7 @@ def _fit_discs(
     centres = hough_seeds(coverage, radius)
     info: dict[str, Any] = {"n_seeds": len(centres), "added": 0, "removed": 0, "split": 0}
     changed = None  # None: refit every disc
+    logfree = None  # the L map of centres at (radius, s), carried between the steps
     seen: set[bytes] = set()
     bar = tqdm(
         total=max_rounds + 1 + exact_rounds,
@@ -253,7 +253,7 @@ def _fit_discs(
         bar.set_postfix(discs=len(centres), stage="fast model")
         # the seeds miss posts, which inflates a fitted edge width: R and s wait for round 2;
         # rounds before the last refit loosely (their discs move again after the changes)
-        centres, radius, s = refine(
+        centres, radius, s, logfree = refine(
             coverage,
             centres,
             radius,
@@ -263,15 +263,18 @@ def _fit_discs(
             sweeps=6,
             tol=5e-2,
             fit_globals=round_index > 0,
+            logfree=logfree,
+            return_map=True,
         )
         threshold = min_exposed_fraction * math.pi * radius**2
         before = centres
-        centres, removed = remove_weak(coverage, centres, radius, s, threshold)
+        centres, removed, logfree = remove_weak(
+            coverage, centres, radius, s, threshold, logfree, return_map=True
+        )
         gone = _missing_rows(before, centres)
         # propose generously (a disc between two close posts hides most of their gain,
         # and neighbours that drifted over a hidden post hide it): the refit and the
         # removal of the next round decide
-        logfree = free_map(coverage, centres, radius, s)  # shared by the two below
         added = proposals(coverage, centres, radius, s, ADD_FRACTION * threshold, logfree)
         # every disc in the first rounds (the edge width s is fitted from round 2 on),
         # then only around the last changes
@@ -286,6 +289,9 @@ def _fit_discs(
         bar.update()
         if len(added) == 0 and removed == 0 and len(pairs) == 0:
             break
+        # the map follows the changes: the split discs out, their pairs and the new ones in
+        model.add_discs(_missing_rows(centres, kept), radius, s, logfree, -1.0)
+        model.add_discs(np.vstack([pairs, added]), radius, s, logfree, 1.0)
         centres = np.vstack([kept, pairs, added])
         state = _state_key(centres)
         if state in seen:
