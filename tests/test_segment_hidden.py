@@ -7,14 +7,19 @@ import pytest
 from rollers.lattice.segmentation import segment_posts
 from rollers.lattice.segmentation.hidden import (
     MIN_VISIBLE_EDGE,
+    TABLE_FRAME,
     TABLE_HIDDEN,
     TABLE_RHO_PI_B2,
     corrected_rho_pi_b2,
+    frame_hidden,
+    frame_hidden_monte_carlo,
+    frame_ratio,
     hidden_fraction,
     hidden_fraction_monte_carlo,
     visible_edge_fractions,
 )
 from rollers.simulate.post_image import poisson_post_picture as post_picture
+from scipy.spatial import cKDTree
 
 from rollers.core.reference import PIXEL_SIZE_UM as PIXEL_UM
 from rollers.core.reference import POST_RADIUS_UM as B_UM
@@ -68,7 +73,9 @@ def test_segmentation_reports_raw_and_corrected_count_side_by_side():
     picture = post_picture(0.89, 192, seed=31)
     result = segment_posts(picture.image, PIXEL_UM, B_UM, progress=False)
     summary = result.summary()
-    expected, hidden = corrected_rho_pi_b2(result.rho_pi_b2)
+    frame = frame_ratio(picture.image.shape, result.b_um / PIXEL_UM)
+    assert result.lattice.meta["frame_ratio"] == pytest.approx(frame)
+    expected, hidden = corrected_rho_pi_b2(result.rho_pi_b2, frame)
     assert result.rho_pi_b2_corrected == pytest.approx(expected)
     assert result.rho_pi_b2_corrected > result.rho_pi_b2 and 0.02 < hidden < 0.1
     assert summary["rho_pi_b2_count"] == result.rho_pi_b2
@@ -76,3 +83,50 @@ def test_segmentation_reports_raw_and_corrected_count_side_by_side():
     assert result.lattice.meta["rho_pi_b2_count_corrected"] == result.rho_pi_b2_corrected
     empty = segment_posts(post_picture(0.0, 96, seed=2).image, PIXEL_UM, B_UM, progress=False)
     assert empty.rho_pi_b2_corrected == 0.0 and empty.hidden_fraction == 0.0
+
+
+@pytest.mark.parametrize("rho_pi_b2", [0.45, 1.1])
+def test_frame_table_is_reproduced_by_an_independent_monte_carlo(rho_pi_b2):
+    measured = frame_hidden_monte_carlo(rho_pi_b2, MIN_VISIBLE_EDGE, n_posts=30_000, seed=7)
+    tabulated = frame_hidden(rho_pi_b2)
+    lost = tabulated * 2.0 * 30_000 / 3.0  # posts counted by the Monte Carlo (its docstring)
+    assert abs(measured - tabulated) < 4 * tabulated / math.sqrt(lost) + 1e-4
+    assert TABLE_FRAME[0] == 0.0 and len(TABLE_FRAME) == len(TABLE_RHO_PI_B2)
+
+
+def _shown_in_window(centres, radius, low, high, n_angles=360):
+    """Fraction of each disc's circle outside the other discs, and of it inside the square
+    window [low, high)^2 (written here with ring points, not the module's arc marks)."""
+    angles = np.linspace(0.0, 2 * math.pi, n_angles, endpoint=False)
+    ring = radius * np.column_stack([np.cos(angles), np.sin(angles)])
+    tree = cKDTree(centres)
+    bulk, framed = np.ones(len(centres)), np.ones(len(centres))
+    for k, centre in enumerate(centres):
+        points = centre + ring
+        free = np.ones(n_angles, bool)
+        others = [j for j in tree.query_ball_point(centre, 2 * radius) if j != k]
+        if others:
+            gaps = points[:, None, :] - centres[others][None, :, :]
+            free = (np.hypot(gaps[..., 0], gaps[..., 1]) >= radius).all(axis=1)
+        window = ((points >= low) & (points < high)).all(axis=1)
+        bulk[k], framed[k] = free.mean(), (free & window).mean()
+    return bulk, framed
+
+
+def test_a_pictures_border_hides_what_the_frame_table_says():
+    # Poisson posts over a larger area, counted in 16 square windows of side 40 R: the posts
+    # centred inside whose exposed edge lies beyond the window's border
+    rng = np.random.default_rng(11)
+    phi, radius, side = 1.1, 1.0, 40.0
+    lost = total = 0
+    for _ in range(16):
+        span = side + 6.0
+        n = rng.poisson(phi / math.pi * span**2)
+        centres = rng.uniform(-3.0, side + 3.0, (n, 2))
+        inside = ((centres >= 0.0) & (centres < side)).all(axis=1)
+        bulk, framed = _shown_in_window(centres, radius, 0.0, side)
+        seen = bulk >= MIN_VISIBLE_EDGE
+        lost += int(np.sum(inside & seen & (framed < MIN_VISIBLE_EDGE)))
+        total += int(inside.sum())
+    expected = frame_hidden(phi) * frame_ratio((side, side), radius) * total
+    assert abs(lost - expected) < 4 * math.sqrt(expected), (lost, expected)

@@ -102,26 +102,27 @@ GRID_DENSITIES = (0.1, 0.3, 0.45, 0.75, 1.1)
 GRID_APPEARANCES = (*ip.APPEARANCES, "movie-median")
 
 
-# grid cases short of the issue's target, as measured (2026-12-17, 512^2, the grid's seed);
+# grid cases short of the issue's target, as measured (2026-12-17, 512^2, the grid's seed;
+# re-run in session 5 with the count's frame term);
 # kept at the target as strict xfails
 GRID_SHORT: dict[tuple[str, float], str] = {
     ("dark-centre", 1.1): "precision 0.9808",
     ("defocus", 0.45): "recall of the findable posts 0.9870",
     ("defocus", 0.75): "precision 0.9867",
     ("defocus", 1.1): "precision 0.9857",
-    ("domed", 1.1): "precision 0.9899; corrected count -5.2%",
+    ("domed", 1.1): "precision 0.9899; corrected count -4.6%",
     ("dust", 1.1): "precision 0.9868",
     ("erf-wide", 0.45): "recall of the findable posts 0.9872",
     ("erf-wide", 0.75): "precision 0.9789",
-    ("erf-wide", 1.1): "recall of the findable posts 0.9416; precision 0.9839; "
-    "RMS with a neighbour 0.856 px; corrected count -6.2%",
+    ("erf-wide", 1.1): "recall of the findable posts 0.9387; precision 0.9849; "
+    "RMS with a neighbour 0.846 px; corrected count -5.9%",
     ("fluorescence-rim-halo-dome", 1.1): "recall of the findable posts 0.9371; precision 0.9836; "
-    "RMS with a neighbour 0.753 px; corrected count -4.3%",
-    ("halo", 1.1): "corrected count -4.5%",
+    "RMS with a neighbour 0.753 px; corrected count -3.6%",
+    ("halo", 1.1): "corrected count -3.8%",
     ("jpeg-8bit", 0.75): "precision 0.9896",
-    ("jpeg-8bit", 1.1): "precision 0.9837; corrected count -5.1%",
+    ("jpeg-8bit", 1.1): "precision 0.9837; corrected count -4.5%",
     ("movie-median", 0.45): "precision 0.9883",
-    ("movie-median", 1.1): "corrected count -7.0%",
+    ("movie-median", 1.1): "corrected count -6.4%",
     ("tanh-wide", 0.75): "precision 0.9897",
     ("tanh-wide", 1.1): "recall of the findable posts 0.9416; precision 0.9805",
     ("two-blur-rim", 0.45): "recall of the findable posts 0.9889",
@@ -179,9 +180,9 @@ ISSUE_ROWS = {
 }
 
 
-ROWS_SHORT = {
-    "bright-field-1.11": "corrected count -3.1% (1024^2, 4658 posts)",
-}
+# rows short of the issue's target (strict xfails with the number measured); bright-field-1.11
+# (corrected count -3.1%) passes since the count's frame term: -2.8%
+ROWS_SHORT: dict[str, str] = {}
 
 
 @pytest.mark.slow

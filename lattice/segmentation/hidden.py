@@ -10,8 +10,16 @@ depends on ``phi = rho pi b^2`` alone; it is tabulated here from a seeded Monte 
 (:func:`hidden_fraction_monte_carlo`, 200,000 posts in a periodic box per density, seed
 2026; ``tests/test_segment_hidden.py`` reproduces it with an independent seed).
 
-The corrected density solves ``phi = phi_count / (1 - h(phi))`` (the posts seen are the
-fraction ``1 - h`` of all of them, at the true density ``phi``) by fixed point.
+A picture's border hides posts too: a post centred inside it within ``b`` of the border
+whose exposed edge lies beyond the border shows nothing in the picture. Per unit length of
+border their number is ``k(phi) rho b`` (:func:`frame_hidden_monte_carlo`, tabulated the
+same way), so a ``W x H`` picture loses the fraction ``k(phi) F`` of its posts,
+``F = b 2 (W + H) / (W H)`` (:func:`frame_ratio`; 0.07 for 512^2 px at b = 8.7 px, where
+``k F`` is 0.10% at phi = 0.45, 0.29% at 0.75, 0.50% at 1.1).
+
+The corrected density solves ``phi = phi_count / (1 - h(phi) - k(phi) F)`` (the posts seen
+are the fraction ``1 - h - k F`` of all of them, at the true density ``phi``) by fixed
+point.
 
 Assumptions, to state beside every corrected number:
 
@@ -26,7 +34,8 @@ Assumptions, to state beside every corrected number:
   an exact stage that kept buried discs (``scripts/calibrate_hidden_edge.py`` checks
   either on calibration pictures). Whatever else the segmentation misses or adds stays in
   the corrected count as an error;
-* bulk geometry: posts near the picture's border are treated like the others.
+* a straight border: the corners of the picture (where two borders hide more) are left
+  out, a share ~b / W of the border's own correction.
 """
 
 from __future__ import annotations
@@ -47,6 +56,18 @@ TABLE_HIDDEN = np.array(
         0.03205, 0.03838, 0.04548, 0.05280, 0.06130, 0.07046, 0.08004, 0.09029,
         0.10104, 0.11288, 0.12485, 0.13773, 0.15100, 0.16479, 0.17900, 0.19390,
         0.20862,
+    ]
+)
+# fmt: on
+# k(phi) = frame_hidden_monte_carlo(phi, MIN_VISIBLE_EDGE, n_posts=200_000, seed=2026)
+# fmt: off
+TABLE_FRAME = np.array(
+    [
+        0.00000, 0.00011, 0.00059, 0.00148, 0.00283, 0.00477, 0.00664, 0.00944,
+        0.01273, 0.01540, 0.01885, 0.02379, 0.02786, 0.03284, 0.03643, 0.04219,
+        0.04644, 0.05145, 0.05632, 0.06114, 0.06504, 0.07084, 0.07393, 0.07897,
+        0.08312, 0.08616, 0.09031, 0.09537, 0.09889, 0.09868, 0.10250, 0.10605,
+        0.10531,
     ]
 )
 # fmt: on
@@ -77,6 +98,16 @@ def visible_edge_fractions(
     n = len(centres)
     if n < 2:
         return np.ones(n)
+    first, start, stop = _arc_marks(centres, radius, box, n_angles)
+    visible = np.ones(n)
+    for low, hidden in _hidden_arcs(first, start, stop, n, n_angles):
+        visible[low : low + len(hidden)] = 1.0 - hidden.mean(axis=1)
+    return visible
+
+
+def _arc_marks(centres, radius, box, n_angles):
+    """Per pair of overlapping discs (both orders): the disc, and the first and last
+    angle bins (offset by one turn, so >= 0) of its arc that the other disc hides."""
     tree = cKDTree(centres % box if box else centres, boxsize=box)
     pairs = tree.query_pairs(2.0 * radius, output_type="ndarray")
     first = np.concatenate([pairs[:, 0], pairs[:, 1]])
@@ -90,8 +121,13 @@ def visible_edge_fractions(
     scale = n_angles / (2 * math.pi)
     start = np.floor((direction - half) * scale).astype(np.int64) + n_angles  # >= 0
     stop = np.ceil((direction + half) * scale).astype(np.int64) + n_angles
-    visible = np.ones(n)
-    chunk = max(1, 2_000_000 // n_angles)  # rows per block: bounded memory
+    return first, start, stop
+
+
+def _hidden_arcs(first, start, stop, n, n_angles):
+    """Yield ``(low, hidden)``: for discs ``low, low + 1, ...`` a boolean (disc, angle
+    bin) array, True where another disc hides that bin (blocks of rows: bounded memory)."""
+    chunk = max(1, 2_000_000 // n_angles)
     for low in range(0, n, chunk):
         rows = (first >= low) & (first < low + chunk)
         size = min(chunk, n - low)
@@ -99,9 +135,7 @@ def visible_edge_fractions(
         np.add.at(marks, (first[rows] - low, start[rows]), 1)
         np.add.at(marks, (first[rows] - low, stop[rows]), -1)
         turns = (np.cumsum(marks, axis=1)[:, : 3 * n_angles] > 0).reshape(size, 3, n_angles)
-        hidden = turns.any(axis=1)
-        visible[low : low + size] = 1.0 - hidden.mean(axis=1)
-    return visible
+        yield low, turns.any(axis=1)
 
 
 def hidden_fraction_monte_carlo(
@@ -120,23 +154,91 @@ def hidden_fraction_monte_carlo(
     return float(np.mean(visible < min_visible))
 
 
+FRAME_STRIP = 3.0  # radii between the virtual picture borders of the frame Monte Carlo
+
+
+def frame_hidden_monte_carlo(
+    rho_pi_b2: float,
+    min_visible: float = MIN_VISIBLE_EDGE,
+    n_posts: int = 200_000,
+    seed: int = 0,
+    n_angles: int = 1024,
+) -> float:
+    """``k(phi)``: the posts a picture's border hides, per radius of border and density.
+
+    A post centred inside a picture at ``t < R`` from its border has the part of its edge
+    beyond the border outside the picture; when what it shows of its edge outside the other
+    posts lies there, no segmentation of the picture finds it, though it shows
+    ``min_visible`` in the bulk. Per unit length of a straight border their number is
+    ``k(phi) rho R`` (``rho`` the posts' number density), so a ``W x H`` picture loses the
+    fraction ``k(phi) R 2 (W + H) / (W H)`` of its posts to its border, besides ``h(phi)``.
+    Measured on ``n_posts`` Poisson discs of radius 1 in a periodic box, with virtual
+    borders every ``FRAME_STRIP`` radii, along x and along y in turn (the picture on the
+    side of larger coordinates): each post within 1 of the border before it counts when
+    its edge shows ``min_visible`` in the bulk but not on the picture's side.
+    """
+    if rho_pi_b2 <= 0:
+        return 0.0
+    rng = np.random.default_rng(seed)
+    box = math.sqrt(n_posts * math.pi / rho_pi_b2)
+    centres = rng.uniform(0.0, box, (rng.poisson(n_posts), 2))
+    n = len(centres)
+    first, start, stop = _arc_marks(centres, 1.0, box, n_angles)
+    angles = (np.arange(n_angles) + 0.5) * (2 * math.pi / n_angles)
+    offsets = np.stack([np.cos(angles), np.sin(angles)])  # (axis, angle bin)
+    lost = 0
+    for low, hidden in _hidden_arcs(first, start, stop, n, n_angles):
+        block = centres[low : low + len(hidden)]
+        shown = ~hidden
+        bulk = shown.mean(axis=1) >= min_visible
+        for axis in (0, 1):
+            t = block[:, axis] % FRAME_STRIP  # distance to the border before the post
+            near = bulk & (t < 1.0)
+            beyond = offsets[axis][None, :] < -t[near, None]  # edge bins past the border
+            framed = (shown[near] & ~beyond).mean(axis=1)
+            lost += int(np.sum(framed < min_visible))
+    # per border length L and density n / box^2: lost / (2 (box / FRAME_STRIP) box) / n
+    return FRAME_STRIP * lost / (2.0 * n)
+
+
+def frame_ratio(shape, radius_px: float) -> float:
+    """``R 2 (W + H) / (W H)`` of a ``(H, W)`` picture: times ``k(phi)``, the fraction of
+    its posts its border hides (:func:`frame_hidden_monte_carlo`)."""
+    height, width = float(shape[0]), float(shape[1])
+    if height <= 0 or width <= 0:
+        return 0.0
+    return float(radius_px) * 2.0 * (height + width) / (height * width)
+
+
+def frame_hidden(rho_pi_b2: float) -> float:
+    """``k(phi)``, interpolated in its table (:func:`frame_hidden_monte_carlo`)."""
+    return float(np.interp(rho_pi_b2, TABLE_RHO_PI_B2, TABLE_FRAME))
+
+
 def hidden_fraction(rho_pi_b2: float) -> float:
     """``h(phi)``: expected fraction of posts no picture shows, interpolated in the table."""
     return float(np.interp(rho_pi_b2, TABLE_RHO_PI_B2, TABLE_HIDDEN))
 
 
-def corrected_rho_pi_b2(rho_pi_b2_count: float) -> tuple[float, float]:
-    """Solve ``phi = phi_count / (1 - h(phi))`` by fixed point; returns ``(phi, h(phi))``.
+def corrected_rho_pi_b2(rho_pi_b2_count: float, frame: float = 0.0) -> tuple[float, float]:
+    """Solve ``phi = phi_count / (1 - h(phi) - k(phi) frame)`` by fixed point; returns
+    ``(phi, h(phi) + k(phi) frame)``, the fraction of the posts assumed unseen.
 
-    The map is a contraction (``h`` is small and smooth): a few iterations converge.
+    ``frame`` is :func:`frame_ratio` of the picture counted (0: bulk geometry, an
+    unbounded picture): its border hides ``k(phi) frame`` of its posts besides the
+    ``h(phi)`` that the other posts hide. The map is a contraction (``h`` and ``k frame``
+    are small and smooth): a few iterations converge.
     """
     phi = float(rho_pi_b2_count)
     if not math.isfinite(phi) or phi <= 0:
         return phi, 0.0
+
+    def unseen(value: float) -> float:
+        return hidden_fraction(value) + frame_hidden(value) * frame
+
     for _ in range(100):
-        hidden = hidden_fraction(phi)
-        new = rho_pi_b2_count / (1.0 - hidden)
+        new = rho_pi_b2_count / (1.0 - unseen(phi))
         if abs(new - phi) < 1e-10:
             break
         phi = new
-    return phi, hidden_fraction(phi)
+    return phi, unseen(phi)

@@ -56,12 +56,14 @@ class Segmentation:
         Fit diagnostics: residual rms, rounds, number of seeds, added and removed discs.
     rho_pi_b2_corrected : float
         ``rho pi b^2`` from the count corrected for the posts no picture shows: the
-        solution of ``phi = rho_pi_b2 / (1 - h(phi))``, ``h`` the expected fraction of
-        Poisson posts with less than 1% of their circumference outside every other post
-        (seeded Monte Carlo table, :mod:`lattice.segmentation.hidden`, which states the
-        assumptions). ``rho_pi_b2`` stays the raw count.
+        solution of ``phi = rho_pi_b2 / (1 - h(phi) - k(phi) F)``, ``h`` the expected
+        fraction of Poisson posts with less than 3% of their circumference outside every
+        other post, ``k(phi) F`` that of posts whose exposed edge lies beyond the picture's
+        border (``F = R 2 (W + H) / (W H)``; seeded Monte Carlo tables,
+        :mod:`lattice.segmentation.hidden`, which states the assumptions). ``rho_pi_b2``
+        stays the raw count.
     hidden_fraction : float
-        ``h`` at the corrected density: the fraction of posts assumed unseen.
+        ``h + k F`` at the corrected density: the fraction of posts assumed unseen.
     densities_agree : bool
         Whether the corrected count and ``-ln(1 - covered)`` agree within twice their
         combined error (:func:`density_check`).
@@ -137,7 +139,9 @@ def build_result(
     covered = min(max(thresholded - blur_bias, 0.0), 1.0)
     keep = np.ones(len(centres), bool) if keep_outside else inside
     rho_pi_b2 = rho * math.pi * b_um**2
-    corrected, hidden = hidden_posts.corrected_rho_pi_b2(rho_pi_b2)
+    # the picture's border hides posts too (their edge shown beyond it): k(phi) R P / A
+    frame = hidden_posts.frame_ratio(coverage.shape, radius)
+    corrected, hidden = hidden_posts.corrected_rho_pi_b2(rho_pi_b2, frame)
     agree, statement = density_check(corrected, _minus_log_free(covered), int(inside.sum()), hidden)
     meta = {
         "source": "segment_posts",
@@ -151,6 +155,7 @@ def build_result(
         "rho_pi_b2_covered": _minus_log_free(covered),
         "rho_pi_b2_count_corrected": corrected,
         "hidden_fraction": hidden,
+        "frame_ratio": frame,
         "inside": inside[keep].tolist() if keep_outside else None,
         **{k: v for k, v in fit["info"].items()},
     }
