@@ -373,6 +373,207 @@ def _normal_equations(columns, band, resid):  # pragma: no cover - numba
     return normal, rhs
 
 
+# --- a trial stamps its moving discs into the held discs' buffers and unstamps them ------
+# (Crop.refit's trials copied the crop's sub-sample buffers, ~0.4 MB, at every trial.)
+
+
+@numba.njit(cache=True)
+def _discs_box(centres, moving, reach, extra, height, width, x0, y0):  # pragma: no cover
+    """Rows ``i0..i1`` and columns ``j0..j1`` of the crop within ``reach + extra`` of the
+    discs ``moving``, each box clipped as :func:`_stamp_discs` (``extra`` 1) and
+    :func:`_nearest_discs` (``extra`` 0) clip theirs, by the same arithmetic (empty:
+    ``i1 < i0``)."""
+    i0, i1, j0, j1 = height, -1, width, -1
+    for k in moving:
+        cx = centres[k, 0] - x0
+        cy = centres[k, 1] - y0
+        a0 = max(0, math.floor(cx - reach - extra))
+        a1 = min(width - 1, math.ceil(cx + reach + extra))
+        b0 = max(0, math.floor(cy - reach - extra))
+        b1 = min(height - 1, math.ceil(cy + reach + extra))
+        if a1 < a0 or b1 < b0:
+            continue
+        i0, i1, j0, j1 = min(i0, b0), max(i1, b1), min(j0, a0), max(j1, a1)
+    if i1 < i0:
+        return 0, -1, 0, -1
+    return i0, i1, j0, j1
+
+
+@numba.njit(cache=True)
+def _stamp_logged(centres, which, radius, best, arg, full, x0, y0, log):
+    """:func:`_stamp_discs` in place, each value it overwrites kept in ``log`` (flat
+    index, ``best``, ``arg``; then the pixels it made saturated) for :func:`_unstamp`."""
+    log_index, log_best, log_arg, full_index, counts = log
+    height, width = full.shape
+    n_sub = SUB * SUB
+    h = 1.0 / SUB
+    n_log, n_full = 0, 0
+    for k in which:
+        cx = centres[k, 0] - x0
+        cy = centres[k, 1] - y0
+        j0 = max(0, math.floor(cx - radius - 1))
+        j1 = min(width - 1, math.ceil(cx + radius + 1))
+        i0 = max(0, math.floor(cy - radius - 1))
+        i1 = min(height - 1, math.ceil(cy + radius + 1))
+        for i in range(i0, i1 + 1):
+            for j in range(j0, j1 + 1):
+                d = _norm(j - cx, i - cy)
+                if d < radius - 0.75:
+                    if not full[i, j]:
+                        full[i, j] = True
+                        full_index[n_full] = i * width + j
+                        n_full += 1
+                    continue
+                if d >= radius + 0.75 or full[i, j]:
+                    continue
+                for a in range(SUB):
+                    yy = i - 0.5 + (a + 0.5) * h - cy
+                    for b in range(SUB):
+                        xx = j - 0.5 + (b + 0.5) * h - cx
+                        v = (radius - _norm(xx, yy)) / h + 0.5
+                        q = a * SUB + b
+                        if v > best[i, j, q]:
+                            log_index[n_log] = (i * width + j) * n_sub + q
+                            log_best[n_log] = best[i, j, q]
+                            log_arg[n_log] = arg[i, j, q]
+                            n_log += 1
+                            best[i, j, q] = v
+                            arg[i, j, q] = k
+    counts[0], counts[1] = n_log, n_full
+
+
+@numba.njit(cache=True)
+def _unstamp(best, arg, full, log):  # pragma: no cover - numba
+    """Undo :func:`_stamp_logged` (the held discs' buffers again)."""
+    log_index, log_best, log_arg, full_index, counts = log
+    flat_best, flat_arg, flat_full = best.reshape(-1), arg.reshape(-1), full.reshape(-1)
+    for t in range(counts[0] - 1, -1, -1):
+        flat_best[log_index[t]] = log_best[t]
+        flat_arg[log_index[t]] = log_arg[t]
+    for t in range(counts[1]):
+        flat_full[full_index[t]] = False
+
+
+@numba.njit(cache=True)
+def _stamp_log(n_moving, radius):  # pragma: no cover - numba
+    """Room for :func:`_stamp_logged` of ``n_moving`` discs (each touches its box once)."""
+    box = (int(2.0 * radius) + 5) ** 2 * max(n_moving, 1)
+    return (
+        np.empty(box * SUB * SUB, dtype=np.int64),
+        np.empty(box * SUB * SUB),
+        np.empty(box * SUB * SUB, dtype=np.int32),
+        np.empty(box, dtype=np.int64),
+        np.zeros(2, dtype=np.int64),
+    )
+
+
+@numba.njit(cache=True)
+def _window_area(best, full, wi0, wi1, wj0, wj1):  # pragma: no cover - numba
+    """:func:`_finish_area` over the rows ``wi0..wi1`` and columns ``wj0..wj1``."""
+    n_sub = best.shape[2]
+    area = np.zeros((wi1 - wi0 + 1, wj1 - wj0 + 1))
+    for i in range(wi0, wi1 + 1):
+        for j in range(wj0, wj1 + 1):
+            if full[i, j]:
+                area[i - wi0, j - wj0] = 1.0
+                continue
+            total = 0.0
+            for q in range(n_sub):
+                total += min(best[i, j, q], 1.0)
+            area[i - wi0, j - wj0] = total / n_sub
+    return area
+
+
+@numba.njit(cache=True)
+def _moving_jacobian(centres, movable, best, arg, full, wi0, wi1, wj0, wj1, x0, y0):
+    """:func:`stamped_jacobian` over the moving discs' boxes (rows ``wi0..wi1``, columns
+    ``wj0..wj1``; no movable disc sets a sub-sample outside them), saturated pixels
+    skipped (where :func:`_finish_area` clears ``arg``)."""  # pragma: no cover - numba
+    height, width, n_sub = best.shape
+    m = movable.shape[0]
+    out = np.zeros((m, 2, height, width))
+    slot = np.full(centres.shape[0], -1, dtype=np.int64)
+    for q in range(m):
+        slot[movable[q]] = q
+    h = 1.0 / SUB
+    for i in range(wi0, wi1 + 1):
+        for j in range(wj0, wj1 + 1):
+            if full[i, j]:
+                continue
+            for t in range(n_sub):
+                k = arg[i, j, t]
+                if k < 0 or slot[k] < 0 or best[i, j, t] >= 1.0 or best[i, j, t] <= 0.0:
+                    continue
+                a = t // SUB
+                b = t % SUB
+                dx = x0 + j - 0.5 + (b + 0.5) * h - centres[k, 0]
+                dy = y0 + i - 0.5 + (a + 0.5) * h - centres[k, 1]
+                d = _norm(dx, dy) + 1e-12
+                out[slot[k], 0, i, j] += dx / (d * h) / n_sub
+                out[slot[k], 1, i, j] += dy / (d * h) / n_sub
+    return out
+
+
+@numba.njit(cache=True)
+def _evaluate_moving(
+    data,
+    centres,
+    moving,
+    movable,
+    radius,
+    kernel,
+    values,
+    step,
+    x0,
+    y0,
+    pad,
+    fixed,
+    band0,
+    log,
+    beat,
+):
+    """:func:`_evaluate` with the discs ``moving`` stamped into the held discs' buffers in
+    place and unstamped after (no copy of the buffers per trial); with the exact-model
+    Jacobian of the discs ``movable`` (in that order) when the misfit is below ``beat``.
+    Each value is computed as in :func:`_evaluate`: the same misfits to the last bit."""
+    best, arg, full, fixed_distance, fixed_nearest = fixed
+    height, width = data.shape
+    wi0, wi1, wj0, wj1 = _discs_box(centres, moving, radius, 1, height, width, x0, y0)
+    _stamp_logged(centres, moving, radius, best, arg, full, x0, y0, log)
+    plain = _blur(_window_area(best, full, 0, height - 1, 0, width - 1), kernel)
+    if values.shape[0] > 0:
+        distance = fixed_distance.copy()
+        nearest = fixed_nearest.copy()
+        reach = step * (values.shape[0] - 1)
+        _nearest_discs(centres, moving, reach, distance, nearest, x0, y0)
+        delta, nearest, slope = _finish_delta(distance, nearest, values, step)
+    else:
+        delta = np.zeros((height, width))
+        nearest = np.full((height, width), -1, dtype=np.int64)
+        slope = np.zeros((height, width))
+    inner_w = max(width - 2 * pad, 0)
+    n_inner = max(height - 2 * pad, 0) * inner_w
+    band = np.zeros(n_inner, dtype=np.bool_)
+    resid = np.empty(n_inner)
+    n_band = 0
+    cost = 0.0
+    for i in range(pad, height - pad):
+        for j in range(pad, width - pad):
+            r = (i - pad) * inner_w + (j - pad)
+            if band0[r] or plain[i, j] < DEEP_INTERIOR:
+                band[r] = True
+                value = data[i, j] - (plain[i, j] + delta[i, j])
+                resid[n_band] = value
+                n_band += 1
+                cost += value * value
+    if cost < beat:
+        jac = _moving_jacobian(centres, movable, best, arg, full, wi0, wi1, wj0, wj1, x0, y0)
+    else:
+        jac = np.zeros((0, 2, height, width))
+    _unstamp(best, arg, full, log)
+    return cost, resid[:n_band], band, jac, nearest, slope
+
+
 @numba.njit(cache=True)
 def crop_refit(
     data, centres, movable, radius, sigma, kernel, values, step, x0, y0, pad, band0, iterations
@@ -395,8 +596,23 @@ def crop_refit(
         fixed_distance = np.full((1, 1), np.inf)
         fixed_nearest = np.full((1, 1), -1, dtype=np.int64)
     fixed = (fixed_best, fixed_arg, fixed_full, fixed_distance, fixed_nearest)
-    state = _evaluate(
-        data, centres, moving, radius, kernel, values, step, x0, y0, pad, fixed, band0
+    log = _stamp_log(moving.shape[0], radius)
+    state = _evaluate_moving(
+        data,
+        centres,
+        moving,
+        movable,
+        radius,
+        kernel,
+        values,
+        step,
+        x0,
+        y0,
+        pad,
+        fixed,
+        band0,
+        log,
+        np.inf,
     )
     cost = state[0]
     m = movable.shape[0]
@@ -408,8 +624,7 @@ def crop_refit(
     damping = 1e-3
     limit = 0.3 * radius
     for _ in range(iterations):
-        _, resid, band, best, arg, nearest, slope, _ = state
-        jac = stamped_jacobian(centres, movable, best, arg, x0, y0)
+        _, resid, band, jac, nearest, slope = state
         for q in range(m):
             x = centres[movable[q], 0] - x0
             y = centres[movable[q], 1] - y0
@@ -431,8 +646,22 @@ def crop_refit(
             for q in range(m):
                 trial[movable[q], 0] += min(max(shift[2 * q], -limit), limit)
                 trial[movable[q], 1] += min(max(shift[2 * q + 1], -limit), limit)
-            new_state = _evaluate(
-                data, trial, moving, radius, kernel, values, step, x0, y0, pad, fixed, band0
+            new_state = _evaluate_moving(
+                data,
+                trial,
+                moving,
+                movable,
+                radius,
+                kernel,
+                values,
+                step,
+                x0,
+                y0,
+                pad,
+                fixed,
+                band0,
+                log,
+                cost,
             )
             new_cost = new_state[0]
             if new_cost < cost:
