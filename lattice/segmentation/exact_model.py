@@ -169,7 +169,7 @@ def _finish_area(best, arg, full):  # pragma: no cover - numba
 @numba.njit(cache=True)
 def stamp_area(centres, radius, height, width, x_offset, y_offset):  # pragma: no cover - numba
     """``A`` on a crop by stamping each disc over its own box, and, per sub-sample, the
-    ramp value and the disc that sets it (for :func:`stamped_jacobian`).
+    ramp value and the disc that sets it (for :func:`_moving_jacobian`).
 
     Same values as :func:`area_map`; faster on crops, where each pixel meets few discs.
     """
@@ -184,38 +184,12 @@ def stamp_area(centres, radius, height, width, x_offset, y_offset):  # pragma: n
 @numba.njit(cache=True)
 def stamp_fixed(centres, fixed, radius, height, width, x_offset, y_offset):  # pragma: no cover
     """The buffers of :func:`stamp_area` with only the discs ``fixed`` stamped (a refit
-    stamps them once; :func:`stamp_onto` adds the moving discs at every trial)."""
+    stamps them once; :func:`_stamp_logged` adds the moving discs at every trial)."""
     best = np.zeros((height, width, SUB * SUB))
     arg = np.full((height, width, SUB * SUB), -1, dtype=np.int32)
     full = np.zeros((height, width), dtype=np.bool_)
     _stamp_discs(centres, fixed, radius, best, arg, full, x_offset, y_offset)
     return best, arg, full
-
-
-@numba.njit(cache=True)
-def stamped_jacobian(centres, movable, best, arg, x_offset, y_offset):  # pragma: no cover
-    """``dA / d(x_k, y_k)`` of the discs ``movable`` from :func:`stamp_area`'s buffers."""
-    height, width, n_sub = best.shape
-    m = movable.shape[0]
-    out = np.zeros((m, 2, height, width))
-    slot = np.full(centres.shape[0], -1, dtype=np.int64)
-    for q in range(m):
-        slot[movable[q]] = q
-    h = 1.0 / SUB
-    for i in range(height):
-        for j in range(width):
-            for t in range(n_sub):
-                k = arg[i, j, t]
-                if k < 0 or slot[k] < 0 or best[i, j, t] >= 1.0 or best[i, j, t] <= 0.0:
-                    continue
-                a = t // SUB
-                b = t % SUB
-                dx = x_offset + j - 0.5 + (b + 0.5) * h - centres[k, 0]
-                dy = y_offset + i - 0.5 + (a + 0.5) * h - centres[k, 1]
-                d = _norm(dx, dy) + 1e-12
-                out[slot[k], 0, i, j] += dx / (d * h) / n_sub
-                out[slot[k], 1, i, j] += dy / (d * h) / n_sub
-    return out
 
 
 @numba.njit(cache=True)
@@ -486,7 +460,8 @@ def _window_area(best, full, wi0, wi1, wj0, wj1):  # pragma: no cover - numba
 
 @numba.njit(cache=True)
 def _moving_jacobian(centres, movable, best, arg, full, wi0, wi1, wj0, wj1, x0, y0):
-    """:func:`stamped_jacobian` over the moving discs' boxes (rows ``wi0..wi1``, columns
+    """``dA / d(x_k, y_k)`` of the discs ``movable`` from :func:`stamp_area`'s buffers,
+    over the moving discs' boxes (rows ``wi0..wi1``, columns
     ``wj0..wj1``; no movable disc sets a sub-sample outside them), saturated pixels
     skipped (where :func:`_finish_area` clears ``arg``)."""  # pragma: no cover - numba
     height, width, n_sub = best.shape
