@@ -259,28 +259,28 @@ def _blurred_columns(jac, boxes, kernel, pad):  # pragma: no cover - numba
 
 
 @numba.njit(cache=True)
-def _evaluate(data, centres, moving, radius, kernel, values, step, x0, y0, pad, fixed, band0):
-    """Model of the crop with the discs ``moving`` stamped onto ``fixed`` (the buffers of
-    :func:`stamp_fixed` and :func:`nearest_fixed` of the other discs): the misfit over the
-    voting pixels (``band0`` or off the deep interior), their residual, the voting mask
-    and the buffers the Jacobian needs."""  # pragma: no cover - numba
-    fixed_best, fixed_arg, fixed_full, fixed_distance, fixed_nearest = fixed
-    best = fixed_best.copy()
-    arg = fixed_arg.copy()
-    full = fixed_full.copy()
-    _stamp_discs(centres, moving, radius, best, arg, full, x0, y0)
-    plain = _blur(_finish_area(best, arg, full), kernel)
-    height, width = data.shape
-    if values.shape[0] > 0:
-        distance = fixed_distance.copy()
-        nearest = fixed_nearest.copy()
-        reach = step * (values.shape[0] - 1)
-        _nearest_discs(centres, moving, reach, distance, nearest, x0, y0)
-        delta, nearest, slope = _finish_delta(distance, nearest, values, step)
-    else:
+def _profile_term(
+    centres, moving, values, step, fixed_distance, fixed_nearest, height, width, x0, y0
+):  # pragma: no cover - numba
+    """The learned profile's term on a ``height`` x ``width`` crop, the nearest disc of each
+    pixel and its slope, with the discs ``moving`` added to the held discs' distance map
+    (zeros when ``values`` is empty: no profile term, and the held maps are placeholders)."""
+    if values.shape[0] == 0:
         delta = np.zeros((height, width))
         nearest = np.full((height, width), -1, dtype=np.int64)
-        slope = np.zeros((height, width))
+        return delta, nearest, np.zeros((height, width))
+    distance = fixed_distance.copy()
+    nearest = fixed_nearest.copy()
+    reach = step * (values.shape[0] - 1)
+    _nearest_discs(centres, moving, reach, distance, nearest, x0, y0)
+    return _finish_delta(distance, nearest, values, step)
+
+
+@numba.njit(cache=True)
+def _band_residual(data, plain, delta, band0, pad):
+    """Misfit, residual and mask of the voting pixels inside ``pad``: those in ``band0`` or
+    off the deep interior of the blurred area ``plain``."""  # pragma: no cover - numba
+    height, width = data.shape
     inner_w = max(width - 2 * pad, 0)
     n_inner = max(height - 2 * pad, 0) * inner_w
     band = np.zeros(n_inner, dtype=np.bool_)
@@ -296,7 +296,27 @@ def _evaluate(data, centres, moving, radius, kernel, values, step, x0, y0, pad, 
                 resid[n_band] = value
                 n_band += 1
                 cost += value * value
-    return cost, resid[:n_band], band, best, arg, nearest, slope, plain
+    return cost, resid[:n_band], band
+
+
+@numba.njit(cache=True)
+def _evaluate(data, centres, moving, radius, kernel, values, step, x0, y0, pad, fixed, band0):
+    """Model of the crop with the discs ``moving`` stamped onto ``fixed`` (the buffers of
+    :func:`stamp_fixed` and :func:`nearest_fixed` of the other discs): the misfit over the
+    voting pixels (``band0`` or off the deep interior), their residual, the voting mask
+    and the buffers the Jacobian needs."""  # pragma: no cover - numba
+    fixed_best, fixed_arg, fixed_full, fixed_distance, fixed_nearest = fixed
+    best = fixed_best.copy()
+    arg = fixed_arg.copy()
+    full = fixed_full.copy()
+    _stamp_discs(centres, moving, radius, best, arg, full, x0, y0)
+    plain = _blur(_finish_area(best, arg, full), kernel)
+    height, width = data.shape
+    delta, nearest, slope = _profile_term(
+        centres, moving, values, step, fixed_distance, fixed_nearest, height, width, x0, y0
+    )
+    cost, resid, band = _band_residual(data, plain, delta, band0, pad)
+    return cost, resid, band, best, arg, nearest, slope, plain
 
 
 @numba.njit(cache=True)
@@ -516,37 +536,16 @@ def _evaluate_moving(
     wi0, wi1, wj0, wj1 = _discs_box(centres, moving, radius, 1, height, width, x0, y0)
     _stamp_logged(centres, moving, radius, best, arg, full, x0, y0, log)
     plain = _blur(_window_area(best, full, 0, height - 1, 0, width - 1), kernel)
-    if values.shape[0] > 0:
-        distance = fixed_distance.copy()
-        nearest = fixed_nearest.copy()
-        reach = step * (values.shape[0] - 1)
-        _nearest_discs(centres, moving, reach, distance, nearest, x0, y0)
-        delta, nearest, slope = _finish_delta(distance, nearest, values, step)
-    else:
-        delta = np.zeros((height, width))
-        nearest = np.full((height, width), -1, dtype=np.int64)
-        slope = np.zeros((height, width))
-    inner_w = max(width - 2 * pad, 0)
-    n_inner = max(height - 2 * pad, 0) * inner_w
-    band = np.zeros(n_inner, dtype=np.bool_)
-    resid = np.empty(n_inner)
-    n_band = 0
-    cost = 0.0
-    for i in range(pad, height - pad):
-        for j in range(pad, width - pad):
-            r = (i - pad) * inner_w + (j - pad)
-            if band0[r] or plain[i, j] < DEEP_INTERIOR:
-                band[r] = True
-                value = data[i, j] - (plain[i, j] + delta[i, j])
-                resid[n_band] = value
-                n_band += 1
-                cost += value * value
+    delta, nearest, slope = _profile_term(
+        centres, moving, values, step, fixed_distance, fixed_nearest, height, width, x0, y0
+    )
+    cost, resid, band = _band_residual(data, plain, delta, band0, pad)
     if cost < beat:
         jac = _moving_jacobian(centres, movable, best, arg, full, wi0, wi1, wj0, wj1, x0, y0)
     else:
         jac = np.zeros((0, 2, height, width))
     _unstamp(best, arg, full, log)
-    return cost, resid[:n_band], band, jac, nearest, slope
+    return cost, resid, band, jac, nearest, slope
 
 
 @numba.njit(cache=True)
