@@ -28,10 +28,9 @@ import numpy as np
 from rollers.lattice.segmentation.fast_kernels import _norm
 from rollers.lattice.segmentation.profile import (
     Profile,
-    _finish_delta,
-    _nearest_discs,
     delta_columns,
     delta_map,
+    delta_onto,
     nearest_fixed,
 )
 from scipy import ndimage
@@ -269,11 +268,7 @@ def _profile_term(
         delta = np.zeros((height, width))
         nearest = np.full((height, width), -1, dtype=np.int64)
         return delta, nearest, np.zeros((height, width))
-    distance = fixed_distance.copy()
-    nearest = fixed_nearest.copy()
-    reach = step * (values.shape[0] - 1)
-    _nearest_discs(centres, moving, reach, distance, nearest, x0, y0)
-    return _finish_delta(distance, nearest, values, step)
+    return delta_onto(centres, moving, values, step, fixed_distance, fixed_nearest, x0, y0)
 
 
 @numba.njit(cache=True)
