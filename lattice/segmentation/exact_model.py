@@ -38,6 +38,7 @@ from scipy import ndimage
 SUB = 4  # sub-samples per pixel side in the area coverage
 DEEP_INTERIOR = 0.98  # blurred-disc coverage above which a pixel is inside the union
 _MAX_NEAR = 32
+RELATIVE_GAIN_STOP = 1e-6  # a refit stops after a step that gains less (relative misfit)
 
 
 @numba.njit(cache=True)
@@ -197,10 +198,20 @@ def _blur(image, kernel):  # pragma: no cover - numba
     the rows, then the columns. Zero rows and the zero ends of rows are skipped (their
     terms are exact zeros), so that a disc's derivative, zero off its edge, blurs fast."""
     height, width = image.shape
+    return _blur_window(image, kernel, 0, height, 0, width)
+
+
+@numba.njit(cache=True)
+def _blur_window(image, kernel, oi0, oi1, oj0, oj1):  # pragma: no cover - numba
+    """:func:`_blur` on the rows ``oi0..oi1 - 1`` and columns ``oj0..oj1 - 1`` only (zeros
+    elsewhere; each of those pixels by the same operations as in the whole blur): a crop's
+    misfit reads the blurred model only inside its margin."""
+    height, width = image.shape
     half = kernel.shape[0] // 2
     rows = np.zeros((height, width))
     nonzero = np.zeros(height, dtype=np.bool_)
-    for i in range(height):
+    # the rows and columns the window's outputs read
+    for i in range(max(oi0 - half, 0), min(oi1 + half, height)):
         first, last = -1, -1
         for j in range(width):
             if image[i, j] != 0.0:
@@ -210,7 +221,7 @@ def _blur(image, kernel):  # pragma: no cover - numba
         if first < 0:
             continue
         nonzero[i] = True
-        for j in range(max(first - half, 0), min(last + half + 1, width)):
+        for j in range(max(first - half, oj0, 0), min(last + half + 1, oj1, width)):
             total = 0.0
             if j >= half and j + half < width:
                 for t in range(kernel.shape[0]):
@@ -220,13 +231,13 @@ def _blur(image, kernel):  # pragma: no cover - numba
                     total += kernel[t + half] * image[i, min(max(j + t, 0), width - 1)]
             rows[i, j] = total
     out = np.zeros((height, width))
-    for i in range(height):
+    for i in range(max(oi0, 0), min(oi1, height)):
         for t in range(-half, half + 1):
             source = min(max(i + t, 0), height - 1)
             if not nonzero[source]:
                 continue
             weight = kernel[t + half]
-            for j in range(width):
+            for j in range(max(oj0, 0), min(oj1, width)):
                 out[i, j] += weight * rows[source, j]
     return out
 
@@ -242,8 +253,12 @@ def _blurred_columns(jac, boxes, kernel, pad):  # pragma: no cover - numba
         i0, i1, j0, j1 = boxes[q, 0], boxes[q, 1], boxes[q, 2], boxes[q, 3]
         if i1 <= i0 or j1 <= j0:
             continue
+        # the box's blur is read only inside the crop's margin
+        wi0, wi1 = max(i0, pad) - i0, min(i1, height - pad) - i0
+        wj0, wj1 = max(j0, pad) - j0, min(j1, width - pad) - j0
         for t in range(2):
-            box = _blur(np.ascontiguousarray(jac[q, t, i0:i1, j0:j1]), kernel)
+            source = np.ascontiguousarray(jac[q, t, i0:i1, j0:j1])
+            box = _blur_window(source, kernel, wi0, wi1, wj0, wj1)
             for i in range(max(i0, pad), min(i1, height - pad)):
                 for j in range(max(j0, pad), min(j1, width - pad)):
                     out[(i - pad) * inner_w + (j - pad), 2 * q + t] = box[i - i0, j - j0]
@@ -521,21 +536,26 @@ def _evaluate_moving(
     band0,
     log,
     beat,
+    gain,
 ):
     """:func:`_evaluate` with the discs ``moving`` stamped into the held discs' buffers in
     place and unstamped after (no copy of the buffers per trial); with the exact-model
-    Jacobian of the discs ``movable`` (in that order) when the misfit is below ``beat``.
-    Each value is computed as in :func:`_evaluate`: the same misfits to the last bit."""
+    Jacobian of the discs ``movable`` (in that order) when the misfit is below ``beat`` by
+    more than ``gain * beat`` (``beat`` inf: always), i.e. when :func:`crop_refit` will
+    take another step from it. Each value is computed as in :func:`_evaluate`: the same
+    misfits to the last bit."""
     best, arg, full, fixed_distance, fixed_nearest = fixed
     height, width = data.shape
     wi0, wi1, wj0, wj1 = _discs_box(centres, moving, radius, 1, height, width, x0, y0)
     _stamp_logged(centres, moving, radius, best, arg, full, x0, y0, log)
-    plain = _blur(_window_area(best, full, 0, height - 1, 0, width - 1), kernel)
+    # the misfit reads the blurred model only inside the margin ``pad``
+    area = _window_area(best, full, 0, height - 1, 0, width - 1)
+    plain = _blur_window(area, kernel, pad, height - pad, pad, width - pad)
     delta, nearest, slope = _profile_term(
         centres, moving, values, step, fixed_distance, fixed_nearest, height, width, x0, y0
     )
     cost, resid, band = _band_residual(data, plain, delta, band0, pad)
-    if cost < beat:
+    if cost < beat and (beat == np.inf or abs(beat - cost) > gain * beat):
         jac = _moving_jacobian(centres, movable, best, arg, full, wi0, wi1, wj0, wj1, x0, y0)
     else:
         jac = np.zeros((0, 2, height, width))
@@ -582,6 +602,7 @@ def crop_refit(
         band0,
         log,
         np.inf,
+        0.0,
     )
     cost = state[0]
     m = movable.shape[0]
@@ -592,8 +613,11 @@ def crop_refit(
     boxes = np.empty((m, 4), dtype=np.int64)
     damping = 1e-3
     limit = 0.3 * radius
-    for _ in range(iterations):
+    for iteration in range(iterations):
         _, resid, band, jac, nearest, slope = state
+        # an accepted step's Jacobian serves only a next step: none after the last
+        # iteration, nor after a gain below the stop test's (same stop test as below)
+        last = iteration == iterations - 1
         for q in range(m):
             x = centres[movable[q], 0] - x0
             y = centres[movable[q], 1] - y0
@@ -630,7 +654,8 @@ def crop_refit(
                 fixed,
                 band0,
                 log,
-                cost,
+                -np.inf if last else cost,
+                RELATIVE_GAIN_STOP,
             )
             new_cost = new_state[0]
             if new_cost < cost:
@@ -638,7 +663,7 @@ def crop_refit(
                     centres[movable[q], 0] = trial[movable[q], 0]
                     centres[movable[q], 1] = trial[movable[q], 1]
                 state = new_state
-                improved = abs(cost - new_cost) > 1e-6 * cost
+                improved = abs(cost - new_cost) > RELATIVE_GAIN_STOP * cost
                 cost = new_cost
                 damping = max(damping / 3, 1e-4)
                 break

@@ -16,12 +16,11 @@ from rollers.lattice.segmentation.exact_model import (
     picture_model,
     removal_screens,
 )
-from rollers.lattice.segmentation.fast_fit import gain_convolution
+from rollers.lattice.segmentation.fast_fit import gain_convolution, sparse_peak_local_max
 from rollers.lattice.segmentation.hidden import visible_edge_fractions
 from rollers.lattice.segmentation.profile import Profile, delta_map
 from scipy import ndimage
 from scipy.spatial import cKDTree
-from skimage.feature import peak_local_max
 
 # a pair whose discs end closer than MIN_PAIR_SEPARATION R is void. The pairs 0.05-0.1 R
 # apart missed on calibration pictures at rho pi b^2 = 0.45 gain 40-230 noise variances and
@@ -151,12 +150,7 @@ def _try_additions(coverage, centres, touched, radius, sigma, variance, rules, f
         return centres, []
     model = picture_model(centres, radius, sigma, coverage.shape, profile=profile)
     gain = _addition_gain(coverage, model, radius, sigma, profile)
-    peaks = peak_local_max(
-        gain,
-        min_distance=max(1, int(radius / 4)),
-        threshold_abs=rules.add_chi2 * variance,
-        exclude_border=False,
-    )
+    peaks = sparse_peak_local_max(gain, max(1, int(radius / 4)), rules.add_chi2 * variance)
     if len(peaks) == 0:
         return centres, []
     peaks = peaks[np.argsort(-gain[tuple(peaks.T)])][:, ::-1].astype(np.float64)

@@ -154,15 +154,40 @@ def free_map(coverage, centres, radius, s) -> np.ndarray:
     return model.log_free_map(centres, active, radius, s, *coverage.shape)
 
 
-def gain_convolution(first: np.ndarray, second: np.ndarray, kernel: np.ndarray) -> np.ndarray:
+def gain_convolution(
+    first: np.ndarray, second: np.ndarray, kernel: np.ndarray, pad: int = 0
+) -> np.ndarray:
     """``2 K * first - K^2 * second`` (``*``: ``mode="same"`` convolution, ``K`` odd,
-    square and symmetric) with one inverse FFT for both terms."""
+    square and symmetric) with one inverse FFT for both terms, on ``first`` and ``second``
+    zero-padded by ``pad`` pixels each side (the output has the padded shape).
+
+    The padding and the FFT's zero fill are written once into the transform's buffer, and
+    the kernels' row transforms are taken only on their rows (the others are zeros): the
+    same arithmetic as ``rfft2(np.pad(first, pad), shape)`` and ``rfft2(kernel, shape)``.
+    """
     half = kernel.shape[0] // 2
-    shape = [fft.next_fast_len(n + 2 * half, real=True) for n in first.shape]
-    spectrum = fft.rfft2(first, shape) * fft.rfft2(2.0 * kernel, shape)
-    spectrum -= fft.rfft2(second, shape) * fft.rfft2(kernel**2, shape)
+    height, width = first.shape[0] + 2 * pad, first.shape[1] + 2 * pad
+    shape = [fft.next_fast_len(n + 2 * half, real=True) for n in (height, width)]
+    inner = (slice(pad, pad + first.shape[0]), slice(pad, pad + first.shape[1]))
+    spectrum = fft.rfft2(_zero_filled(first, shape, inner))
+    spectrum *= _kernel_spectrum(2.0 * kernel, shape)
+    spectrum -= fft.rfft2(_zero_filled(second, shape, inner)) * _kernel_spectrum(kernel**2, shape)
     full = fft.irfft2(spectrum, shape)
-    return full[half : half + first.shape[0], half : half + first.shape[1]]
+    return full[half : half + height, half : half + width]
+
+
+def _zero_filled(values: np.ndarray, shape, inner) -> np.ndarray:
+    buffer = np.zeros(shape)
+    buffer[inner] = values
+    return buffer
+
+
+def _kernel_spectrum(kernel: np.ndarray, shape) -> np.ndarray:
+    """``rfft2(kernel, shape)``: the row transforms of the kernel's rows, zero rows below
+    (a row of zeros transforms to zeros), then the column transforms."""
+    rows = np.zeros((shape[0], shape[1] // 2 + 1), dtype=np.complex128)
+    rows[: kernel.shape[0]] = fft.rfft(kernel, n=shape[1], axis=1)
+    return fft.fft(rows, axis=0, overwrite_x=True)
 
 
 def split_pairs(
@@ -212,12 +237,8 @@ def _gain_peaks(coverage, centres, radius, s, threshold, free) -> np.ndarray:
     ox, oy = np.meshgrid(offsets, offsets)
     kernel = 0.5 * _erfc((np.hypot(ox, oy) - radius) / (s * math.sqrt(2)))
     pad = math.ceil(radius)
-    first = np.pad(resid * free, pad)
-    second = np.pad(free * free, pad)
-    gain = gain_convolution(first, second, kernel)
-    peaks = peak_local_max(
-        gain, min_distance=max(1, int(radius / 3)), threshold_abs=threshold, exclude_border=False
-    )
+    gain = gain_convolution(resid * free, free * free, kernel, pad)
+    peaks = sparse_peak_local_max(gain, max(1, int(radius / 3)), threshold)
     if len(peaks) == 0:
         return np.zeros((0, 2))
     order = np.argsort(-gain[tuple(peaks.T)])
@@ -233,6 +254,27 @@ def _gain_peaks(coverage, centres, radius, s, threshold, free) -> np.ndarray:
     for index in range(len(positions)):
         keep[index] = not any(keep[other] for other in partners[index])
     return positions[keep].reshape(-1, 2)
+
+
+def sparse_peak_local_max(image: np.ndarray, min_distance: int, threshold: float) -> np.ndarray:
+    """``peak_local_max(image, min_distance, threshold_abs=threshold, exclude_border=False)``
+    (the same peaks in the same order) for a map above ``threshold`` on few pixels.
+
+    The peak mask comes from :func:`~.fast_kernels.local_maxima` (no maximum filter over
+    the whole picture); skimage then orders the peaks and spaces them on the mask alone (a
+    1 x 1 footprint takes ``image > threshold`` as the mask, the other pixels are -inf).
+    """
+    mask = model.local_maxima(image, int(min_distance), float(threshold))
+    if mask.any() and image.max() == image.min():
+        mask[:] = False  # skimage: no peak in a constant picture
+    masked = np.where(mask, image, -np.inf)
+    return peak_local_max(
+        masked,
+        min_distance=min_distance,
+        threshold_abs=threshold,
+        footprint=np.ones((1, 1), dtype=bool),
+        exclude_border=False,
+    )
 
 
 def proposals(coverage, centres, radius, s, threshold, logfree=None) -> np.ndarray:

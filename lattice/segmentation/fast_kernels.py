@@ -102,6 +102,18 @@ def _free(d, radius, s):  # pragma: no cover - numba
     return _table(_CDF, (d - radius) / s)
 
 
+@numba.njit(cache=True, inline="always")
+def _covered(log_free):  # pragma: no cover - numba
+    """``1 - exp(L)``, without the exponential where it is exact anyway: 0 where ``L`` is 0
+    (free space) and 1 where ``exp(L)`` is below half a unit of the last place of 1
+    (``L < -40``: exp(L) < 4.3e-18 < 2**-54), which is most of a picture's pixels."""
+    if log_free == 0.0:
+        return 0.0
+    if log_free < -40.0:
+        return 1.0
+    return 1.0 - math.exp(log_free)
+
+
 @numba.njit(cache=True)
 def _bounds(x, y, reach, height, width):  # pragma: no cover - numba
     j0 = max(0, math.floor(x - reach))
@@ -260,8 +272,8 @@ def removal_cost(k, centres, radius, s, cobs, logfree):  # pragma: no cover - nu
             lg = _log_free(_norm(j - x, i - y), radius, s)
             if lg == 0.0 or logfree[i, j] - lg < _NEGLIGIBLE_LOG:
                 continue  # outside the disc, or covered by another disc with or without it
-            m0 = 1.0 - math.exp(logfree[i, j])
-            m1 = 1.0 - math.exp(logfree[i, j] - lg)
+            m0 = _covered(logfree[i, j])
+            m1 = _covered(logfree[i, j] - lg)
             r0 = cobs[i, j] - m0
             r1 = cobs[i, j] - m1
             change += r1 * r1 - r0 * r0
@@ -383,7 +395,7 @@ def global_normal_equations(centres, active, radius, s, cobs, logfree):  # pragm
         for j in range(width):
             if jac_r[i, j] == 0.0 and jac_s[i, j] == 0.0:
                 continue
-            resid = cobs[i, j] - (1.0 - math.exp(logfree[i, j]))
+            resid = cobs[i, j] - _covered(logfree[i, j])
             normal[0, 0] += jac_r[i, j] * jac_r[i, j]
             normal[0, 1] += jac_r[i, j] * jac_s[i, j]
             normal[1, 1] += jac_s[i, j] * jac_s[i, j]
@@ -420,7 +432,7 @@ def radius_steps(centres, active, radius, s, cobs, logfree):  # pragma: no cover
                 other = math.exp(logfree[i, j] - lg)
                 u = (radius - d) / s
                 jr = other * _INV_SQRT_2PI * math.exp(-0.5 * u * u) / s
-                resid = cobs[i, j] - (1.0 - math.exp(logfree[i, j]))
+                resid = cobs[i, j] - _covered(logfree[i, j])
                 a += jr * jr
                 b += jr * resid
         if a > 0.0:
@@ -435,7 +447,7 @@ def squared_residual(cobs, logfree):  # pragma: no cover - numba
     height, width = cobs.shape
     for i in range(height):
         for j in range(width):
-            r = cobs[i, j] - (1.0 - math.exp(logfree[i, j]))
+            r = cobs[i, j] - _covered(logfree[i, j])
             total += r * r
     return total
 
@@ -456,6 +468,9 @@ def split_gains(
     n = centres.shape[0]
     out = np.zeros((n, 4))
     reach = radius + _BAND * s + 1.0 + deltas.max()
+    # a pixel farther than band_of[t] from the edge is beyond the band of both discs
+    # displaced by deltas[t] (|d_a - d| <= delta, with slack for the rounding of d)
+    band_of = _BAND * s + deltas + 1e-6
     for k in range(n):
         if not active[k]:
             continue
@@ -468,7 +483,7 @@ def split_gains(
         mass = 0.0
         for i in range(i0, i1 + 1):
             for j in range(j0, j1 + 1):
-                resid = cobs[i, j] - (1.0 - math.exp(logfree[i, j]))
+                resid = cobs[i, j] - _covered(logfree[i, j])
                 if resid <= 0.0:
                     continue
                 dx = j - x
@@ -505,6 +520,8 @@ def split_gains(
                     others = math.exp(logfree[i, j] - lg)  # once per pixel, for every delta
                     r0 = cobs[i, j] - (1.0 - others * _free(d, radius, s))
                     for t in range(n_deltas):
+                        if abs(d - radius) > band_of[t]:
+                            continue  # the pair's discs are both outside or both inside too
                         dx = deltas[t] * ex
                         dy = deltas[t] * ey
                         lga = _log_free(_norm(j - x + dx, i - y + dy), radius, s)
@@ -524,4 +541,29 @@ def split_gains(
         out[k, 1] = best_delta
         out[k, 2] = best_ex
         out[k, 3] = best_ey
+    return out
+
+
+@numba.njit(cache=True)
+def local_maxima(image, half, threshold):  # pragma: no cover - numba
+    """Pixels above ``threshold`` equal to the maximum of their ``(2 half + 1)^2`` square,
+    edges repeated: the peak mask of ``skimage.feature.peak_local_max`` (``min_distance =
+    half``, ``mode="nearest"``) without a maximum filter over the whole picture (the gain
+    maps exceed their threshold on a few pixels)."""
+    height, width = image.shape
+    out = np.zeros((height, width), dtype=np.bool_)
+    for i in range(height):
+        for j in range(width):
+            value = image[i, j]
+            if not value > threshold:
+                continue
+            peak = True
+            for a in range(max(i - half, 0), min(i + half, height - 1) + 1):
+                for b in range(max(j - half, 0), min(j + half, width - 1) + 1):
+                    if image[a, b] > value:
+                        peak = False
+                        break
+                if not peak:
+                    break
+            out[i, j] = peak
     return out
