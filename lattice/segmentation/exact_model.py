@@ -21,6 +21,7 @@ Pixel ``(row i, column j)`` is centred on ``(x, y) = (j, i)``.
 from __future__ import annotations
 
 import functools
+import itertools
 import math
 
 import numba
@@ -896,6 +897,7 @@ def _removal_screens(
     discs ``members[start[q]:start[q + 1]]``) without it, less the misfit with it; the
     other discs are stamped once for both."""
     out = np.empty(which.shape[0])
+    log = _stamp_log(1, radius)
     for q in range(which.shape[0]):
         i0, i1, j0, j1 = boxes[q, 0], boxes[q, 1], boxes[q, 2], boxes[q, 3]
         height, width = i1 - i0 + 1, j1 - j0 + 1
@@ -921,23 +923,80 @@ def _removal_screens(
         else:
             distance = np.full((1, 1), np.inf)
             nearest = np.full((1, 1), -1, dtype=np.int64)
-        fixed = (best, arg, full, distance, nearest)
         n_inner = max(height - 2 * pad, 0) * max(width - 2 * pad, 0)
         none = np.zeros(n_inner, dtype=np.bool_)
-        state = _evaluate(
-            data, local, moving, radius, kernel, values, step, x0, y0, pad, fixed, none
+        # with the disc: stamped into the held discs' buffers in place and unstamped after
+        # (as _evaluate on copies of them, the same values); then without it, on them
+        _stamp_logged(local, moving, radius, best, arg, full, x0, y0, log)
+        with_cost, plain = _screen_misfit(
+            data,
+            local,
+            moving,
+            kernel,
+            values,
+            step,
+            x0,
+            y0,
+            pad,
+            best,
+            full,
+            distance,
+            nearest,
+            none,
         )
-        plain = state[7]
+        _unstamp(best, arg, full, log)
         band = np.zeros(n_inner, dtype=np.bool_)
         inner_w = max(width - 2 * pad, 0)
         for i in range(pad, height - pad):
             for j in range(pad, width - pad):
                 band[(i - pad) * inner_w + (j - pad)] = plain[i, j] < DEEP_INTERIOR
-        without = _evaluate(
-            data, local, moving[:0], radius, kernel, values, step, x0, y0, pad, fixed, band
+        without_cost, _ = _screen_misfit(
+            data,
+            local,
+            moving[:0],
+            kernel,
+            values,
+            step,
+            x0,
+            y0,
+            pad,
+            best,
+            full,
+            distance,
+            nearest,
+            band,
         )
-        out[q] = without[0] - state[0]
+        out[q] = without_cost - with_cost
     return out
+
+
+@numba.njit(cache=True)
+def _screen_misfit(
+    data,
+    centres,
+    moving,
+    kernel,
+    values,
+    step,
+    x0,
+    y0,
+    pad,
+    best,
+    full,
+    distance,
+    nearest,
+    band0,
+):  # pragma: no cover - numba
+    """:func:`_evaluate`'s misfit and blurred discs (inside the margin ``pad``) from buffers
+    already stamped with every disc of the model."""
+    height, width = data.shape
+    area = _window_area(best, full, 0, height - 1, 0, width - 1)
+    plain = _blur_window(area, kernel, pad, height - pad, pad, width - pad)
+    delta, _, _ = _profile_term(
+        centres, moving, values, step, distance, nearest, height, width, x0, y0
+    )
+    cost, _, _ = _band_residual(data, plain, delta, band0, pad)
+    return cost, plain
 
 
 def removal_screens(coverage, centres, tree, which, radius, sigma, profile=None) -> np.ndarray:
@@ -961,7 +1020,7 @@ def removal_screens(coverage, centres, tree, which, radius, sigma, profile=None)
     found = tree.query_ball_point(0.5 * (low + high), reach)
     start = np.zeros(len(which) + 1, dtype=np.int64)
     start[1:] = np.cumsum([len(f) for f in found])
-    members = np.fromiter((k for f in found for k in f), dtype=np.int64, count=int(start[-1]))
+    members = np.fromiter(itertools.chain.from_iterable(found), np.int64, int(start[-1]))
     values = np.zeros(0) if profile is None else profile.values
     step = 1.0 if profile is None else float(profile.step)
     pad = math.ceil(3.0 * sigma) + 1
