@@ -18,9 +18,8 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 from rollers.lattice.segmentation import exact_model
-from rollers.lattice.segmentation.profile import delta_map
+from rollers.lattice.segmentation.profile import delta_map, two_nearest_discs
 from scipy import ndimage
-from scipy.spatial import cKDTree
 
 KINK_REACH = 1.5  # px: pixels where the two nearest posts are this close in distance
 KINK_SUB = 4  # sub-samples per pixel side there
@@ -83,7 +82,7 @@ def covered_area(
     if len(centres) < 2:
         return CoveredArea(model_level, model_level, 0.0, math.nan, 0)
     area, plain = _union_maps(centres, radius, sigma, coverage.shape)
-    pixels = _EdgePixels.of(plain, centres)
+    pixels = _EdgePixels.of(plain, centres, _edge_reach(radius, sigma))
     level, n_pixels = measured_edge_level(coverage, centres, radius, sigma, plain, pixels)
     bias, fraction, excess, unfreed = _threshold_bias(
         coverage, centres, radius, sigma, profile, model_level, area, plain, pixels
@@ -121,7 +120,7 @@ def measured_edge_level(
     if plain is None:
         plain = exact_model.picture_model(centres, radius, sigma, coverage.shape)
     if pixels is None:
-        pixels = _EdgePixels.of(plain, centres)
+        pixels = _EdgePixels.of(plain, centres, _edge_reach(radius, sigma))
     offset = pixels.nearest - radius
     alone = (np.abs(offset) < 1.0) & (pixels.second > radius + 3.0 * sigma + 2.0)
     if alone.sum() < MIN_LEVEL_PIXELS:
@@ -186,7 +185,7 @@ def threshold_bias(
     if len(centres) < 2:
         return 0.0, math.nan
     area, plain = _union_maps(centres, radius, sigma, coverage.shape)
-    pixels = _EdgePixels.of(plain, centres)
+    pixels = _EdgePixels.of(plain, centres, _edge_reach(radius, sigma))
     bias, fraction, _, _ = _threshold_bias(
         coverage, centres, radius, sigma, profile, level, area, plain, pixels
     )
@@ -199,6 +198,16 @@ def _union_maps(centres, radius, sigma, shape) -> tuple[np.ndarray, np.ndarray]:
         exact_model._c(centres), float(radius), int(shape[0]), int(shape[1]), 0.0, 0.0
     )
     return area, ndimage.gaussian_filter(area, sigma, mode="nearest", truncate=4.0)
+
+
+def _edge_reach(radius: float, sigma: float) -> float:
+    """A distance beyond the nearest disc centre of every pixel where the blurred union
+    is not 0 (a disc meets a pixel within ``R + sqrt(2)/2``, the blur's kernel reaches
+    ``int(4 sigma + 0.5)`` pixels along each axis), and beyond the distances at which the
+    second centre is read (``3 sigma + 2`` px beyond ``R``; ``KINK_REACH`` beyond the
+    nearest), with a pixel to spare."""
+    nearest = radius + math.sqrt(0.5) + math.sqrt(2.0) * int(4.0 * sigma + 0.5)
+    return max(radius + 3.0 * sigma + 2.0, nearest + KINK_REACH) + 1.0
 
 
 @dataclass(frozen=True)
@@ -216,10 +225,15 @@ class _EdgePixels:
     towards: np.ndarray  # unit vector from the nearest centre
 
     @classmethod
-    def of(cls, plain: np.ndarray, centres: np.ndarray) -> _EdgePixels:
+    def of(cls, plain: np.ndarray, centres: np.ndarray, reach: float) -> _EdgePixels:
+        """``reach``: farther than this, a second centre is ``inf`` (and owner -1); it
+        must exceed the nearest centre's distance of every edge pixel and the distances at
+        which :func:`measured_edge_level` and :func:`_kink_excess` read the second."""
         rows, cols = np.nonzero((plain > 1e-3) & (plain < 1.0 - 1e-3))
         points = np.column_stack([cols, rows]).astype(float)
-        distance, owner = cKDTree(centres).query(points, k=2)
+        distance, owner = two_nearest_discs(
+            np.ascontiguousarray(centres, dtype=np.float64), rows, cols, reach, *plain.shape
+        )
         nearest = np.maximum(distance[:, 0], 1e-9)
         towards = (points - centres[owner[:, 0]]) / nearest[:, None]
         return cls(rows, cols, points, nearest, distance[:, 1], owner[:, 0], owner[:, 1], towards)
@@ -365,23 +379,54 @@ def _without_disc_errors(
     flat = values.ndim == 1
     values = values[:, None] if flat else values
     n_columns = columns.shape[1]
-    normal = np.zeros((n_discs, n_columns, n_columns))
-    right = np.zeros((n_discs, n_columns, values.shape[1]))
-    for a in range(n_columns):
-        for b in range(a, n_columns):
-            normal[:, a, b] = np.bincount(owner, columns[:, a] * columns[:, b], minlength=n_discs)
-            normal[:, b, a] = normal[:, a, b]
-        for j in range(values.shape[1]):
-            right[:, a, j] = np.bincount(owner, columns[:, a] * values[:, j], minlength=n_discs)
+    columns = np.ascontiguousarray(columns, dtype=np.float64)
+    values = np.ascontiguousarray(values, dtype=np.float64)
+    owner = np.ascontiguousarray(owner, dtype=np.int64)
+    normal, right = _disc_normal_equations(columns, owner, values, n_discs)
     # a disc with fewer pixels than columns (a sliver): a small ridge keeps it solvable
     ridge = 1e-6 * np.trace(normal, axis1=1, axis2=2) / n_columns + 1e-12
     normal += ridge[:, None, None] * np.eye(n_columns)
     weights = np.linalg.solve(normal, right)
-    freed = values.copy()
-    for j in range(values.shape[1]):
-        for a in range(n_columns):
-            freed[:, j] -= columns[:, a] * weights[owner, a, j]
+    freed = _minus_disc_fits(columns, owner, values, weights)
     return freed[:, 0] if flat else freed
+
+
+@numba.njit(cache=True)
+def _disc_normal_equations(columns, owner, values, n_discs):  # pragma: no cover - numba
+    """Per disc, ``sum columns_a columns_b`` and ``sum columns_a values_j`` over its pixels,
+    each sum taken in pixel order from 0 (the arithmetic of one ``np.bincount`` per entry,
+    in one pass)."""
+    n_columns = columns.shape[1]
+    n_values = values.shape[1]
+    normal = np.zeros((n_discs, n_columns, n_columns))
+    right = np.zeros((n_discs, n_columns, n_values))
+    for p in range(columns.shape[0]):
+        k = owner[p]
+        for a in range(n_columns):
+            column = columns[p, a]
+            for b in range(a, n_columns):
+                normal[k, a, b] += column * columns[p, b]
+            for j in range(n_values):
+                right[k, a, j] += column * values[p, j]
+    for k in range(n_discs):
+        for a in range(n_columns):
+            for b in range(a + 1, n_columns):
+                normal[k, b, a] = normal[k, a, b]
+    return normal, right
+
+
+@numba.njit(cache=True)
+def _minus_disc_fits(columns, owner, values, weights):  # pragma: no cover - numba
+    """``values`` less each pixel's disc fit, the columns subtracted one by one in order."""
+    freed = values.copy()
+    for p in range(columns.shape[0]):
+        k = owner[p]
+        for j in range(values.shape[1]):
+            value = freed[p, j]
+            for a in range(columns.shape[1]):
+                value -= columns[p, a] * weights[k, a, j]
+            freed[p, j] = value
+    return freed
 
 
 def single_post_profile(radius: float, sigma: float) -> tuple[np.ndarray, np.ndarray]:

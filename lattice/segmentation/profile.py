@@ -225,3 +225,40 @@ def delta_columns(nearest, slope, centres, slots, pad, x_offset, y_offset):  # p
             out[row, 2 * slots[k]] = -slope[i, j] * dx / d
             out[row, 2 * slots[k] + 1] = -slope[i, j] * dy / d
     return out
+
+
+@numba.njit(cache=True)
+def two_nearest_discs(centres, rows, cols, reach, height, width):  # pragma: no cover
+    """The two nearest disc centres of each pixel ``(rows[p], cols[p])`` among those within
+    ``reach``: ``(distance, index)``, shape ``(n, 2)``, nearest first; ``inf`` and -1 where
+    fewer than two are that close. Each disc visits only its box, so a picture's pixels
+    cost what ``cKDTree.query(k=2)`` costs ~10x more for; the distances are its square
+    roots of the same sums, so they are equal to the last bit."""
+    slot = np.full((height, width), -1, dtype=np.int64)
+    for p in range(rows.shape[0]):
+        slot[rows[p], cols[p]] = p
+    distance = np.full((rows.shape[0], 2), np.inf)
+    index = np.full((rows.shape[0], 2), -1, dtype=np.int64)
+    for k in range(centres.shape[0]):
+        cx, cy = centres[k, 0], centres[k, 1]
+        j0 = max(0, math.ceil(cx - reach))
+        j1 = min(width - 1, math.floor(cx + reach))
+        i0 = max(0, math.ceil(cy - reach))
+        i1 = min(height - 1, math.floor(cy + reach))
+        for i in range(i0, i1 + 1):
+            for j in range(j0, j1 + 1):
+                p = slot[i, j]
+                if p < 0:
+                    continue
+                d = _norm(j - cx, i - cy)
+                if d > reach:
+                    continue
+                if d < distance[p, 0]:
+                    distance[p, 1] = distance[p, 0]
+                    index[p, 1] = index[p, 0]
+                    distance[p, 0] = d
+                    index[p, 0] = k
+                elif d < distance[p, 1]:
+                    distance[p, 1] = d
+                    index[p, 1] = k
+    return distance, index
