@@ -53,8 +53,8 @@ def flatten_illumination(
     used = _choose_polarity(low, radius_px) if polarity == "auto" else polarity
     posts = low if used == "dark" else ~low
     for _ in range(iterations):
-        free_core = ndimage.binary_erosion(~posts, iterations=2, border_value=1)
-        post_core = ndimage.binary_erosion(posts, iterations=2, border_value=1)
+        free_core = _binary_erosion(~posts, 2)
+        post_core = _binary_erosion(posts, 2)
         if free_core.sum() < 50:
             return None
         free_level = _poly_surface(image, free_core, degree)
@@ -68,7 +68,7 @@ def flatten_illumination(
                 return None
         coverage = (image - free_level) / step
         posts = ndimage.gaussian_filter(coverage, 1.0) > 0.5
-    noise = _robust_std(coverage[ndimage.binary_erosion(~posts, iterations=3, border_value=1)])
+    noise = _robust_std(coverage[_binary_erosion(~posts, 3)])
     if posts.sum() < 20:
         return None
     return coverage, used, noise
@@ -85,9 +85,10 @@ def _poly_terms(height: int, width: int, degree: int, rows, cols) -> np.ndarray:
 def _poly_surface(image: np.ndarray, where: np.ndarray, degree: int) -> np.ndarray:
     """Least-squares polynomial surface through ``image[where]`` (subsampled for speed)."""
     height, width = image.shape
-    rows, cols = np.nonzero(where)
-    stride = max(1, rows.size // 40000)
-    rows, cols = rows[::stride], cols[::stride]
+    # the raster order of np.nonzero(where), from the flat indices (3x faster)
+    flat = np.flatnonzero(where)
+    flat = flat[:: max(1, flat.size // 40000)]
+    rows, cols = np.divmod(flat, width)
     terms = _poly_terms(height, width, degree, rows.astype(float), cols.astype(float))
     coef, *_ = np.linalg.lstsq(terms, image[rows, cols], rcond=None)
     # evaluated as a sum of outer products (the terms are separable): no (H, W, n) stack
@@ -159,7 +160,7 @@ def _choose_polarity(low: np.ndarray, radius_px: float | None) -> str:
     if radius is None or radius < 2:
         return minority
     footprint = disk(max(1, int(0.6 * radius)))
-    boundary = max(int((low & ~ndimage.binary_erosion(low, border_value=1)).sum()), 1)
+    boundary = max(int((low & ~_binary_erosion(low, 1)).sum()), 1)
     lost = {}
     for name, mask in ((minority, minority_mask), (majority, ~minority_mask)):
         lost[name] = int((mask & ~_binary_opening(mask, footprint)).sum())
@@ -182,7 +183,7 @@ def radius_guess(posts: np.ndarray) -> float | None:
         return None
     if len(areas) >= 5:
         return float(np.median(np.sqrt(areas / np.pi)))
-    distance = ndimage.distance_transform_edt(posts)
+    distance = _distance_transform(posts)
     peaks = peak_local_max(distance, min_distance=2, threshold_abs=2.0, exclude_border=False)
     if len(peaks) == 0:
         return None
@@ -196,7 +197,7 @@ def _disc_like_areas(mask: np.ndarray) -> tuple[np.ndarray | None, int]:
     labels, count = ndimage.label(mask)
     if count == 0:
         return None, 0
-    distance = ndimage.distance_transform_edt(mask)
+    distance = _distance_transform(mask)
     index = np.arange(1, count + 1)
     areas = ndimage.sum_labels(mask, labels, index)
     # per-label maximum without ndimage.maximum's sort of the whole picture (5x faster)
@@ -214,6 +215,28 @@ def _binary_opening(mask: np.ndarray, footprint: np.ndarray) -> np.ndarray:
     border = {"borderType": cv2.BORDER_CONSTANT, "borderValue": 1}
     eroded = cv2.erode(mask.astype(np.uint8), kernel, **border)
     return cv2.dilate(eroded, kernel, **border).astype(bool)
+
+
+def _binary_erosion(mask: np.ndarray, iterations: int) -> np.ndarray:
+    """``ndimage.binary_erosion(mask, iterations=iterations, border_value=1)`` (the cross
+    of 4-neighbours) by OpenCV: the same pixels, ~10x faster."""
+    kernel = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
+    border = {"borderType": cv2.BORDER_CONSTANT, "borderValue": 1}
+    eroded = cv2.erode(mask.astype(np.uint8), kernel, iterations=iterations, **border)
+    return eroded.astype(bool)
+
+
+def _distance_transform(mask: np.ndarray) -> np.ndarray:
+    """``ndimage.distance_transform_edt(mask)`` by OpenCV's exact Euclidean transform, ~3x
+    faster: its float32 distances are the square roots of integers, which ``d^2`` rounds
+    back to while ``d^2 < 2^22`` (relative error of a float32 root 6e-8); the same float64
+    roots then. Without a pixel outside ``mask``, or farther than that, scipy's own."""
+    if mask.all() or not mask.any():
+        return ndimage.distance_transform_edt(mask)
+    single = cv2.distanceTransform(mask.astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    if float(single.max()) >= 1500.0:
+        return ndimage.distance_transform_edt(mask)
+    return np.sqrt(np.round(np.square(single, dtype=np.float64)))
 
 
 def _robust_std(values: np.ndarray) -> float:
