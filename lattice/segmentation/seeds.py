@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 from scipy import ndimage
 from scipy.special import erfc
-from skimage.feature import peak_local_max
 
 
 def hough_seeds(coverage: np.ndarray, radius_px: float, min_votes: float = 0.05) -> np.ndarray:
@@ -25,12 +25,7 @@ def hough_seeds(coverage: np.ndarray, radius_px: float, min_votes: float = 0.05)
     """
     accumulator, pad = _hough_accumulator(coverage, radius_px)
     reference = _reference_peak(radius_px)
-    peaks = peak_local_max(
-        accumulator,
-        min_distance=2,
-        threshold_abs=min_votes * reference,
-        exclude_border=False,
-    )
+    peaks = local_peaks(accumulator, min_votes * reference)
     if len(peaks) == 0:
         return np.zeros((0, 2))
     centres = peaks[:, ::-1].astype(np.float64) - pad
@@ -60,23 +55,72 @@ def _hough_accumulator(coverage: np.ndarray, radius_px: float) -> tuple[np.ndarr
     return ndimage.gaussian_filter(accumulator, 0.7), pad
 
 
+def local_peaks(image: np.ndarray, threshold: float) -> np.ndarray:
+    """``skimage.feature.peak_local_max(image, min_distance=2, threshold_abs=threshold,
+    exclude_border=False)``, the same peaks in the same order (highest first, ties in
+    raster order), without its spacing pass's per-peak Python loop (1.8 s of 2.8 s at
+    2048^2).
+
+    A peak is a pixel equal to the maximum of its 5 x 5 neighbourhood (edges repeated) and
+    above ``threshold``; none when every pixel is such a maximum. Taken highest first, a
+    peak is dropped when an accepted one lies within Chebyshev distance 1 (the spacing
+    pass of ``peak_local_max``: distance below ``min_distance``, the points it rejects
+    rejecting none).
+    """
+    image_max = ndimage.maximum_filter(image, footprint=np.ones((5, 5), bool), mode="nearest")
+    mask = image == image_max
+    if np.all(mask):
+        return np.zeros((0, 2), dtype=np.intp)
+    mask &= image > threshold
+    coord = np.nonzero(mask)
+    order = np.argsort(-image[coord], kind="stable")
+    coord = np.transpose(coord)[order]
+    return coord[_spaced(coord, *image.shape)]
+
+
+@numba.njit(cache=True)
+def _spaced(coord, height, width):  # pragma: no cover - numba
+    """Greedy in the given order: keep a point unless a kept one is among its 8 neighbours."""
+    taken = np.zeros((height, width), dtype=np.bool_)
+    keep = np.zeros(coord.shape[0], dtype=np.bool_)
+    for p in range(coord.shape[0]):
+        i, j = coord[p, 0], coord[p, 1]
+        free = True
+        for a in range(max(i - 1, 0), min(i + 2, height)):
+            for b in range(max(j - 1, 0), min(j + 2, width)):
+                if taken[a, b]:
+                    free = False
+        if free:
+            taken[i, j] = True
+            keep[p] = True
+    return keep
+
+
 def _splat(grid: np.ndarray, x: np.ndarray, y: np.ndarray, weight: np.ndarray) -> None:
-    """Bilinear deposit of ``weight`` at sub-pixel positions ``(x, y)``."""
-    j0 = np.floor(x).astype(int)
-    i0 = np.floor(y).astype(int)
-    fx, fy = x - j0, y - i0
+    """Bilinear deposit of ``weight`` at sub-pixel positions ``(x, y)``: each corner's
+    deposits summed on their own in voter order, then added to ``grid`` corner by corner
+    (the arithmetic of one ``np.bincount`` per corner, in one compiled pass each)."""
+    _splat_corners(grid, np.ascontiguousarray(x), np.ascontiguousarray(y), weight)
+
+
+@numba.njit(cache=True)
+def _splat_corners(grid, x, y, weight):  # pragma: no cover - numba
     height, width = grid.shape
-    for di, dj, w in (
-        (0, 0, (1 - fx) * (1 - fy)),
-        (0, 1, fx * (1 - fy)),
-        (1, 0, (1 - fx) * fy),
-        (1, 1, fx * fy),
-    ):
-        i, j = i0 + di, j0 + dj
-        ok = (i >= 0) & (i < height) & (j >= 0) & (j < width)
-        # np.bincount: the unbuffered sum of np.add.at, ~10x faster
-        flat = np.bincount(i[ok] * width + j[ok], weight[ok] * w[ok], minlength=height * width)
-        grid += flat.reshape(height, width)
+    corner = np.empty((height, width))
+    for di, dj in ((0, 0), (0, 1), (1, 0), (1, 1)):
+        corner[:] = 0.0
+        for p in range(x.shape[0]):
+            j0 = math.floor(x[p])
+            i0 = math.floor(y[p])
+            i, j = i0 + di, j0 + dj
+            if i < 0 or i >= height or j < 0 or j >= width:
+                continue
+            fx = x[p] - j0
+            fy = y[p] - i0
+            wx = fx if dj == 1 else 1 - fx
+            wy = fy if di == 1 else 1 - fy
+            corner[i, j] += weight[p] * (wx * wy)
+        grid += corner
 
 
 def _reference_peak(radius_px: float) -> float:
