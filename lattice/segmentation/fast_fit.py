@@ -9,7 +9,6 @@ import numpy as np
 from rollers.lattice.segmentation import fast_kernels as model
 from rollers.lattice.segmentation.seeds import hough_seeds
 from scipy import fft
-from skimage.feature import peak_local_max
 
 ADD_FRACTION = 0.5  # proposal threshold of a new disc, relative to the keep threshold
 SPLIT_AXES = 1  # directions tried when splitting a disc (4 gained no recall on the grid)
@@ -261,20 +260,25 @@ def sparse_peak_local_max(image: np.ndarray, min_distance: int, threshold: float
     (the same peaks in the same order) for a map above ``threshold`` on few pixels.
 
     The peak mask comes from :func:`~.fast_kernels.local_maxima` (no maximum filter over
-    the whole picture); skimage then orders the peaks and spaces them on the mask alone (a
-    1 x 1 footprint takes ``image > threshold`` as the mask, the other pixels are -inf).
+    the whole picture); the peaks are ordered as skimage orders them (highest first, ties
+    in raster order) and spaced by :func:`~.fast_kernels.spaced_peaks` (skimage's
+    ``ensure_spacing`` calls ``cdist`` once per kept peak from Python).
     """
     mask = model.local_maxima(image, int(min_distance), float(threshold))
     if mask.any() and image.max() == image.min():
         mask[:] = False  # skimage: no peak in a constant picture
-    masked = np.where(mask, image, -np.inf)
-    return peak_local_max(
-        masked,
-        min_distance=min_distance,
-        threshold_abs=threshold,
-        footprint=np.ones((1, 1), dtype=bool),
-        exclude_border=False,
-    )
+    rows, cols = np.nonzero(mask)
+    order = np.argsort(-image[rows, cols], kind="stable")
+    peaks = np.column_stack([rows[order], cols[order]])
+    if min_distance > 1 and len(peaks):
+        keep = model.spaced_peaks(
+            peaks[:, 0].astype(np.int64),
+            peaks[:, 1].astype(np.int64),
+            int(min_distance),
+            *image.shape,
+        )
+        peaks = peaks[keep]
+    return peaks
 
 
 def proposals(coverage, centres, radius, s, threshold, logfree=None) -> np.ndarray:

@@ -567,3 +567,28 @@ def local_maxima(image, half, threshold):  # pragma: no cover - numba
                     break
             out[i, j] = peak
     return out
+
+
+@numba.njit(cache=True)
+def spaced_peaks(rows, cols, min_distance, height, width):  # pragma: no cover - numba
+    """Greedy spacing of peaks in their order: a peak is kept unless a kept one lies less
+    than ``min_distance`` from it in both coordinates (Chebyshev distance), as
+    ``skimage``'s ``ensure_spacing`` with ``p_norm=inf`` (its batches keep the same peaks:
+    the kept ones of a batch come first in the next). Returns the mask of kept peaks."""
+    taken = np.zeros((height, width), dtype=np.bool_)
+    keep = np.zeros(rows.shape[0], dtype=np.bool_)
+    reach = min_distance - 1
+    for q in range(rows.shape[0]):
+        i, j = rows[q], cols[q]
+        near = False
+        for a in range(max(i - reach, 0), min(i + reach, height - 1) + 1):
+            for b in range(max(j - reach, 0), min(j + reach, width - 1) + 1):
+                if taken[a, b]:
+                    near = True
+                    break
+            if near:
+                break
+        if not near:
+            keep[q] = True
+            taken[i, j] = True
+    return keep

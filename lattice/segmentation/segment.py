@@ -420,5 +420,8 @@ def _missing_rows(before: np.ndarray, after: np.ndarray) -> np.ndarray:
     """Rows of ``before`` absent from ``after`` (the removed discs)."""
     if len(before) == len(after):
         return np.zeros((0, 2))
-    keep = {tuple(row) for row in after.tolist()}
-    return np.array([row for row in before.tolist() if tuple(row) not in keep]).reshape(-1, 2)
+    # a row as one complex number: equal rows are equal numbers (np.isin sorts, no Python set)
+    before = np.asarray(before, dtype=np.float64).reshape(-1, 2)
+    after = np.asarray(after, dtype=np.float64).reshape(-1, 2)
+    kept = np.isin(before[:, 0] + 1j * before[:, 1], after[:, 0] + 1j * after[:, 1])
+    return before[~kept].reshape(-1, 2)
