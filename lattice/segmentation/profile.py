@@ -31,7 +31,6 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 from rollers.lattice.segmentation.fast_kernels import _norm
-from scipy.spatial import cKDTree
 
 PROFILE_STEP = 0.25  # px per bin of the distance to the centre
 PROFILE_REACH = 6.0  # px beyond the radius (halo rings within it)
@@ -89,8 +88,17 @@ def learn_profile(
     height, width = coverage.shape
     stride = 1 if height * width <= 1_200_000 else 2
     rows, cols = np.mgrid[0:height:stride, 0:width:stride]
-    points = np.column_stack([cols.ravel(), rows.ravel()]).astype(np.float64)
-    distance, index = cKDTree(centres).query(points, k=2, distance_upper_bound=outer + outer)
+    # the two nearest centres as far as the clean test below reads them (as cKDTree's
+    # query with distance_upper_bound=2 outer did, when that is nearer)
+    reach = min(outer + outer, outer + 4.0 * sigma + 2.0)
+    distance, index = two_nearest_discs(
+        np.ascontiguousarray(centres, dtype=np.float64),
+        rows.ravel(),
+        cols.ravel(),
+        reach,
+        height,
+        width,
+    )
     d1, d2 = distance[:, 0], distance[:, 1]
     # clean: within the profile's reach of one post, beyond every other post's edge, halo
     # and blur
