@@ -58,24 +58,42 @@ def _hough_accumulator(coverage: np.ndarray, radius_px: float) -> tuple[np.ndarr
 def local_peaks(image: np.ndarray, threshold: float) -> np.ndarray:
     """``skimage.feature.peak_local_max(image, min_distance=2, threshold_abs=threshold,
     exclude_border=False)``, the same peaks in the same order (highest first, ties in
-    raster order), without its spacing pass's per-peak Python loop (1.8 s of 2.8 s at
-    2048^2).
+    raster order), without its maximum filter over the whole picture or its spacing
+    pass's per-peak Python loop (1.8 s of 2.8 s at 2048^2).
 
-    A peak is a pixel equal to the maximum of its 5 x 5 neighbourhood (edges repeated) and
-    above ``threshold``; none when every pixel is such a maximum. Taken highest first, a
+    A peak is a pixel above ``threshold`` that no pixel of its 5 x 5 neighbourhood exceeds
+    (edges repeated: the neighbourhood clipped to the picture); none in a constant picture
+    (where skimage finds every pixel a maximum and returns none). Taken highest first, a
     peak is dropped when an accepted one lies within Chebyshev distance 1 (the spacing
     pass of ``peak_local_max``: distance below ``min_distance``, the points it rejects
     rejecting none).
     """
-    image_max = ndimage.maximum_filter(image, footprint=np.ones((5, 5), bool), mode="nearest")
-    mask = image == image_max
-    if np.all(mask):
+    if image.size == 0 or image.max() == image.min():
         return np.zeros((0, 2), dtype=np.intp)
-    mask &= image > threshold
-    coord = np.nonzero(mask)
+    coord = np.nonzero(_peak_mask(np.ascontiguousarray(image), float(threshold), 2))
     order = np.argsort(-image[coord], kind="stable")
     coord = np.transpose(coord)[order]
     return coord[_spaced(coord, *image.shape)]
+
+
+@numba.njit(cache=True)
+def _peak_mask(image, threshold, half):  # pragma: no cover - numba
+    """Pixels above ``threshold`` that no pixel of their ``(2 half + 1)^2`` square (clipped
+    to the picture) exceeds: ``image == maximum_filter(image, mode="nearest")`` there."""
+    height, width = image.shape
+    out = np.zeros((height, width), dtype=np.bool_)
+    for i in range(height):
+        for j in range(width):
+            value = image[i, j]
+            if not value > threshold:
+                continue
+            peak = True
+            for a in range(max(i - half, 0), min(i + half, height - 1) + 1):
+                for b in range(max(j - half, 0), min(j + half, width - 1) + 1):
+                    if image[a, b] > value:
+                        peak = False
+            out[i, j] = peak
+    return out
 
 
 @numba.njit(cache=True)
@@ -97,30 +115,41 @@ def _spaced(coord, height, width):  # pragma: no cover - numba
 
 
 def _splat(grid: np.ndarray, x: np.ndarray, y: np.ndarray, weight: np.ndarray) -> None:
-    """Bilinear deposit of ``weight`` at sub-pixel positions ``(x, y)``: each corner's
-    deposits summed on their own in voter order, then added to ``grid`` corner by corner
-    (the arithmetic of one ``np.bincount`` per corner, in one compiled pass each)."""
-    _splat_corners(grid, np.ascontiguousarray(x), np.ascontiguousarray(y), weight)
+    """Bilinear deposit of ``weight`` at sub-pixel positions ``(x, y)`` into a ``grid`` of
+    zeros: each corner's deposits summed on their own in voter order, then added to
+    ``grid`` corner by corner (the arithmetic of one ``np.bincount`` per corner), touching
+    only the voters' pixels (the fast rounds' residual Hough has few)."""
+    corner = np.zeros(grid.shape)  # its pages stay unmapped where no voter lands
+    _splat_corners(grid, corner, np.ascontiguousarray(x), np.ascontiguousarray(y), weight)
 
 
 @numba.njit(cache=True)
-def _splat_corners(grid, x, y, weight):  # pragma: no cover - numba
+def _splat_corners(grid, corner, x, y, weight):  # pragma: no cover - numba
     height, width = grid.shape
-    corner = np.empty((height, width))
+    n = x.shape[0]
+    rows = np.empty(n, dtype=np.int64)
+    cols = np.empty(n, dtype=np.int64)
     for di, dj in ((0, 0), (0, 1), (1, 0), (1, 1)):
-        corner[:] = 0.0
-        for p in range(x.shape[0]):
+        for p in range(n):
             j0 = math.floor(x[p])
             i0 = math.floor(y[p])
             i, j = i0 + di, j0 + dj
+            rows[p], cols[p] = i, j
             if i < 0 or i >= height or j < 0 or j >= width:
+                rows[p] = -1
                 continue
             fx = x[p] - j0
             fy = y[p] - i0
             wx = fx if dj == 1 else 1 - fx
             wy = fy if di == 1 else 1 - fy
             corner[i, j] += weight[p] * (wx * wy)
-        grid += corner
+        # the corner's sums into grid once per pixel (then 0: adding 0 leaves grid as it is)
+        for p in range(n):
+            i, j = rows[p], cols[p]
+            if i < 0:
+                continue
+            grid[i, j] += corner[i, j]
+            corner[i, j] = 0.0
 
 
 def _reference_peak(radius_px: float) -> float:
