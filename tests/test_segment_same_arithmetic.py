@@ -122,3 +122,19 @@ def test_disc_errors_are_the_bincount_normal_equations():
     assert np.array_equal(area._without_disc_errors(columns, owner, values, n_discs), expected)
     single = _bincount_disc_errors(columns, owner, values[:, :1], n_discs)[:, 0]
     assert np.array_equal(area._without_disc_errors(columns, owner, values[:, 0], n_discs), single)
+
+
+@pytest.mark.parametrize("mode", ["reflect", "nearest"])
+def test_gaussian_blur_is_ndimage_gaussian_filter(mode):
+    rng = np.random.default_rng(16)
+    for index in range(40):
+        height, width = rng.integers(3, 300, 2)
+        image = rng.normal(size=(height, width)) * 10.0 ** rng.uniform(-3, 3)
+        if index % 2:
+            image[rng.random((height, width)) < 0.98] = 0.0  # sparse, as a Hough accumulator
+        for sigma in (0.7, 1.0, float(rng.uniform(0.3, 2.5))):
+            expected = ndimage.gaussian_filter(image, sigma, mode=mode)
+            assert np.array_equal(flatten.gaussian_blur(image, sigma, mode), expected)
+            assert np.array_equal(
+                flatten.gaussian_blur(image, sigma, mode, skip_zero=True), expected
+            )

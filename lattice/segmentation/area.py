@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 from rollers.lattice.segmentation import exact_model
+from rollers.lattice.segmentation.flatten import gaussian_blur
 from rollers.lattice.segmentation.profile import delta_map, two_nearest_discs
 from scipy import ndimage
 
@@ -197,7 +198,7 @@ def _union_maps(centres, radius, sigma, shape) -> tuple[np.ndarray, np.ndarray]:
     area = exact_model.area_map(
         exact_model._c(centres), float(radius), int(shape[0]), int(shape[1]), 0.0, 0.0
     )
-    return area, ndimage.gaussian_filter(area, sigma, mode="nearest", truncate=4.0)
+    return area, gaussian_blur(area, sigma, mode="nearest")
 
 
 def _edge_reach(radius: float, sigma: float) -> float:

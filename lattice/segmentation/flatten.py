@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 
 import cv2
+import numba
 import numpy as np
 from scipy import ndimage
 from skimage.feature import peak_local_max
@@ -36,7 +37,7 @@ def flatten_illumination(
         None when the picture holds no posts (no two well-separated intensity levels).
         ``noise`` is the robust standard deviation of ``c`` on the free space.
     """
-    smooth = ndimage.gaussian_filter(image, 1.0)
+    smooth = gaussian_blur(image, 1.0)
     if np.ptp(smooth) <= 1e-9 * max(float(np.abs(smooth).max()), 1e-300):
         return None  # a uniform picture (up to rounding)
     first = smooth / _poly_surface(smooth, np.ones(smooth.shape, bool), degree)
@@ -67,7 +68,7 @@ def flatten_illumination(
             if not _one_sign(step):
                 return None
         coverage = (image - free_level) / step
-        posts = ndimage.gaussian_filter(coverage, 1.0) > 0.5
+        posts = gaussian_blur(coverage, 1.0) > 0.5
     noise = _robust_std(coverage[_binary_erosion(~posts, 3)])
     if posts.sum() < 20:
         return None
@@ -103,7 +104,9 @@ def _poly_surface(image: np.ndarray, where: np.ndarray, degree: int) -> np.ndarr
 
 
 def _one_sign(step: np.ndarray) -> bool:
-    return not np.any(step == 0) and np.sign(step).min() == np.sign(step).max()
+    # no zero and one sign: the whole surface above 0 or below it (NaN: neither)
+    low, high = float(step.min()), float(step.max())
+    return low > 0 or high < 0
 
 
 def _poly_level(image, post_core, free_core, free_level, degree) -> np.ndarray:
@@ -199,7 +202,8 @@ def _disc_like_areas(mask: np.ndarray) -> tuple[np.ndarray | None, int]:
         return None, 0
     distance = _distance_transform(mask)
     index = np.arange(1, count + 1)
-    areas = ndimage.sum_labels(mask, labels, index)
+    # each blob's pixel count (the sum of mask over its label, as float64: the same numbers)
+    areas = np.bincount(labels.ravel(), minlength=count + 1)[index].astype(np.float64)
     # per-label maximum without ndimage.maximum's sort of the whole picture (5x faster)
     dmax = np.zeros(count + 1)
     np.maximum.at(dmax, labels.ravel(), distance.ravel())
@@ -243,3 +247,101 @@ def _robust_std(values: np.ndarray) -> float:
     if values.size == 0:
         return 0.0
     return float(1.4826 * np.median(np.abs(values - np.median(values))))
+
+
+def gaussian_blur(
+    image: np.ndarray, sigma: float, mode: str = "reflect", skip_zero: bool = False
+) -> np.ndarray:
+    """``ndimage.gaussian_filter(image, sigma, mode=mode)`` (truncate 4) of a 2-D float64
+    picture, bit for bit, ~1.7x faster: each output's sum is taken in scipy's order (the
+    centre tap, then the pairs of taps from the outermost in; rows first, then columns),
+    over tiles that stay in cache. ``skip_zero``: tiles whose inputs are all 0 stay 0
+    without being summed (a sparse map). Other dtypes, modes and pictures narrower than
+    the kernel go to scipy."""
+    sigma = float(sigma)
+    radius = int(4.0 * sigma + 0.5)
+    if (
+        image.ndim != 2
+        or image.dtype != np.float64
+        or mode not in ("reflect", "nearest")
+        or not sigma > 1e-15
+        or min(image.shape) <= radius
+    ):
+        return ndimage.gaussian_filter(image, sigma, mode=mode)
+    # scipy's weights (_gaussian_kernel1d, reversed for the correlation; symmetric)
+    taps = np.arange(-radius, radius + 1)
+    weights = np.exp(-0.5 / (sigma * sigma) * taps**2)
+    weights = np.ascontiguousarray((weights / weights.sum())[::-1])
+    return _blur_tiles(np.ascontiguousarray(image), weights, mode == "reflect", skip_zero)
+
+
+@numba.njit(cache=True, inline="always")
+def _source(index, n, reflect):  # pragma: no cover - numba
+    """The pixel a line extended beyond ``[0, n)`` repeats (``reflect``: d c b a | a b c d)."""
+    if index < 0:
+        return -index - 1 if reflect else 0
+    if index >= n:
+        return 2 * n - 1 - index if reflect else n - 1
+    return index
+
+
+@numba.njit(cache=True)
+def _blur_tiles(image, weights, reflect, skip_zero):  # pragma: no cover - numba
+    height, width = image.shape
+    r = weights.shape[0] // 2
+    centre = weights[r]
+    tile_rows, tile_cols = 16, 64
+    out = np.zeros((height, width))
+    buffer = np.empty((tile_rows, tile_cols + 2 * r))
+    col_source = np.empty(tile_cols + 2 * r, dtype=np.int64)
+    row_source = np.empty(tile_rows + 2 * r, dtype=np.int64)
+    for i0 in range(0, height, tile_rows):
+        i1 = min(i0 + tile_rows, height)
+        for t in range(i1 - i0 + 2 * r):
+            row_source[t] = _source(i0 - r + t, height, reflect)
+        for j0 in range(0, width, tile_cols):
+            j1 = min(j0 + tile_cols, width)
+            n_ext = j1 - j0 + 2 * r
+            for t in range(n_ext):
+                col_source[t] = _source(j0 - r + t, width, reflect)
+            if skip_zero and _all_zero(image, row_source, i1 - i0 + 2 * r, col_source, n_ext):
+                continue
+            inside = j0 - r >= 0 and j1 + r <= width
+            first = j0 - r
+            # along axis 0: the rows' pass over the tile's columns and their margins
+            for ii in range(i1 - i0):
+                row = buffer[ii]
+                mid = image[row_source[ii + r]]
+                for t in range(n_ext):
+                    row[t] = (mid[first + t] if inside else mid[col_source[t]]) * centre
+                for jj in range(-r, 0):
+                    w = weights[r + jj]
+                    lo = image[row_source[ii + r + jj]]
+                    hi = image[row_source[ii + r - jj]]
+                    if inside:
+                        for t in range(n_ext):
+                            row[t] += (lo[first + t] + hi[first + t]) * w
+                    else:
+                        for t in range(n_ext):
+                            row[t] += (lo[col_source[t]] + hi[col_source[t]]) * w
+            # along axis 1, from the rows' pass
+            for ii in range(i1 - i0):
+                row = buffer[ii]
+                target = out[i0 + ii]
+                for j in range(j1 - j0):
+                    target[j0 + j] = row[j + r] * centre
+                for jj in range(-r, 0):
+                    w = weights[r + jj]
+                    for j in range(j1 - j0):
+                        target[j0 + j] += (row[j + r + jj] + row[j + r - jj]) * w
+    return out
+
+
+@numba.njit(cache=True)
+def _all_zero(image, row_source, n_rows, col_source, n_cols):  # pragma: no cover - numba
+    for t in range(n_rows):
+        line = image[row_source[t]]
+        for u in range(n_cols):
+            if line[col_source[u]] != 0.0:
+                return False
+    return True

@@ -6,7 +6,7 @@ import math
 
 import numba
 import numpy as np
-from scipy import ndimage
+from rollers.lattice.segmentation.flatten import gaussian_blur
 from scipy.special import erfc
 
 
@@ -40,7 +40,7 @@ def hough_seeds(coverage: np.ndarray, radius_px: float, min_votes: float = 0.05)
 
 
 def _hough_accumulator(coverage: np.ndarray, radius_px: float) -> tuple[np.ndarray, int]:
-    smooth = ndimage.gaussian_filter(coverage, 1.0)
+    smooth = gaussian_blur(coverage, 1.0)
     grad_y, grad_x = np.gradient(smooth)
     strength = np.hypot(grad_x, grad_y)
     voters = strength > 0.05
@@ -52,7 +52,7 @@ def _hough_accumulator(coverage: np.ndarray, radius_px: float) -> tuple[np.ndarr
     height, width = coverage.shape
     accumulator = np.zeros((height + 2 * pad, width + 2 * pad))
     _splat(accumulator, target_x + pad, target_y + pad, weight)
-    return ndimage.gaussian_filter(accumulator, 0.7), pad
+    return gaussian_blur(accumulator, 0.7, skip_zero=True), pad
 
 
 def local_peaks(image: np.ndarray, threshold: float) -> np.ndarray:
