@@ -311,26 +311,6 @@ def _band_residual(data, plain, delta, band0, pad):
 
 
 @numba.njit(cache=True)
-def _evaluate(data, centres, moving, radius, kernel, values, step, x0, y0, pad, fixed, band0):
-    """Model of the crop with the discs ``moving`` stamped onto ``fixed`` (the buffers of
-    :func:`stamp_fixed` and :func:`nearest_fixed` of the other discs): the misfit over the
-    voting pixels (``band0`` or off the deep interior), their residual, the voting mask
-    and the buffers the Jacobian needs."""  # pragma: no cover - numba
-    fixed_best, fixed_arg, fixed_full, fixed_distance, fixed_nearest = fixed
-    best = fixed_best.copy()
-    arg = fixed_arg.copy()
-    full = fixed_full.copy()
-    _stamp_discs(centres, moving, radius, best, arg, full, x0, y0)
-    plain = _blur(_finish_area(best, arg, full), kernel)
-    height, width = data.shape
-    delta, nearest, slope = _profile_term(
-        centres, moving, values, step, fixed_distance, fixed_nearest, height, width, x0, y0
-    )
-    cost, resid, band = _band_residual(data, plain, delta, band0, pad)
-    return cost, resid, band, best, arg, nearest, slope, plain
-
-
-@numba.njit(cache=True)
 def _no_fixed(height, width, n_sub, with_profile):  # pragma: no cover - numba
     """Empty fixed buffers (every disc moving)."""
     side = (height, width) if with_profile else (1, 1)
@@ -346,14 +326,28 @@ def _no_fixed(height, width, n_sub, with_profile):  # pragma: no cover - numba
 @numba.njit(cache=True)
 def crop_misfit(data, centres, radius, kernel, values, step, x0, y0, pad, band0):
     """Misfit of every disc of ``centres`` on a crop (voting pixels: ``band0`` or off the
-    deep interior) and the blurred discs alone (without the profile term)."""  # pragma: no cover
+    deep interior) and the blurred discs alone (without the profile term; inside the
+    margin ``pad`` only, where the misfit reads them)."""  # pragma: no cover
     height, width = data.shape
-    fixed = _no_fixed(height, width, SUB * SUB, values.shape[0] > 0)
+    best, arg, full, distance, nearest = _no_fixed(height, width, SUB * SUB, values.shape[0] > 0)
     moving = np.arange(centres.shape[0])
-    state = _evaluate(
-        data, centres, moving, radius, kernel, values, step, x0, y0, pad, fixed, band0
+    _stamp_discs(centres, moving, radius, best, arg, full, x0, y0)
+    return _screen_misfit(
+        data,
+        centres,
+        moving,
+        kernel,
+        values,
+        step,
+        x0,
+        y0,
+        pad,
+        best,
+        full,
+        distance,
+        nearest,
+        band0,
     )
-    return state[0], state[7]
 
 
 @numba.njit(cache=True)
@@ -539,11 +533,12 @@ def _evaluate_moving(
     beat,
     gain,
 ):
-    """:func:`_evaluate` with the discs ``moving`` stamped into the held discs' buffers in
-    place and unstamped after (no copy of the buffers per trial); with the exact-model
+    """The misfit of :func:`crop_misfit` with the discs ``moving`` stamped into the held
+    discs' buffers in place and unstamped after (no copy of the buffers per trial); with
+    the exact-model
     Jacobian of the discs ``movable`` (in that order) when the misfit is below ``beat`` by
     more than ``gain * beat`` (``beat`` inf: always), i.e. when :func:`crop_refit` will
-    take another step from it. Each value is computed as in :func:`_evaluate`: the same
+    take another step from it. Each value is computed as in :func:`crop_misfit`: the same
     misfits to the last bit."""
     best, arg, full, fixed_distance, fixed_nearest = fixed
     height, width = data.shape
@@ -926,7 +921,7 @@ def _removal_screens(
         n_inner = max(height - 2 * pad, 0) * max(width - 2 * pad, 0)
         none = np.zeros(n_inner, dtype=np.bool_)
         # with the disc: stamped into the held discs' buffers in place and unstamped after
-        # (as _evaluate on copies of them, the same values); then without it, on them
+        # (as stamping them on copies, the same values); then without it, on them
         _stamp_logged(local, moving, radius, best, arg, full, x0, y0, log)
         with_cost, plain = _screen_misfit(
             data,
@@ -987,8 +982,8 @@ def _screen_misfit(
     nearest,
     band0,
 ):  # pragma: no cover - numba
-    """:func:`_evaluate`'s misfit and blurred discs (inside the margin ``pad``) from buffers
-    already stamped with every disc of the model."""
+    """The misfit and the blurred discs (inside the margin ``pad``) from buffers already
+    stamped with every disc of the model."""
     height, width = data.shape
     area = _window_area(best, full, 0, height - 1, 0, width - 1)
     plain = _blur_window(area, kernel, pad, height - pad, pad, width - pad)
