@@ -799,6 +799,15 @@ def _crop_box(shape, low, high):
     )
 
 
+def _window(coverage: np.ndarray, i0: int, i1: int, j0: int, j1: int) -> np.ndarray:
+    """``coverage[i0 : i1 + 1, j0 : j1 + 1]``, its border pixels repeated where the window
+    reaches beyond the picture (those pixels never vote: :class:`Crop`)."""
+    height, width = coverage.shape
+    inside = coverage[max(i0, 0) : min(i1, height - 1) + 1, max(j0, 0) : min(j1, width - 1) + 1]
+    widths = ((max(-i0, 0), max(i1 - height + 1, 0)), (max(-j0, 0), max(j1 - width + 1, 0)))
+    return np.pad(inside, widths, mode="edge") if any(map(any, widths)) else inside
+
+
 class Crop:
     """A window of the picture around some discs, with every disc that touches it (of
     those ``alive``, when given: a mask over ``centres``)."""
@@ -811,8 +820,15 @@ class Crop:
         else:
             low = np.floor(focus.min(axis=0) - margin).astype(int).tolist()
             high = np.ceil(focus.max(axis=0) + margin).astype(int).tolist()
-        self.i0, self.i1, self.j0, self.j1 = _crop_box(coverage.shape, low, high)
-        self.data = coverage[self.i0 : self.i1 + 1, self.j0 : self.j1 + 1]
+        # the misfit is summed away from the crop's border (the blur is cut there); at the
+        # picture's border the crop reaches that far beyond it, so that the picture's own
+        # border pixels vote (cut there, posts within 3 sigma + 1 px of the border lost the
+        # edge that pins them: at rho pi b^2 = 1.1 displaced 6 px, one false and one missed)
+        pad = math.ceil(3.0 * sigma) + 1
+        height, width = coverage.shape
+        self.j0, self.i0 = max(low[0], -pad), max(low[1], -pad)
+        self.j1, self.i1 = min(high[0], width - 1 + pad), min(high[1], height - 1 + pad)
+        self.data = _window(coverage, self.i0, self.i1, self.j0, self.j1)
         centre = [0.5 * (low[0] + high[0]), 0.5 * (low[1] + high[1])]
         reach = 0.5 * math.hypot(high[0] - low[0], high[1] - low[1]) + radius + 1.0
         if profile is not None:
@@ -821,9 +837,10 @@ class Crop:
         if alive is not None:  # the tree holds discs since removed (``alive`` False)
             self.members = self.members[alive[self.members]]
         self.centres = centres[self.members]  # as they were when the crop was cut
-        # the misfit is summed away from the crop's border (the blur is cut there)
-        pad = math.ceil(3.0 * sigma) + 1
-        self._inner_rect = (slice(pad, -pad), slice(pad, -pad))
+        inner = np.zeros(self.data.shape, bool)
+        inner[pad:-pad, pad:-pad] = True
+        self.inner = inner  # the pixels that vote (not those beyond the picture's border)
+        self._inner_rect = (slice(pad, -pad), slice(pad, -pad))  # the same pixels, as slices
         self.radius, self.sigma, self.profile = radius, sigma, profile
         # the deep interior of the union does not vote: there a second disc changes nothing
         # of the blurred discs, and what the picture shows is the post's interior, which no
