@@ -80,8 +80,9 @@ def exact_polish(
     two more directions when the z-score is above ``rules.all_axes_z`` (the axis nearly always
     wins: the others cost time where the residual is weak); the best pair is kept when it
     lowers the misfit by more than ``rules.split_chi2`` variances and its discs stay
-    ``rules.min_pair_separation`` R apart (a disc whose three directions all fail is last
-    tried with a partner ``rules.far_partner_step`` R away, 0: never). Then new discs are tried
+    ``rules.min_pair_separation`` R apart (a disc whose three directions all fail, or whose
+    winning pair ends closer than ``FAR_PARTNER_SEPARATION`` R, is also tried with a
+    partner ``rules.far_partner_step`` R away, 0: never). Then new discs are tried
     at the peaks of the exact model's gain map above ``rules.add_chi2`` variances
     (:func:`_try_additions`), kept on the same ``split_chi2`` rule. Then every disc whose
     removal (neighbours refitted) costs less than ``rules.keep_chi2`` is removed. ``sigma``
@@ -107,8 +108,20 @@ def exact_polish(
             continue
         n_axes = 3 if structure[k] > rules.all_axes_z else 1
         accept = rules.split_chi2 * variance
+        keep = rules.keep_chi2 * variance
         result = _try_split(
-            coverage, centres, tree, k, neighbours, radius, sigma, accept, n_axes, rules, profile
+            coverage,
+            centres,
+            tree,
+            k,
+            neighbours,
+            radius,
+            sigma,
+            accept,
+            n_axes,
+            rules,
+            profile,
+            keep,
         )
         if result is None or result[0] < accept:
             continue
@@ -131,8 +144,9 @@ def exact_polish(
     new_rows += added
     changed = [centres[:n_before][touched], np.array(added).reshape(-1, 2)]
     judged = np.concatenate([near_focus, np.ones(len(new_rows), bool)])
+    fresh = np.concatenate([touched, np.ones(len(added), bool)])
     kept, removed = _remove_weak_exact(
-        coverage, centres, radius, sigma, rules.keep_chi2 * variance, judged, profile
+        coverage, centres, radius, sigma, rules.keep_chi2 * variance, judged, profile, fresh
     )
     changed.append(centres[~kept])
     info["exact_removed"] = int(removed)
@@ -213,22 +227,50 @@ def _near(centres: np.ndarray, focus: np.ndarray | None, reach: float) -> np.nda
 
 
 def _try_split(
-    coverage, centres, tree, k, neighbours, radius, sigma, accept, n_axes, rules, profile=None
+    coverage,
+    centres,
+    tree,
+    k,
+    neighbours,
+    radius,
+    sigma,
+    accept,
+    n_axes,
+    rules,
+    profile=None,
+    keep=-math.inf,
 ):
     """The best pair that disc ``k`` can become (misfit drop, the pair, its neighbours
     refitted), or None: split symmetrically by 0.25 R along the residual's axis (and two
     more directions when ``n_axes`` is 3), stopping at the first that gains ``accept``;
-    when all three fail, a partner ``rules.far_partner_step`` R away toward the positive
-    residual (0: not tried), kept only if the pair ends
-    ``FAR_PARTNER_SEPARATION`` R apart (closer pairs are the symmetric trials' business)."""
+    when all three fail, or when the first that gains ends closer than
+    ``FAR_PARTNER_SEPARATION`` R, a partner ``rules.far_partner_step`` R away toward the
+    positive residual is tried too (0: not tried), kept only if the pair ends
+    ``FAR_PARTNER_SEPARATION`` R apart and its drop (against the discs as placed) beats the
+    best close pair's (closer pairs are the symmetric trials' business). A pair that ends
+    that far apart counts only when the removals would keep its new disc: its removal, the
+    movable discs refitted, costs at least ``keep`` (the removals' threshold; -inf: not
+    asked).
+
+    A pair that ends closer than ``FAR_PARTNER_SEPARATION`` R is a deformation of the one
+    disc: its drop is measured against that disc refitted with the same neighbours
+    (``_refitted_null``), else the refit's own gain is credited to the second disc. A pair
+    farther apart is a post added beside it, measured against the discs as placed (as a new
+    disc of :func:`_try_additions` is; the removals then judge it)."""
     focus = centres[[k, *neighbours]]
     crop = Crop(coverage, centres, tree, focus, radius, sigma, profile)
     local = crop.centres.copy()
     index_k = int(np.flatnonzero(crop.members == k)[0])
     movable_ids = [index_k] + [int(np.flatnonzero(crop.members == j)[0]) for j in neighbours]
     movable = np.array([*movable_ids, len(local)])
-    before = crop.misfit(local)
-    weights, dx, dy = _positive_residual(crop, local[index_k], radius)
+    # a close pair's alternative is the single disc with the same freedom (its neighbours
+    # refitted too): the drop is what the second disc explains, not what the exact model's
+    # refit of discs placed by the fast model gains anyway (90th percentile on erf-wide
+    # rho pi b^2 = 0.75: 165 noise variances against the disc as placed, 5.5 against it
+    # refitted; the near-coincident false pairs of pictures at rho pi b^2 >= 0.75)
+    as_placed = crop.misfit(local)
+    before = _refitted_null(crop, local, np.array(movable_ids))
+    weights, dx, dy = _positive_residual(crop, local, local[index_k], radius)
     best = None
 
     def consider(
@@ -240,7 +282,18 @@ def _try_split(
         cost = crop.refit(trial, movable, iterations)
         if np.hypot(*(trial[index_k] - trial[-1])) < separation * radius:
             return -math.inf
-        drop = before - cost
+        # a far pair judged against the refitted disc too lost one findable post of 482
+        # at rho pi b^2 = 0.45 (fluorescence-rim-halo-dome: two posts 1 b apart under
+        # their neighbours, one disc found half-way, 7 variances to split)
+        close = np.hypot(*(trial[index_k] - trial[-1])) < FAR_PARTNER_SEPARATION * radius
+        if not close and not _removals_keep(crop, trial, movable, cost, keep):
+            # judged against the discs as placed, a far pair may gain only what the refit
+            # of its neighbours gains; kept, the removals drop its new disc and the pair
+            # has only held its neighbours from a better split for the round
+            # (two-blur-rim rho pi b^2 = 0.75: 26.8 variances against the discs as placed,
+            # -4.3 against the disc refitted, the new disc then removed)
+            return -math.inf
+        drop = (before if close else as_placed) - cost
         if best is None or drop > best[0]:
             best = (drop, np.array([trial[index_k], trial[-1]]), trial[movable_ids[1:]])
         return drop
@@ -250,9 +303,15 @@ def _try_split(
         trial = np.vstack([local, local[index_k] + step])
         trial[index_k] -= step
         if consider(trial) > accept:
-            return best  # the residual's own axis (tried first) nearly always wins
+            if np.hypot(*(best[1][0] - best[1][1])) >= FAR_PARTNER_SEPARATION * radius:
+                return best  # the residual's own axis (tried first) nearly always wins
+            # a close pair that gains enough may be the half-way answer of a post farther
+            # off (at rho pi b^2 = 1.1 false pairs 0.14-0.2 b apart, the post 0.55-0.65 b
+            # away missed): the far partner is tried too, the better pair kept
+            break
+    close_win = best is not None and best[0] > accept
     towards = np.array([(weights * dx).sum(), (weights * dy).sum()])
-    if n_axes == 3 and rules.far_partner_step > 0 and np.hypot(*towards) > 0:
+    if (n_axes == 3 or close_win) and rules.far_partner_step > 0 and np.hypot(*towards) > 0:
         # a post that the disc half covers, 0.5-0.7 b from it: the symmetric start does
         # not reach it (calibration pictures: 2 more posts of 5933 at 0.45; at 1.1 the
         # same recall and +0.2 points of precision)
@@ -263,16 +322,33 @@ def _try_split(
     return best
 
 
-def _positive_residual(crop, centre, radius):
-    """The squared positive residual within ``R + 3`` of ``centre`` and the offsets of
-    its pixels from it."""
+def _removals_keep(crop, trial: np.ndarray, movable: np.ndarray, cost: float, keep: float):
+    """Whether :func:`_remove_weak_exact`'s rule keeps the last disc of ``trial`` (the crop's
+    discs refitted, misfit ``cost``): removed, the other ``movable`` rows refitted, the misfit
+    rises by at least ``keep``."""
+    if not math.isfinite(keep):
+        return True
+    rest = trial[:-1].copy()
+    return crop.refit(rest, movable[:-1]) - cost >= keep
+
+
+def _refitted_null(crop, local: np.ndarray, movable: np.ndarray) -> float:
+    """The misfit of ``local`` (the crop's discs) with the ``movable`` rows refitted (in
+    place): the alternative a change is judged against, given the same freedom."""
+    return crop.refit(local, movable) if len(movable) else crop.misfit(local)
+
+
+def _positive_residual(crop, centres, centre, radius):
+    """The squared positive residual within ``R + 3`` of ``centre`` (the crop's discs at
+    ``centres``) and the offsets of its pixels from it."""
     model = picture_model(
-        crop.centres, radius, crop.sigma, crop.data.shape, (crop.j0, crop.i0), crop.profile
+        centres, radius, crop.sigma, crop.data.shape, (crop.j0, crop.i0), crop.profile
     )
     positive = np.clip(crop.data - model, 0.0, None) ** 2
     rows, cols = np.mgrid[crop.i0 : crop.i1 + 1, crop.j0 : crop.j1 + 1]
     dx, dy = cols - centre[0], rows - centre[1]
-    return positive * (np.hypot(dx, dy) < radius + 3.0), dx, dy
+    # crop.inner: not the pixels beyond the picture's border
+    return positive * (np.hypot(dx, dy) < radius + 3.0) * crop.inner, dx, dy
 
 
 def _split_angles(weights, dx, dy) -> np.ndarray:
@@ -282,9 +358,12 @@ def _split_angles(weights, dx, dy) -> np.ndarray:
     return angle + np.arange(3) * math.pi / 3
 
 
-def _remove_weak_exact(coverage, centres, radius, sigma, threshold, judged, profile=None):
+def _remove_weak_exact(
+    coverage, centres, radius, sigma, threshold, judged, profile=None, fresh=None
+):
     """Which discs to keep: remove, weakest first, the ``judged`` discs whose removal
-    (neighbours refitted) costs less than ``threshold``. Returns (keep mask, removed)."""
+    (neighbours refitted) costs less than ``threshold``. Returns (keep mask, removed).
+    ``fresh``: the discs this round placed or moved, judged whatever edge they show."""
     removed = 0
     alive = np.ones(len(centres), bool)
     # screen: the removal cost with the neighbours fixed; the discs below the threshold are
@@ -296,7 +375,12 @@ def _remove_weak_exact(coverage, centres, radius, sigma, threshold, judged, prof
     # (a disc beside another shares its edge: always judged)
     visible = visible_edge_fractions(centres, radius, n_angles=256)
     close = tree.query(centres, k=2)[0][:, 1] < 0.5 * radius if len(centres) > 1 else visible < 0
-    screened = np.flatnonzero(judged & ((visible < SCREEN_VISIBLE_EDGE) | close))
+    # a disc this round placed or moved is judged too: a far pair is kept on its drop
+    # against the discs as placed (refit gain included), and its second disc may show a
+    # third of its edge yet explain only the post's mismatch (domed posts at rho pi b^2 =
+    # 0.45: two such discs 0.6-0.8 b off a post once close pairs met the refitted null)
+    fresh = np.zeros(len(centres), bool) if fresh is None else fresh
+    screened = np.flatnonzero(judged & ((visible < SCREEN_VISIBLE_EDGE) | close | fresh))
     screen[screened] = removal_screens(coverage, centres, tree, screened, radius, sigma, profile)
     for k in np.argsort(screen):
         if screen[k] >= threshold:
@@ -306,6 +390,11 @@ def _remove_weak_exact(coverage, centres, radius, sigma, threshold, judged, prof
         position = np.flatnonzero(crop.members == k)
         if len(position) == 0:
             continue
+        # against the discs as they stand (not refitted, unlike the null of a close pair):
+        # refitted too, fair to the disc, the removals kept 5 more false discs at
+        # rho pi b^2 = 1.1 (grid's gaussian-blur, every change against a refitted null:
+        # precision 0.9872, was 0.9921), mostly discs between posts, half-way to a post
+        # missed
         before = crop.misfit(local)
         rest = np.delete(local, position[0], axis=0)
         near = np.flatnonzero(np.hypot(*(rest - centres[k]).T) < 2.0 * radius)
