@@ -103,31 +103,30 @@ GRID_APPEARANCES = (*ip.APPEARANCES, "movie-median")
 
 
 # grid cases short of the target, as measured (2026-12-17, 512^2, the grid's seed;
-# re-run in session 5 with the count's frame term);
+# re-run in session 5 with the count's frame term, and in session 6 (2026-12-18) with the
+# exact stage's close-pair decisions);
 # kept at the target as strict xfails
 GRID_SHORT: dict[tuple[str, float], str] = {
-    ("dark-centre", 1.1): "precision 0.9808",
+    ("dark-centre", 1.1): "precision 0.9836",
     ("defocus", 0.45): "recall of the findable posts 0.9870",
-    ("defocus", 0.75): "precision 0.9867",
-    ("defocus", 1.1): "precision 0.9857",
-    ("domed", 1.1): "precision 0.9899; corrected count -4.6%",
-    ("dust", 1.1): "precision 0.9868",
-    ("erf-wide", 0.45): "recall of the findable posts 0.9872",
-    ("erf-wide", 0.75): "precision 0.9789",
-    ("erf-wide", 1.1): "recall of the findable posts 0.9387; precision 0.9849; "
-    "RMS with a neighbour 0.846 px; corrected count -5.9%",
-    ("fluorescence-rim-halo-dome", 1.1): "recall of the findable posts 0.9371; precision 0.9836; "
-    "RMS with a neighbour 0.753 px; corrected count -3.6%",
-    ("halo", 1.1): "corrected count -3.8%",
-    ("jpeg-8bit", 0.75): "precision 0.9896",
-    ("jpeg-8bit", 1.1): "precision 0.9837; corrected count -4.5%",
-    ("movie-median", 0.45): "precision 0.9883",
-    ("movie-median", 1.1): "corrected count -6.4%",
-    ("tanh-wide", 0.75): "precision 0.9897",
-    ("tanh-wide", 1.1): "recall of the findable posts 0.9416; precision 0.9805",
+    ("defocus", 0.75): "precision 0.9879",
+    ("defocus", 1.1): "precision 0.9867",
+    ("domed", 1.1): "precision 0.98998; RMS with a neighbour 0.787 px; corrected count -3.5%",
+    ("erf-wide", 0.45): "recall of the findable posts 0.9850",
+    ("erf-wide", 0.75): "precision 0.9895",
+    ("erf-wide", 1.1): "recall of the findable posts 0.9339; precision 0.9848; "
+    "RMS with a neighbour 0.851 px; corrected count -6.7%",
+    ("fluorescence-rim-halo-dome", 1.1): "recall of the findable posts 0.9380; "
+    "RMS with a neighbour 0.807 px; corrected count -4.1%",
+    ("halo", 1.1): "corrected count -4.2%",
+    ("jpeg-8bit", 0.75): "precision 0.9870",
+    ("jpeg-8bit", 1.1): "precision 0.9858; corrected count -3.8%",
+    ("movie-median", 1.1): "recall of the findable posts 0.9471; precision 0.9878; "
+    "corrected count -6.0%",
+    ("tanh-wide", 1.1): "recall of the findable posts 0.9436; precision 0.9866",
     ("two-blur-rim", 0.45): "recall of the findable posts 0.9889",
-    ("two-blur-rim", 1.1): "precision 0.9826",
-    ("uneven-light", 1.1): "precision 0.9855",
+    ("two-blur-rim", 1.1): "precision 0.9825; RMS with a neighbour 0.762 px",
+    ("uneven-light", 1.1): "precision 0.9884",
 }
 
 
