@@ -76,12 +76,18 @@ def area_map(centres, radius, height, width, x_offset, y_offset):  # pragma: no 
     ncx = int((width + 2 * cell) / cell) + 1
     ncy = int((height + 2 * cell) / cell) + 1
     start, members = _cell_lists(centres, cell, x0, y0, ncx, ncy)
+    reached = _reached_pixels(centres, radius, height, width, x_offset, y_offset)
     near = np.empty(_MAX_NEAR, dtype=np.int64)
     h = 1.0 / SUB
     for i in range(height):
         y = y_offset + i
         cy = int((y - y0) / cell)
         for j in range(width):
+            if reached[i, j] == 2:
+                out[i, j] = 1.0  # a disc's inner part covers the pixel
+                continue
+            if reached[i, j] == 0:
+                continue  # no disc's edge comes within 0.75 px
             x = x_offset + j
             cx = int((x - x0) / cell)
             n_near = 0
@@ -115,6 +121,34 @@ def area_map(centres, radius, height, width, x_offset, y_offset):  # pragma: no 
                             best = v + 0.5
                     total += min(best, 1.0)
             out[i, j] = total / (SUB * SUB)
+    return out
+
+
+@numba.njit(cache=True)
+def _reached_pixels(centres, radius, height, width, x_offset, y_offset):  # pragma: no cover
+    """Per pixel of :func:`area_map`: 2 where a disc's centre is closer than ``radius -
+    0.75``, else 1 where one is closer than ``radius + 0.75``, else 0 (each distance as
+    :func:`area_map` takes it), stamped disc by disc: the cell scan then visits only the
+    pixels on an edge."""
+    out = np.zeros((height, width), dtype=np.int8)
+    reach = radius + 0.75
+    for k in range(centres.shape[0]):
+        cx = centres[k, 0]
+        cy = centres[k, 1]
+        j0 = max(0, math.floor(cx - x_offset - reach) - 1)
+        j1 = min(width - 1, math.ceil(cx - x_offset + reach) + 1)
+        i0 = max(0, math.floor(cy - y_offset - reach) - 1)
+        i1 = min(height - 1, math.ceil(cy - y_offset + reach) + 1)
+        for i in range(i0, i1 + 1):
+            y = y_offset + i
+            for j in range(j0, j1 + 1):
+                if out[i, j] == 2:
+                    continue
+                d = _norm(x_offset + j - cx, y - cy)
+                if d < radius - 0.75:
+                    out[i, j] = 2
+                elif d < reach:
+                    out[i, j] = 1
     return out
 
 
