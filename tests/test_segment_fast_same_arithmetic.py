@@ -4,7 +4,7 @@ replace bit for bit (issue 16 item 4: faster, same results), on random inputs wi
 from __future__ import annotations
 
 import numpy as np
-from rollers.lattice.segmentation import exact_model, fast_fit
+from rollers.lattice.segmentation import exact_model, fast_fit, seeds
 from scipy import fft, ndimage
 from skimage.feature import peak_local_max
 
@@ -23,7 +23,7 @@ def test_sparse_peak_local_max_is_peak_local_max():
         expected = peak_local_max(
             image, min_distance=min_distance, threshold_abs=threshold, exclude_border=False
         )
-        found = fast_fit.sparse_peak_local_max(image, min_distance, threshold)
+        found = seeds.sparse_peak_local_max(image, min_distance, threshold)
         assert found.dtype == expected.dtype
         np.testing.assert_array_equal(found, expected)
 

@@ -32,7 +32,7 @@ def test_local_peaks_is_peak_local_max_with_ties():
         expected = peak_local_max(
             image, min_distance=2, threshold_abs=threshold, exclude_border=False
         )
-        found = seeds.local_peaks(image, threshold)
+        found = seeds.sparse_peak_local_max(image, 2, threshold)
         assert found.shape == expected.shape and np.array_equal(found, expected)
 
 

@@ -16,9 +16,10 @@ from rollers.lattice.segmentation.exact_model import (
     picture_model,
     removal_screens,
 )
-from rollers.lattice.segmentation.fast_fit import gain_convolution, sparse_peak_local_max
+from rollers.lattice.segmentation.fast_fit import gain_convolution
 from rollers.lattice.segmentation.hidden import visible_edge_fractions
 from rollers.lattice.segmentation.profile import Profile, delta_map
+from rollers.lattice.segmentation.seeds import sparse_peak_local_max
 from scipy import ndimage
 from scipy.spatial import cKDTree
 

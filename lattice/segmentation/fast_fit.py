@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 from rollers.lattice.segmentation import fast_kernels as model
-from rollers.lattice.segmentation.seeds import hough_seeds
+from rollers.lattice.segmentation.seeds import hough_seeds, sparse_peak_local_max
 from scipy import fft
 
 ADD_FRACTION = 0.5  # proposal threshold of a new disc, relative to the keep threshold
@@ -253,32 +253,6 @@ def _gain_peaks(coverage, centres, radius, s, threshold, free) -> np.ndarray:
     for index in range(len(positions)):
         keep[index] = not any(keep[other] for other in partners[index])
     return positions[keep].reshape(-1, 2)
-
-
-def sparse_peak_local_max(image: np.ndarray, min_distance: int, threshold: float) -> np.ndarray:
-    """``peak_local_max(image, min_distance, threshold_abs=threshold, exclude_border=False)``
-    (the same peaks in the same order) for a map above ``threshold`` on few pixels.
-
-    The peak mask comes from :func:`~.fast_kernels.local_maxima` (no maximum filter over
-    the whole picture); the peaks are ordered as skimage orders them (highest first, ties
-    in raster order) and spaced by :func:`~.fast_kernels.spaced_peaks` (skimage's
-    ``ensure_spacing`` calls ``cdist`` once per kept peak from Python).
-    """
-    mask = model.local_maxima(image, int(min_distance), float(threshold))
-    if mask.any() and image.max() == image.min():
-        mask[:] = False  # skimage: no peak in a constant picture
-    rows, cols = np.nonzero(mask)
-    order = np.argsort(-image[rows, cols], kind="stable")
-    peaks = np.column_stack([rows[order], cols[order]])
-    if min_distance > 1 and len(peaks):
-        keep = model.spaced_peaks(
-            peaks[:, 0].astype(np.int64),
-            peaks[:, 1].astype(np.int64),
-            int(min_distance),
-            *image.shape,
-        )
-        peaks = peaks[keep]
-    return peaks
 
 
 def proposals(coverage, centres, radius, s, threshold, logfree=None) -> np.ndarray:

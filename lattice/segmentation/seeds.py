@@ -6,6 +6,7 @@ import math
 
 import numba
 import numpy as np
+from rollers.lattice.segmentation import fast_kernels
 from rollers.lattice.segmentation.flatten import gaussian_blur
 from scipy.special import erfc
 
@@ -25,7 +26,7 @@ def hough_seeds(coverage: np.ndarray, radius_px: float, min_votes: float = 0.05)
     """
     accumulator, pad = _hough_accumulator(coverage, radius_px)
     reference = _reference_peak(radius_px)
-    peaks = local_peaks(accumulator, min_votes * reference)
+    peaks = sparse_peak_local_max(accumulator, 2, min_votes * reference)
     if len(peaks) == 0:
         return np.zeros((0, 2))
     centres = peaks[:, ::-1].astype(np.float64) - pad
@@ -55,63 +56,31 @@ def _hough_accumulator(coverage: np.ndarray, radius_px: float) -> tuple[np.ndarr
     return gaussian_blur(accumulator, 0.7, skip_zero=True), pad
 
 
-def local_peaks(image: np.ndarray, threshold: float) -> np.ndarray:
-    """``skimage.feature.peak_local_max(image, min_distance=2, threshold_abs=threshold,
-    exclude_border=False)``, the same peaks in the same order (highest first, ties in
-    raster order), without its maximum filter over the whole picture or its spacing
-    pass's per-peak Python loop (1.8 s of 2.8 s at 2048^2).
+def sparse_peak_local_max(image: np.ndarray, min_distance: int, threshold: float) -> np.ndarray:
+    """``peak_local_max(image, min_distance, threshold_abs=threshold, exclude_border=False)``
+    (the same peaks in the same order) for a map above ``threshold`` on few pixels: the
+    Hough accumulators here (``min_distance = 2``) and the fast rounds' gain maps.
 
-    A peak is a pixel above ``threshold`` that no pixel of its 5 x 5 neighbourhood exceeds
-    (edges repeated: the neighbourhood clipped to the picture); none in a constant picture
-    (where skimage finds every pixel a maximum and returns none). Taken highest first, a
-    peak is dropped when an accepted one lies within Chebyshev distance 1 (the spacing
-    pass of ``peak_local_max``: distance below ``min_distance``, the points it rejects
-    rejecting none).
+    The peak mask comes from :func:`~.fast_kernels.local_maxima` (no maximum filter over
+    the whole picture); the peaks are ordered as skimage orders them (highest first, ties
+    in raster order) and spaced by :func:`~.fast_kernels.spaced_peaks` (skimage's
+    ``ensure_spacing`` calls ``cdist`` once per kept peak from Python).
     """
-    if image.size == 0 or image.max() == image.min():
-        return np.zeros((0, 2), dtype=np.intp)
-    coord = np.nonzero(_peak_mask(np.ascontiguousarray(image), float(threshold), 2))
-    order = np.argsort(-image[coord], kind="stable")
-    coord = np.transpose(coord)[order]
-    return coord[_spaced(coord, *image.shape)]
-
-
-@numba.njit(cache=True)
-def _peak_mask(image, threshold, half):  # pragma: no cover - numba
-    """Pixels above ``threshold`` that no pixel of their ``(2 half + 1)^2`` square (clipped
-    to the picture) exceeds: ``image == maximum_filter(image, mode="nearest")`` there."""
-    height, width = image.shape
-    out = np.zeros((height, width), dtype=np.bool_)
-    for i in range(height):
-        for j in range(width):
-            value = image[i, j]
-            if not value > threshold:
-                continue
-            peak = True
-            for a in range(max(i - half, 0), min(i + half, height - 1) + 1):
-                for b in range(max(j - half, 0), min(j + half, width - 1) + 1):
-                    if image[a, b] > value:
-                        peak = False
-            out[i, j] = peak
-    return out
-
-
-@numba.njit(cache=True)
-def _spaced(coord, height, width):  # pragma: no cover - numba
-    """Greedy in the given order: keep a point unless a kept one is among its 8 neighbours."""
-    taken = np.zeros((height, width), dtype=np.bool_)
-    keep = np.zeros(coord.shape[0], dtype=np.bool_)
-    for p in range(coord.shape[0]):
-        i, j = coord[p, 0], coord[p, 1]
-        free = True
-        for a in range(max(i - 1, 0), min(i + 2, height)):
-            for b in range(max(j - 1, 0), min(j + 2, width)):
-                if taken[a, b]:
-                    free = False
-        if free:
-            taken[i, j] = True
-            keep[p] = True
-    return keep
+    mask = fast_kernels.local_maxima(image, int(min_distance), float(threshold))
+    if mask.any() and image.max() == image.min():
+        mask[:] = False  # skimage: no peak in a constant picture
+    rows, cols = np.nonzero(mask)
+    order = np.argsort(-image[rows, cols], kind="stable")
+    peaks = np.column_stack([rows[order], cols[order]])
+    if min_distance > 1 and len(peaks):
+        keep = fast_kernels.spaced_peaks(
+            peaks[:, 0].astype(np.int64),
+            peaks[:, 1].astype(np.int64),
+            int(min_distance),
+            *image.shape,
+        )
+        peaks = peaks[keep]
+    return peaks
 
 
 def _splat(grid: np.ndarray, x: np.ndarray, y: np.ndarray, weight: np.ndarray) -> None:
