@@ -471,6 +471,9 @@ def split_gains(
     # a pixel farther than band_of[t] from the edge is beyond the band of both discs
     # displaced by deltas[t] (|d_a - d| <= delta, with slack for the rounding of d)
     band_of = _BAND * s + deltas + 1e-6
+    # the residual of a pixel, taken once for every box it lies in (NaN: not taken yet); at
+    # rho pi b^2 = 1.1 a pixel lies in 3-7 of the tried discs' boxes (rounds 0-1)
+    residual = np.full((height, width), np.nan)
     for k in range(n):
         if not active[k]:
             continue
@@ -483,7 +486,10 @@ def split_gains(
         mass = 0.0
         for i in range(i0, i1 + 1):
             for j in range(j0, j1 + 1):
-                resid = cobs[i, j] - _covered(logfree[i, j])
+                resid = residual[i, j]
+                if resid != resid:
+                    resid = cobs[i, j] - _covered(logfree[i, j])
+                    residual[i, j] = resid
                 if resid <= 0.0:
                     continue
                 dx = j - x
