@@ -157,6 +157,13 @@ def sweep_centres(centres, active, radius, s, cobs, logfree, order, damping, max
     rows = np.empty(side * side, dtype=np.int64)
     cols = np.empty(side * side, dtype=np.int64)
     deltas = np.empty(side * side)
+    # each pixel's distance from the disc's centre and the disc's log(1 - c) and 1 - c there,
+    # taken for the normal equations and read again by the trial moves (the box of _bounds
+    # at ``reach``: at most ``box`` on a side)
+    box = 2 * math.ceil(reach) + 2
+    known = np.empty((box * box, 3))
+    row_first = np.empty(box, dtype=np.int64)
+    row_last = np.empty(box, dtype=np.int64)
     for k in order:
         if not active[k]:
             continue
@@ -170,19 +177,33 @@ def sweep_centres(centres, active, radius, s, cobs, logfree, order, damping, max
         b1 = 0.0
         for i in range(i0, i1 + 1):
             first, last = _span(x, i - y, radius + band, j0, j1)
+            row_first[i - i0] = first
+            row_last[i - i0] = last
             for j in range(first, last + 1):
                 dx = j - x
                 dy = i - y
                 d = _norm(dx, dy)
+                # _log_free and _free of d, their table read once
+                u = 0.0
+                if d - radius > band:
+                    own_log, own_free = 0.0, 1.0
+                elif radius - d > band:
+                    own_log, own_free = _LOG_FLOOR, 0.0
+                else:
+                    u = (d - radius) / s
+                    own_log, own_free = _table(_LOG_CDF, u), _table(_CDF, u)
+                at = (i - i0) * box + j - j0
+                known[at, 0] = d
+                known[at, 1] = own_log
+                known[at, 2] = own_free
                 if abs(d - radius) > band or d < 1e-9:
                     continue
                 if logfree[i, j] < _COVERED_IN_BAND:
                     continue  # another disc covers the pixel: no slope of this one shows
-                u = (d - radius) / s
                 free = math.exp(logfree[i, j])
                 resid = cobs[i, j] - (1.0 - free)
                 # the other discs' free factor, and the disc's own edge slope
-                g = free / _table(_CDF, u) * _table(_PDF, u) / s
+                g = free / own_free * _table(_PDF, u) / s
                 jx = g * dx / d
                 jy = g * dy / d
                 a00 += jx * jx
@@ -203,7 +224,24 @@ def sweep_centres(centres, active, radius, s, cobs, logfree, order, damping, max
             step_y *= max_step / norm
         for _trial in range(4):
             change, n_changed = _cost_change(
-                x, y, x + step_x, y + step_y, radius, s, cobs, logfree, rows, cols, deltas
+                x,
+                y,
+                x + step_x,
+                y + step_y,
+                radius,
+                s,
+                cobs,
+                logfree,
+                rows,
+                cols,
+                deltas,
+                known,
+                box,
+                i0,
+                i1,
+                j0,
+                row_first,
+                row_last,
             )
             if change < 0.0:
                 for t in range(n_changed):
@@ -218,10 +256,16 @@ def sweep_centres(centres, active, radius, s, cobs, logfree, order, damping, max
 
 
 @numba.njit(cache=True)
-def _cost_change(x0, y0, x1, y1, radius, s, cobs, logfree, rows, cols, deltas):  # pragma: no cover
+def _cost_change(
+    x0, y0, x1, y1, radius, s, cobs, logfree, rows, cols, deltas, known, box, k0, k1, l0, kf, kl
+):  # pragma: no cover - numba
     """Change of the squared residual when one disc moves from ``(x0, y0)`` to
     ``(x1, y1)``, and the number of pixels of ``L`` it changes (their rows, columns and
-    changes written into ``rows``, ``cols``, ``deltas``)."""
+    changes written into ``rows``, ``cols``, ``deltas``).
+
+    ``known``: the distances from ``(x0, y0)`` and the disc's ``log(1 - c)`` and ``1 - c``
+    there, already taken, of the pixels of rows ``k0..k1`` and columns
+    ``kf[i - k0]..kl[i - k0]``, at row ``(i - k0) * box + j - l0``."""
     height, width = cobs.shape
     reach = radius + _BAND * s + 1.0
     i0, i1, j0, j1 = _bounds(
@@ -233,14 +277,19 @@ def _cost_change(x0, y0, x1, y1, radius, s, cobs, logfree, rows, cols, deltas): 
     for i in range(i0, i1 + 1):
         first0, last0 = _span(x0, i - y0, radius + band, j0, j1)
         first1, last1 = _span(x1, i - y1, radius + band, j0, j1)
+        known_first, known_last = (kf[i - k0], kl[i - k0]) if k0 <= i <= k1 else (1, 0)
         for j in range(min(first0, first1), max(last0, last1) + 1):
-            d0 = _norm(j - x0, i - y0)
+            if known_first <= j <= known_last:
+                at = (i - k0) * box + j - l0
+                d0, lg0, free0 = known[at, 0], known[at, 1], known[at, 2]
+            else:
+                d0 = _norm(j - x0, i - y0)
+                lg0, free0 = _log_free(d0, radius, s), _free(d0, radius, s)
             d1 = _norm(j - x1, i - y1)
             if (d0 - radius > band and d1 - radius > band) or (
                 radius - d0 > band and radius - d1 > band
             ):
                 continue  # outside both edges, or inside both: the model is unchanged
-            lg0 = _log_free(d0, radius, s)
             lg1 = _log_free(d1, radius, s)
             if lg0 == lg1:
                 continue
@@ -250,7 +299,7 @@ def _cost_change(x0, y0, x1, y1, radius, s, cobs, logfree, rows, cols, deltas): 
                 continue  # another disc covers the pixel: the model stays 1 there
             # one exp per pixel: the other discs' free factor, times this disc's before/after
             others = math.exp(logfree[i, j] - lg0)
-            m0 = 1.0 - others * _free(d0, radius, s)
+            m0 = 1.0 - others * free0
             m1 = 1.0 - others * _free(d1, radius, s)
             r0 = cobs[i, j] - m0
             r1 = cobs[i, j] - m1
