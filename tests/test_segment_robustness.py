@@ -104,8 +104,9 @@ GRID_APPEARANCES = (*ip.APPEARANCES, "movie-median")
 
 # grid cases short of the target, as measured (2026-12-17, 512^2, the grid's seed;
 # re-run in session 5 with the count's frame term, and in session 6 (2026-12-18) with the
-# exact stage's close-pair decisions);
-# kept at the target as strict xfails
+# exact stage's close-pair decisions; session 7 (2026-12-24): erf-wide 0.75 and uneven-light
+# 1.1 pass since the fast rounds stop when their changes stop falling, precision 0.9908 and
+# 0.9932); kept at the target as strict xfails
 GRID_SHORT: dict[tuple[str, float], str] = {
     ("dark-centre", 1.1): "precision 0.9836",
     ("defocus", 0.45): "recall of the findable posts 0.9870",
@@ -113,7 +114,6 @@ GRID_SHORT: dict[tuple[str, float], str] = {
     ("defocus", 1.1): "precision 0.9867",
     ("domed", 1.1): "precision 0.98998; RMS with a neighbour 0.787 px; corrected count -3.5%",
     ("erf-wide", 0.45): "recall of the findable posts 0.9850",
-    ("erf-wide", 0.75): "precision 0.9895",
     ("erf-wide", 1.1): "recall of the findable posts 0.9339; precision 0.9848; "
     "RMS with a neighbour 0.851 px; corrected count -6.7%",
     ("fluorescence-rim-halo-dome", 1.1): "recall of the findable posts 0.9380; "
@@ -126,7 +126,6 @@ GRID_SHORT: dict[tuple[str, float], str] = {
     ("tanh-wide", 1.1): "recall of the findable posts 0.9436; precision 0.9866",
     ("two-blur-rim", 0.45): "recall of the findable posts 0.9889",
     ("two-blur-rim", 1.1): "precision 0.9825; RMS with a neighbour 0.762 px",
-    ("uneven-light", 1.1): "precision 0.9884",
 }
 
 

@@ -62,6 +62,11 @@ from tqdm.auto import tqdm
 from rollers.core import InputError, check_positive
 
 CLOSE_PAIR_MERGE = 0.35  # with b fitted, pairs closer than this (times R) are merged first
+# from round 3 on, the rounds stop once a round's changes fall by less than this fraction of
+# the last round's: the rest is churn of marginal discs (at rho pi b^2 = 1.1 on 1024^2,
+# 199, 153, 145, 140, 137 changes of ~4620 discs in rounds 3-7), left to the final removal
+# and the exact stage (issue 16 item 4: each fast round costs ~0.5 s there)
+STEADY_FALL = 0.25
 
 
 def segment_posts(
@@ -102,7 +107,8 @@ def segment_posts(
         A disc is kept (or added) only if it explains at least this fraction of a post's
         area ``pi R^2`` that no other disc explains; smaller visible slivers are noise.
     max_rounds : int
-        Rounds of add / remove / refit.
+        Rounds of add / remove / refit, at most: from round 3 on they stop once a round's
+        changes fall by less than ``STEADY_FALL`` of the last round's.
     keep_outside : bool
         Also put posts centred just outside the picture into the Lattice (then ``rho``
         still counts only those inside).
@@ -229,7 +235,8 @@ def _fit_discs(
     """Seeds, then rounds of refit / remove / add / split; ``R`` fitted when not given.
 
     After the first full refit, each round refits only the discs near a change (an added,
-    split or removed disc), so that late rounds cost little.
+    split or removed disc), so that late rounds cost little; once the changes stop falling
+    (``STEADY_FALL``) the rounds stop.
     """
     estimate_radius = radius_px is None
     mask = ndimage.gaussian_filter(coverage, 0.7) > 0.5
@@ -242,6 +249,7 @@ def _fit_discs(
     changed = None  # None: refit every disc
     logfree = None  # the L map of centres at (radius, s), carried between the steps
     seen: set[bytes] = set()
+    last_changes = math.inf
     bar = tqdm(
         total=max_rounds + 1 + exact_rounds,
         desc="segment posts",
@@ -289,6 +297,9 @@ def _fit_discs(
         bar.update()
         if len(added) == 0 and removed == 0 and len(pairs) == 0:
             break
+        changes = len(added) + removed + len(pairs) // 2
+        steady = round_index >= 3 and changes > (1.0 - STEADY_FALL) * last_changes
+        last_changes = changes
         # the map follows the changes: the split discs out, their pairs and the new ones in
         model.add_discs(_missing_rows(centres, kept), radius, s, logfree, -1.0)
         model.add_discs(np.vstack([pairs, added]), radius, s, logfree, 1.0)
@@ -298,6 +309,8 @@ def _fit_discs(
             break  # the same discs proposed and removed again: a cycle
         seen.add(state)
         changed = np.vstack([gone, pairs, added])
+        if steady:
+            break  # this round's changes are in: the final refit and removal judge them
     # the rounds refitted loosely: a full, tight refit of every disc
     bar.set_postfix(discs=len(centres), stage="final refit")
     if estimate_radius:
