@@ -256,15 +256,8 @@ def _blur_window(image, kernel, oi0, oi1, oj0, oj1):  # pragma: no cover - numba
         if first < 0:
             continue
         nonzero[i] = True
-        for j in range(max(first - half, oj0, 0), min(last + half + 1, oj1, width)):
-            total = 0.0
-            if j >= half and j + half < width:
-                for t in range(kernel.shape[0]):
-                    total += kernel[t] * image[i, j - half + t]
-            else:
-                for t in range(-half, half + 1):
-                    total += kernel[t + half] * image[i, min(max(j + t, 0), width - 1)]
-            rows[i, j] = total
+        ja, jb = max(first - half, oj0, 0), min(last + half + 1, oj1, width)
+        _blur_row(image, kernel, i, ja, jb, rows)
     out = np.zeros((height, width))
     for i in range(max(oi0, 0), min(oi1, height)):
         for t in range(-half, half + 1):
@@ -275,6 +268,35 @@ def _blur_window(image, kernel, oi0, oi1, oj0, oj1):  # pragma: no cover - numba
             for j in range(max(oj0, 0), min(oj1, width)):
                 out[i, j] += weight * rows[source, j]
     return out
+
+
+@numba.njit(cache=True)
+def _blur_row(image, kernel, i, ja, jb, rows):  # pragma: no cover - numba
+    """Row ``i`` of :func:`_blur_window`'s row pass at the columns ``ja..jb - 1``.
+
+    Each output is summed tap by tap from 0.0 in the kernel's order, as a scalar loop over
+    the taps sums it; the taps loop outside the columns so that the columns' sums, which
+    are independent, run side by side (the scalar loop waits on each addition: 9 taps at
+    sigma ~1 made the row pass the blur's bottleneck). Columns within ``half`` of the
+    crop's side read repeated edge pixels, tap by tap in the same order."""
+    width = image.shape[1]
+    half = kernel.shape[0] // 2
+    ia, ib = max(ja, half), min(jb, width - half)  # the columns whose taps stay inside
+    for j in range(ja, jb):
+        if ia <= j < ib:
+            continue
+        total = 0.0
+        for t in range(-half, half + 1):
+            total += kernel[t + half] * image[i, min(max(j + t, 0), width - 1)]
+        rows[i, j] = total
+    if ib <= ia:
+        return
+    out = rows[i, ia:ib]
+    for t in range(kernel.shape[0]):
+        weight = kernel[t]
+        source = image[i, ia - half + t : ib - half + t]
+        for j in range(ib - ia):
+            out[j] += weight * source[j]
 
 
 @numba.njit(cache=True)
