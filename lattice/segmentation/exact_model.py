@@ -259,14 +259,18 @@ def _blur_window(image, kernel, oi0, oi1, oj0, oj1):  # pragma: no cover - numba
         ja, jb = max(first - half, oj0, 0), min(last + half + 1, oj1, width)
         _blur_row(image, kernel, i, ja, jb, rows)
     out = np.zeros((height, width))
+    ja, jb = max(oj0, 0), min(oj1, width)
     for i in range(max(oi0, 0), min(oi1, height)):
+        # on row views indexed from 0, the loop over the columns runs vectorised
+        target = out[i, ja:jb]
         for t in range(-half, half + 1):
             source = min(max(i + t, 0), height - 1)
             if not nonzero[source]:
                 continue
             weight = kernel[t + half]
-            for j in range(max(oj0, 0), min(oj1, width)):
-                out[i, j] += weight * rows[source, j]
+            line = rows[source, ja:jb]
+            for j in range(jb - ja):
+                target[j] += weight * line[j]
     return out
 
 
