@@ -23,6 +23,31 @@ def test_stamped_and_cell_list_renderings_agree():
     np.testing.assert_allclose(stamped, by_cells, atol=1e-12)
 
 
+def test_profile_term_kernels_are_the_profile_modules_to_the_last_bit():
+    """exact_model's own profile kernels (row views, for speed) against profile.py's."""
+    from rollers.lattice.segmentation import profile as P
+
+    rng = np.random.default_rng(5)
+    centres = rng.uniform(-8, 70, (25, 2))
+    centres[3] = centres[2] + 0.5  # near-ties of the nearest disc
+    values, step = rng.normal(0, 0.05, 30), 0.5
+    held, moving = np.arange(0, 25, 2), np.arange(1, 25, 2)
+    for x0, y0 in ((0.0, 0.0), (-3.0, 5.0)):
+        for ours, theirs in zip(
+            exact.profile_map(centres, values, step, 60, 70, x0, y0),
+            P.delta_map(centres, values, step, 60, 70, x0, y0),
+            strict=True,
+        ):
+            assert np.array_equal(ours, theirs)
+        distance, nearest = exact._held_distances(centres, held, values, step, 60, 70, x0, y0)
+        d_ref, n_ref = P.nearest_fixed(centres, held, values, step, 60, 70, x0, y0)
+        assert np.array_equal(distance, d_ref) and np.array_equal(nearest, n_ref)
+        term = exact._profile_term(centres, moving, values, step, distance, nearest, 60, 70, x0, y0)
+        onto = P.delta_onto(centres, moving, values, step, d_ref, n_ref, x0, y0)
+        for ours, theirs in zip(term, onto, strict=True):
+            assert np.array_equal(ours, theirs)
+
+
 @pytest.mark.parametrize("separation", [0.0, 0.3, 1.0, 1.8])
 def test_model_is_the_blurred_area_coverage_of_the_union(separation):
     # the renderer's picture (exact area coverage, Gaussian PSF): the fast product model
