@@ -162,22 +162,24 @@ def _stamp_discs(centres, which, radius, best, arg, full, x_offset, y_offset):  
         i0 = max(0, math.floor(cy - radius - 1))
         i1 = min(height - 1, math.ceil(cy + radius + 1))
         for i in range(i0, i1 + 1):
+            saturated = full[i]  # row and pixel views: no negative-index checks
             for j in range(j0, j1 + 1):
                 d = _norm(j - cx, i - cy)
                 if d < radius - 0.75:
-                    full[i, j] = True
+                    saturated[j] = True
                     continue
-                if d >= radius + 0.75 or full[i, j]:
+                if d >= radius + 0.75 or saturated[j]:
                     continue
+                ramp, owner = best[i, j], arg[i, j]
                 for a in range(SUB):
                     yy = i - 0.5 + (a + 0.5) * h - cy
                     for b in range(SUB):
                         xx = j - 0.5 + (b + 0.5) * h - cx
                         v = (radius - _norm(xx, yy)) / h + 0.5
                         q = a * SUB + b
-                        if v > best[i, j, q]:
-                            best[i, j, q] = v
-                            arg[i, j, q] = k
+                        if v > ramp[q]:
+                            ramp[q] = v
+                            owner[q] = k
 
 
 @numba.njit(cache=True)
@@ -550,29 +552,31 @@ def _stamp_logged(centres, which, radius, best, arg, full, x0, y0, log):
         i0 = max(0, math.floor(cy - radius - 1))
         i1 = min(height - 1, math.ceil(cy + radius + 1))
         for i in range(i0, i1 + 1):
+            saturated = full[i]  # row and pixel views: no negative-index checks
             for j in range(j0, j1 + 1):
                 d = _norm(j - cx, i - cy)
                 if d < radius - 0.75:
-                    if not full[i, j]:
-                        full[i, j] = True
+                    if not saturated[j]:
+                        saturated[j] = True
                         full_index[n_full] = i * width + j
                         n_full += 1
                     continue
-                if d >= radius + 0.75 or full[i, j]:
+                if d >= radius + 0.75 or saturated[j]:
                     continue
+                ramp, owner = best[i, j], arg[i, j]
                 for a in range(SUB):
                     yy = i - 0.5 + (a + 0.5) * h - cy
                     for b in range(SUB):
                         xx = j - 0.5 + (b + 0.5) * h - cx
                         v = (radius - _norm(xx, yy)) / h + 0.5
                         q = a * SUB + b
-                        if v > best[i, j, q]:
+                        if v > ramp[q]:
                             log_index[n_log] = (i * width + j) * n_sub + q
-                            log_best[n_log] = best[i, j, q]
-                            log_arg[n_log] = arg[i, j, q]
+                            log_best[n_log] = ramp[q]
+                            log_arg[n_log] = owner[q]
                             n_log += 1
-                            best[i, j, q] = v
-                            arg[i, j, q] = k
+                            ramp[q] = v
+                            owner[q] = k
     counts[0], counts[1] = n_log, n_full
 
 
