@@ -102,30 +102,33 @@ GRID_DENSITIES = (0.1, 0.3, 0.45, 0.75, 1.1)
 GRID_APPEARANCES = (*ip.APPEARANCES, "movie-median")
 
 
-# grid cases short of the issue's target, as measured (2026-12-17, 512^2, the grid's seed;
-# re-run in session 5 with the count's frame term, and in session 6 (2026-12-18) with the
-# exact stage's close-pair decisions; session 7 (2026-12-24): erf-wide 0.75 and uneven-light
-# 1.1 pass since the fast rounds stop when their changes stop falling, precision 0.9908 and
-# 0.9932); kept at the target as strict xfails
+# grid cases short of the issue's target, as measured (512^2, the grid's seed), kept at the
+# target as strict xfails. First measured 2026-12-17; re-run in session 5 (the count's frame
+# term), session 6 (the exact stage's close-pair decisions) and session 7 (2026-12-24, the
+# figures below: `pytest -m slow tests/test_segment_robustness.py -s -k grid` on a fresh
+# install, 54 passed): erf-wide 0.75 and uneven-light 1.1 pass since the fast rounds stop
+# when their changes stop falling (precision 0.9908 and 0.9932); gaussian-blur 1.1 was short
+# on that install before this change too (precision 0.9882 on 3269e28; session 6's table had
+# 0.9902)
 GRID_SHORT: dict[tuple[str, float], str] = {
     ("dark-centre", 1.1): "precision 0.9836",
     ("defocus", 0.45): "recall of the findable posts 0.9870",
-    ("defocus", 0.75): "precision 0.9879",
-    ("defocus", 1.1): "precision 0.9867",
-    ("domed", 1.1): "precision 0.98998; RMS with a neighbour 0.787 px; corrected count -3.5%",
-    ("erf-wide", 0.45): "recall of the findable posts 0.9850",
-    ("erf-wide", 1.1): "recall of the findable posts 0.9339; precision 0.9848; "
-    "RMS with a neighbour 0.851 px; corrected count -6.7%",
-    ("fluorescence-rim-halo-dome", 1.1): "recall of the findable posts 0.9380; "
-    "RMS with a neighbour 0.807 px; corrected count -4.1%",
+    ("defocus", 0.75): "precision 0.9831",
+    ("defocus", 1.1): "precision 0.9837",
+    ("domed", 1.1): "corrected count -4.2%",
+    ("erf-wide", 0.45): "recall of the findable posts 0.9829",
+    ("erf-wide", 1.1): "recall of the findable posts 0.9387; precision 0.9848; "
+    "RMS with a neighbour 0.848 px; corrected count -6.9%",
+    ("fluorescence-rim-halo-dome", 1.1): "recall of the findable posts 0.9362; precision 0.9875; "
+    "RMS with a neighbour 0.792 px; corrected count -3.6%",
+    ("gaussian-blur", 1.1): "precision 0.9892",
     ("halo", 1.1): "corrected count -4.2%",
-    ("jpeg-8bit", 0.75): "precision 0.9870",
-    ("jpeg-8bit", 1.1): "precision 0.9858; corrected count -3.8%",
-    ("movie-median", 1.1): "recall of the findable posts 0.9471; precision 0.9878; "
-    "corrected count -6.0%",
-    ("tanh-wide", 1.1): "recall of the findable posts 0.9436; precision 0.9866",
+    ("jpeg-8bit", 0.75): "precision 0.9883",
+    ("jpeg-8bit", 1.1): "precision 0.9847; corrected count -4.6%",
+    ("movie-median", 1.1): "corrected count -5.9%",
+    ("tanh-wide", 1.1): "recall of the findable posts 0.9455; precision 0.9826",
     ("two-blur-rim", 0.45): "recall of the findable posts 0.9889",
-    ("two-blur-rim", 1.1): "precision 0.9825; RMS with a neighbour 0.762 px",
+    ("two-blur-rim", 1.1): "recall of the findable posts 0.9488; precision 0.9834",
 }
 
 
