@@ -1,5 +1,7 @@
 """The exact picture model of the last segmentation rounds (lattice.segmentation.exact_model)."""
 
+import math
+
 import numpy as np
 import pytest
 from rollers.lattice.segmentation import exact_model as exact
@@ -23,8 +25,42 @@ def test_stamped_and_cell_list_renderings_agree():
     np.testing.assert_allclose(stamped, by_cells, atol=1e-12)
 
 
-def test_profile_term_kernels_are_the_profile_modules_to_the_last_bit():
-    """exact_model's own profile kernels (row views, for speed) against profile.py's."""
+def _plain_delta(centres, which, values, step, height, width, x0, y0, start=None):
+    """profile.py's nearest-disc distance and Delta maps as plain loops over ``array[i, j]``
+    (the kernels' arithmetic before they ran on row views), from ``start`` if given."""
+    from rollers.lattice.segmentation.fast_kernels import _norm
+
+    if start is None:
+        distance = np.full((height, width), np.inf)
+        nearest = np.full((height, width), -1, dtype=np.int64)
+    else:
+        distance, nearest = start[0].copy(), start[1].copy()
+    reach = step * (len(values) - 1)
+    for k in which:
+        cx, cy = centres[k, 0] - x0, centres[k, 1] - y0
+        for i in range(max(0, math.floor(cy - reach)), min(height - 1, math.ceil(cy + reach)) + 1):
+            for j in range(
+                max(0, math.floor(cx - reach)), min(width - 1, math.ceil(cx + reach)) + 1
+            ):
+                d = _norm(j - cx, i - cy)
+                if d < distance[i, j]:
+                    distance[i, j], nearest[i, j] = d, k
+    held = (distance.copy(), nearest.copy())
+    out, slope = np.zeros((height, width)), np.zeros((height, width))
+    for i, j in zip(*np.nonzero(nearest >= 0), strict=True):
+        b = int(distance[i, j] / step)
+        if b >= len(values) - 1:
+            nearest[i, j] = -1
+            continue
+        fraction = distance[i, j] / step - b
+        out[i, j] = values[b] + fraction * (values[b + 1] - values[b])
+        slope[i, j] = (values[b + 1] - values[b]) / step
+    return held, (out, nearest, slope)
+
+
+def test_profile_term_kernels_equal_plain_loops_to_the_last_bit():
+    """profile.py's compiled Delta kernels (row views, for the exact stage's speed), and the
+    exact stage's use of them, against the plain loops they replaced."""
     from rollers.lattice.segmentation import profile as P
 
     rng = np.random.default_rng(5)
@@ -33,19 +69,17 @@ def test_profile_term_kernels_are_the_profile_modules_to_the_last_bit():
     values, step = rng.normal(0, 0.05, 30), 0.5
     held, moving = np.arange(0, 25, 2), np.arange(1, 25, 2)
     for x0, y0 in ((0.0, 0.0), (-3.0, 5.0)):
-        for ours, theirs in zip(
-            exact.profile_map(centres, values, step, 60, 70, x0, y0),
-            P.delta_map(centres, values, step, 60, 70, x0, y0),
-            strict=True,
-        ):
-            assert np.array_equal(ours, theirs)
-        distance, nearest = exact._held_distances(centres, held, values, step, 60, 70, x0, y0)
-        d_ref, n_ref = P.nearest_fixed(centres, held, values, step, 60, 70, x0, y0)
-        assert np.array_equal(distance, d_ref) and np.array_equal(nearest, n_ref)
+        _, whole = _plain_delta(centres, range(25), values, step, 60, 70, x0, y0)
+        ours_map = P.delta_map(centres, values, step, 60, 70, x0, y0)
+        for ours, plain in zip(ours_map, whole, strict=True):
+            assert np.array_equal(ours, plain)
+        fixed, _ = _plain_delta(centres, held, values, step, 60, 70, x0, y0)
+        distance, nearest = P.nearest_fixed(centres, held, values, step, 60, 70, x0, y0)
+        assert np.array_equal(distance, fixed[0]) and np.array_equal(nearest, fixed[1])
+        _, onto = _plain_delta(centres, moving, values, step, 60, 70, x0, y0, start=fixed)
         term = exact._profile_term(centres, moving, values, step, distance, nearest, 60, 70, x0, y0)
-        onto = P.delta_onto(centres, moving, values, step, d_ref, n_ref, x0, y0)
-        for ours, theirs in zip(term, onto, strict=True):
-            assert np.array_equal(ours, theirs)
+        for ours, plain in zip(term, onto, strict=True):
+            assert np.array_equal(ours, plain)
 
 
 @pytest.mark.parametrize("separation", [0.0, 0.3, 1.0, 1.8])

@@ -30,6 +30,9 @@ from rollers.lattice.segmentation.fast_kernels import _norm
 from rollers.lattice.segmentation.profile import (
     Profile,
     delta_columns,
+    delta_map,
+    delta_onto,
+    nearest_fixed,
 )
 from scipy import ndimage
 
@@ -343,85 +346,7 @@ def _profile_term(
         delta = np.zeros((height, width))
         nearest = np.full((height, width), -1, dtype=np.int64)
         return delta, nearest, np.zeros((height, width))
-    distance = fixed_distance.copy()
-    nearest = fixed_nearest.copy()
-    reach = step * (values.shape[0] - 1)
-    _lower_distances(centres, moving, reach, distance, nearest, x0, y0)
-    return _delta_of_distances(distance, nearest, values, step)
-
-
-# :func:`~.profile.delta_onto`'s two steps, the same arithmetic pixel by pixel, on row
-# views indexed from 0 (the compiled loops then skip the negative-index checks of
-# ``array[i, j]``: the profile term was a third of a refit's trial)
-
-
-@numba.njit(cache=True)
-def _lower_distances(centres, which, reach, distance, nearest, x0, y0):  # pragma: no cover
-    """:func:`~.profile._nearest_discs`: lower ``distance`` (and set ``nearest``) with
-    the discs ``which`` within ``reach``, disc by disc."""
-    height, width = distance.shape
-    for k in which:
-        cx = centres[k, 0] - x0
-        cy = centres[k, 1] - y0
-        j0 = max(0, math.floor(cx - reach))
-        j1 = min(width - 1, math.ceil(cx + reach))
-        i0 = max(0, math.floor(cy - reach))
-        i1 = min(height - 1, math.ceil(cy + reach))
-        if j1 < j0:
-            continue
-        for i in range(i0, i1 + 1):
-            dy = i - cy
-            row = distance[i, j0 : j1 + 1]
-            owner = nearest[i, j0 : j1 + 1]
-            for u in range(j1 - j0 + 1):
-                d = _norm(j0 + u - cx, dy)
-                if d < row[u]:
-                    row[u] = d
-                    owner[u] = k
-
-
-@numba.njit(cache=True)
-def _held_distances(centres, held, values, step, height, width, x0, y0):  # pragma: no cover
-    """:func:`~.profile.nearest_fixed`: the distance and nearest-disc maps of the discs
-    ``held`` alone."""
-    nearest = np.full((height, width), -1, dtype=np.int64)
-    distance = np.full((height, width), np.inf)
-    _lower_distances(centres, held, step * (values.shape[0] - 1), distance, nearest, x0, y0)
-    return distance, nearest
-
-
-@numba.njit(cache=True)
-def profile_map(centres, values, step, height, width, x0, y0):  # pragma: no cover - numba
-    """:func:`~.profile.delta_map`: ``Delta(d_nearest)`` on a crop, the nearest disc of
-    each pixel (-1: none within reach) and ``Delta'(d)`` there."""
-    distance, nearest = _held_distances(
-        centres, np.arange(centres.shape[0]), values, step, height, width, x0, y0
-    )
-    return _delta_of_distances(distance, nearest, values, step)
-
-
-@numba.njit(cache=True)
-def _delta_of_distances(distance, nearest, values, step):  # pragma: no cover - numba
-    """:func:`~.profile._finish_delta`: ``Delta`` and its slope at each pixel's distance
-    to its nearest disc (``nearest`` set to -1 beyond the profile's reach)."""
-    height, width = distance.shape
-    out = np.zeros((height, width))
-    slope = np.zeros((height, width))
-    n_values = values.shape[0]
-    for i in range(height):
-        owner, at, value, rate = nearest[i], distance[i], out[i], slope[i]
-        for j in range(width):
-            if owner[j] < 0:
-                continue
-            position = at[j] / step
-            b = int(position)
-            if b >= n_values - 1:
-                owner[j] = -1
-                continue
-            fraction = position - b
-            value[j] = values[b] + fraction * (values[b + 1] - values[b])
-            rate[j] = (values[b + 1] - values[b]) / step
-    return out, nearest, slope
+    return delta_onto(centres, moving, values, step, fixed_distance, fixed_nearest, x0, y0)
 
 
 @numba.njit(cache=True)
@@ -713,7 +638,7 @@ def crop_refit(
     held = np.flatnonzero(~is_moving)
     fixed_best, fixed_arg, fixed_full = stamp_fixed(centres, held, radius, height, width, x0, y0)
     if values.shape[0] > 0:
-        fixed_distance, fixed_nearest = _held_distances(
+        fixed_distance, fixed_nearest = nearest_fixed(
             centres, held, values, step, height, width, x0, y0
         )
     else:
@@ -844,7 +769,7 @@ def picture_model(
         model = blur(area, sigma)
     if profile is not None:
         values, step = profile.values, profile.step
-        model += profile_map(_c(centres), values, step, height, width, x0, y0)[0]
+        model += delta_map(_c(centres), values, step, height, width, x0, y0)[0]
     return model
 
 
@@ -1070,7 +995,7 @@ def _removal_screens(
         x0, y0 = float(j0), float(i0)
         best, arg, full = stamp_fixed(local, held, radius, height, width, x0, y0)
         if values.shape[0] > 0:
-            distance, nearest = _held_distances(local, held, values, step, height, width, x0, y0)
+            distance, nearest = nearest_fixed(local, held, values, step, height, width, x0, y0)
         else:
             distance = np.full((1, 1), np.inf)
             nearest = np.full((1, 1), -1, dtype=np.int64)

@@ -14,12 +14,11 @@ from rollers.lattice.segmentation.exact_model import (
     fit_psf_sigma,
     gaussian_kernel,
     picture_model,
-    profile_map,
     removal_screens,
 )
 from rollers.lattice.segmentation.fast_fit import gain_convolution
 from rollers.lattice.segmentation.hidden import visible_edge_fractions
-from rollers.lattice.segmentation.profile import Profile
+from rollers.lattice.segmentation.profile import Profile, delta_map
 from rollers.lattice.segmentation.seeds import sparse_peak_local_max
 from scipy import ndimage
 from scipy.spatial import cKDTree
@@ -214,7 +213,7 @@ def _edge_residual(coverage, centres, radius, sigma, profile):
     plain = picture_model(centres, radius, sigma, coverage.shape)
     model = plain
     if profile is not None:  # picture_model(..., profile=profile), without a second A
-        delta = profile_map(_c(centres), profile.values, profile.step, *coverage.shape, 0.0, 0.0)
+        delta = delta_map(_c(centres), profile.values, profile.step, *coverage.shape, 0.0, 0.0)
         model = plain + delta[0]
     return model, np.where(plain < DEEP_INTERIOR, coverage - model, 0.0)
 

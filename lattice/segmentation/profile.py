@@ -136,7 +136,10 @@ def learn_profile(
 def _nearest_discs(
     centres, which, reach, distance, nearest, x_offset, y_offset
 ):  # pragma: no cover
-    """Lower ``distance`` (and set ``nearest``) with the discs ``which`` within ``reach``."""
+    """Lower ``distance`` (and set ``nearest``) with the discs ``which`` within ``reach``.
+
+    The loops run on row views indexed from 0, which the compiler then vectorises without
+    negative-index checks: this term was a third of an exact refit's trial."""
     height, width = distance.shape
     for k in which:
         cx = centres[k, 0] - x_offset
@@ -145,33 +148,40 @@ def _nearest_discs(
         j1 = min(width - 1, math.ceil(cx + reach))
         i0 = max(0, math.floor(cy - reach))
         i1 = min(height - 1, math.ceil(cy + reach))
+        if j1 < j0:
+            continue
         for i in range(i0, i1 + 1):
-            for j in range(j0, j1 + 1):
-                d = _norm(j - cx, i - cy)
-                if d < distance[i, j]:
-                    distance[i, j] = d
-                    nearest[i, j] = k
+            dy = i - cy
+            row = distance[i, j0 : j1 + 1]
+            owner = nearest[i, j0 : j1 + 1]
+            for u in range(j1 - j0 + 1):
+                d = _norm(j0 + u - cx, dy)
+                if d < row[u]:
+                    row[u] = d
+                    owner[u] = k
 
 
 @numba.njit(cache=True)
 def _finish_delta(distance, nearest, values, step):  # pragma: no cover - numba
+    """``Delta`` and its slope at each pixel's distance to its nearest disc (``nearest`` set
+    to -1 beyond the profile's reach), row by row on views."""
     height, width = distance.shape
     out = np.zeros((height, width))
     slope = np.zeros((height, width))
     n_values = values.shape[0]
     for i in range(height):
+        owner, at, value, rate = nearest[i], distance[i], out[i], slope[i]
         for j in range(width):
-            k = nearest[i, j]
-            if k < 0:
+            if owner[j] < 0:
                 continue
-            position = distance[i, j] / step
+            position = at[j] / step
             b = int(position)
             if b >= n_values - 1:
-                nearest[i, j] = -1
+                owner[j] = -1
                 continue
             fraction = position - b
-            out[i, j] = values[b] + fraction * (values[b + 1] - values[b])
-            slope[i, j] = (values[b + 1] - values[b]) / step
+            value[j] = values[b] + fraction * (values[b + 1] - values[b])
+            rate[j] = (values[b + 1] - values[b]) / step
     return out, nearest, slope
 
 
