@@ -149,8 +149,10 @@ APPEARANCES = ("gaussian-blur", "erf-wide", "two-blur-rim", "domed")
 APPEARANCES += ("fluorescence-rim-halo-dome", "defocus")
 OURS = [(rho, size, seed) for rho in (0.45, 0.75, 1.1) for size, seed in ((512, 1), (512, 2))]
 OURS += [(rho, 1024, 3) for rho in (0.45, 0.75, 1.1)]
-# measured 2026-12-17 on this estimator; the target is 1 % at rho pi b^2 = 1.1
-AREA_SHORT = {("erf-wide", 1.1): "area vs union -1.01 %"}
+# cases short of the 1 % target at rho pi b^2 = 1.1, kept as strict xfails: erf-wide 1.1
+# was (-1.01 %, 2026-12-17) until session 7 (-0.9 % on 0707b30, a fresh install, after
+# the fast rounds' stop of 5992ae0)
+AREA_SHORT: dict[tuple[str, float], str] = {}
 
 
 def _table_cases():
