@@ -103,6 +103,18 @@ def _free(d, radius, s):  # pragma: no cover - numba
 
 
 @numba.njit(cache=True, inline="always")
+def _log_and_free(d, radius, s):  # pragma: no cover - numba
+    """``(_log_free, _free)`` of one distance, its band test taken once (the sweep keeps
+    both for a disc's trial moves)."""
+    if d - radius > _BAND * s:
+        return 0.0, 1.0
+    if radius - d > _BAND * s:
+        return _LOG_FLOOR, 0.0
+    u = (d - radius) / s
+    return _table(_LOG_CDF, u), _table(_CDF, u)
+
+
+@numba.njit(cache=True, inline="always")
 def _covered(log_free):  # pragma: no cover - numba
     """``1 - exp(L)``, without the exponential where it is exact anyway: 0 where ``L`` is 0
     (free space) and 1 where ``exp(L)`` is below half a unit of the last place of 1
@@ -183,15 +195,7 @@ def sweep_centres(centres, active, radius, s, cobs, logfree, order, damping, max
                 dx = j - x
                 dy = i - y
                 d = _norm(dx, dy)
-                # _log_free and _free of d, their table read once
-                u = 0.0
-                if d - radius > band:
-                    own_log, own_free = 0.0, 1.0
-                elif radius - d > band:
-                    own_log, own_free = _LOG_FLOOR, 0.0
-                else:
-                    u = (d - radius) / s
-                    own_log, own_free = _table(_LOG_CDF, u), _table(_CDF, u)
+                own_log, own_free = _log_and_free(d, radius, s)
                 at = (i - i0) * box + j - j0
                 known[at, 0] = d
                 known[at, 1] = own_log
@@ -203,7 +207,7 @@ def sweep_centres(centres, active, radius, s, cobs, logfree, order, damping, max
                 free = math.exp(logfree[i, j])
                 resid = cobs[i, j] - (1.0 - free)
                 # the other discs' free factor, and the disc's own edge slope
-                g = free / own_free * _table(_PDF, u) / s
+                g = free / own_free * _table(_PDF, (d - radius) / s) / s
                 jx = g * dx / d
                 jy = g * dy / d
                 a00 += jx * jx
@@ -284,7 +288,7 @@ def _cost_change(
                 d0, lg0, free0 = known[at, 0], known[at, 1], known[at, 2]
             else:
                 d0 = _norm(j - x0, i - y0)
-                lg0, free0 = _log_free(d0, radius, s), _free(d0, radius, s)
+                lg0, free0 = _log_and_free(d0, radius, s)
             d1 = _norm(j - x1, i - y1)
             if (d0 - radius > band and d1 - radius > band) or (
                 radius - d0 > band and radius - d1 > band
