@@ -174,6 +174,21 @@ def test_residual_structure_is_a_noise_z_score_that_flags_a_buried_post():
     assert exact_stage.residual_structure(with_it, posts, R_PX, noise**2).max() < 2.0
 
 
+def test_disc_sums_equal_the_convolution_with_a_zero_border():
+    rng = np.random.default_rng(5)
+    values = rng.normal(size=(60, 80))
+    centres = np.array([[0.2, 0.4], [40.6, 30.4], [79.0, 59.7], [3.5, 57.2], [-2.0, 70.0]])
+    reach = R_PX + 2.0
+    half = math.ceil(reach)
+    offsets = np.arange(-half, half + 1)
+    kernel = (np.hypot(*np.meshgrid(offsets, offsets)) <= reach).astype(float)
+    summed = ndimage.convolve(values, kernel, mode="constant", cval=0.0)
+    rows = np.clip(np.round(centres[:, 1]).astype(int), 0, 59)
+    cols = np.clip(np.round(centres[:, 0]).astype(int), 0, 79)
+    direct = exact_stage._disc_sums(values, centres, reach)
+    np.testing.assert_allclose(direct, summed[rows, cols], rtol=0, atol=1e-10)
+
+
 def test_a_post_half_under_a_fitted_disc_is_found_by_the_far_partner():
     # post B 0.68 b from post A and under two more; the discs fitted without B: A's
     # symmetric split trials (0.25 R each way) do not reach B, a partner 0.7 R away does

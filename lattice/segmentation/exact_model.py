@@ -27,6 +27,7 @@ import math
 import numba
 import numpy as np
 from rollers.lattice.segmentation.fast_kernels import _norm
+from rollers.lattice.segmentation.flatten import gaussian_blur
 from rollers.lattice.segmentation.profile import (
     Profile,
     delta_columns,
@@ -34,7 +35,6 @@ from rollers.lattice.segmentation.profile import (
     delta_onto,
     nearest_fixed,
 )
-from scipy import ndimage
 
 SUB = 4  # sub-samples per pixel side in the area coverage
 DEEP_INTERIOR = 0.98  # blurred-disc coverage above which a pixel is inside the union
@@ -781,7 +781,7 @@ def _blurred_area(centres, radius, sigma, height, width, x0, y0) -> np.ndarray:
     entry = _LAST_PICTURE_MODEL[0]
     if entry is None or entry[0] != key:
         area = area_map(centres, radius, height, width, x0, y0)
-        entry = (key, ndimage.gaussian_filter(area, sigma, mode="nearest", truncate=4.0))
+        entry = (key, gaussian_blur(area, sigma, mode="nearest"))
         _LAST_PICTURE_MODEL[0] = entry
     return entry[1].copy()
 
@@ -805,7 +805,7 @@ def fit_psf_sigma(
     area = area_map(_c(centres), float(radius), *coverage.shape, float(j0), float(i0))
 
     def cost(sigma: float) -> float:
-        return float(np.sum((coverage - ndimage.gaussian_filter(area, sigma, mode="nearest")) ** 2))
+        return float(np.sum((coverage - gaussian_blur(area, sigma, mode="nearest")) ** 2))
 
     return _golden_section(cost, 0.2, 3.0, 25)
 
@@ -825,7 +825,7 @@ def fit_radius(
 
     def cost(r: float) -> float:
         area = area_map(inside, float(r), *crop.shape, float(j0), float(i0))
-        return float(np.sum((crop - ndimage.gaussian_filter(area, sigma, mode="nearest")) ** 2))
+        return float(np.sum((crop - gaussian_blur(area, sigma, mode="nearest")) ** 2))
 
     return _golden_section(cost, 0.92 * radius, 1.08 * radius, 18)
 

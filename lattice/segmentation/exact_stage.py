@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 
+import numba
 import numpy as np
 from rollers.lattice.segmentation.exact_model import (
     DEEP_INTERIOR,
@@ -17,10 +18,10 @@ from rollers.lattice.segmentation.exact_model import (
     removal_screens,
 )
 from rollers.lattice.segmentation.fast_fit import gain_convolution
+from rollers.lattice.segmentation.flatten import gaussian_blur
 from rollers.lattice.segmentation.hidden import visible_edge_fractions
 from rollers.lattice.segmentation.profile import Profile, delta_map
 from rollers.lattice.segmentation.seeds import sparse_peak_local_max
-from scipy import ndimage
 from scipy.spatial import cKDTree
 
 # a pair whose discs end closer than MIN_PAIR_SEPARATION R is void. The pairs 0.05-0.1 R
@@ -419,7 +420,7 @@ def residual_structure(
     area ``4 pi w^2`` over a disc of area ``A``): about 0 +- 1 where the model explains the
     picture.
     """
-    smoothed = ndimage.gaussian_filter(residual, width, mode="nearest")
+    smoothed = gaussian_blur(residual, width, mode="nearest")
     kernel = gaussian_kernel(width)
     smoothed_variance = variance * float(kernel @ kernel) ** 2
     reach = radius + 2.0
@@ -428,19 +429,31 @@ def residual_structure(
 
 
 def _disc_sums(values: np.ndarray, centres: np.ndarray, reach: float) -> np.ndarray:
-    """Sum of ``values`` within ``reach`` of each centre (FFT convolution, then sampled)."""
-    from scipy import fft
+    """Sum of ``values`` within ``reach`` of each centre's nearest pixel (zero beyond the
+    picture), summed directly at the centres: an FFT convolution of the whole picture did
+    the same for every pixel (1.2 s per call at 2048^2, for a few thousand centres)."""
+    rows = np.clip(np.round(centres[:, 1]).astype(np.int64), 0, values.shape[0] - 1)
+    cols = np.clip(np.round(centres[:, 0]).astype(np.int64), 0, values.shape[1] - 1)
+    half = math.ceil(reach)
+    offsets = np.arange(-half, half + 1)
+    di, dj = np.nonzero(np.hypot(*np.meshgrid(offsets, offsets, indexing="ij")) <= reach)
+    return _sum_at(np.ascontiguousarray(values, dtype=np.float64), rows, cols, di - half, dj - half)
 
-    size = 2 * math.ceil(reach) + 1
-    offsets = np.arange(size) - size // 2
-    kernel = (np.hypot(*np.meshgrid(offsets, offsets)) <= reach).astype(np.float64)
-    half = size // 2
-    shape = [fft.next_fast_len(n + 2 * half, real=True) for n in values.shape]
-    full = fft.irfft2(fft.rfft2(values, shape) * fft.rfft2(kernel, shape), shape)
-    summed = full[half : half + values.shape[0], half : half + values.shape[1]]
-    rows = np.clip(np.round(centres[:, 1]).astype(int), 0, values.shape[0] - 1)
-    cols = np.clip(np.round(centres[:, 0]).astype(int), 0, values.shape[1] - 1)
-    return summed[rows, cols]
+
+@numba.njit(cache=True)
+def _sum_at(values, rows, cols, di, dj):  # pragma: no cover - numba
+    """Per centre ``(rows[k], cols[k])``: the sum of ``values`` at the offsets ``(di, dj)``
+    that fall inside the picture."""
+    height, width = values.shape
+    out = np.zeros(rows.shape[0])
+    for k in range(rows.shape[0]):
+        total = 0.0
+        for t in range(di.shape[0]):
+            i, j = rows[k] + di[t], cols[k] + dj[t]
+            if 0 <= i < height and 0 <= j < width:
+                total += values[i, j]
+        out[k] = total
+    return out
 
 
 def single_post_gains(

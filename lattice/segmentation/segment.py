@@ -52,11 +52,10 @@ from rollers.lattice.segmentation.fast_fit import (
     remove_weak,
     split_pairs,
 )
-from rollers.lattice.segmentation.flatten import flatten_illumination, radius_guess
+from rollers.lattice.segmentation.flatten import flatten_illumination, gaussian_blur, radius_guess
 from rollers.lattice.segmentation.profile import learn_profile
 from rollers.lattice.segmentation.result import Segmentation, build_result, empty_result
 from rollers.lattice.segmentation.seeds import hough_seeds
-from scipy import ndimage
 from tqdm.auto import tqdm
 
 from rollers.core import InputError, check_positive
@@ -239,7 +238,7 @@ def _fit_discs(
     (``STEADY_FALL``) the rounds stop.
     """
     estimate_radius = radius_px is None
-    mask = ndimage.gaussian_filter(coverage, 0.7) > 0.5
+    mask = gaussian_blur(coverage, 0.7) > 0.5
     radius = radius_px if radius_px is not None else radius_guess(mask)
     if radius is None or radius < 1.5:
         return {"centres": np.zeros((0, 2)), "radius": radius or math.nan, "s": 1.0}
