@@ -189,6 +189,16 @@ def test_disc_sums_equal_the_convolution_with_a_zero_border():
     np.testing.assert_allclose(direct, summed[rows, cols], rtol=0, atol=1e-10)
 
 
+@pytest.mark.parametrize("rows, cols", [((30, 64), (40, 70)), ((0, 20), (90, 120))])
+def test_addition_gain_on_a_window_equals_the_whole_pictures(rows, cols):
+    rng = np.random.default_rng(6)
+    coverage = rng.random((100, 120))
+    model = np.clip(coverage + rng.normal(0.0, 0.1, coverage.shape), 0.0, 1.0)
+    whole = exact_stage._addition_gain(coverage, model, R_PX, 1.0)
+    window = exact_stage._addition_gain_window(coverage, model, R_PX, 1.0, None, rows, cols)
+    np.testing.assert_allclose(window, whole[slice(*rows), slice(*cols)], rtol=0, atol=1e-12)
+
+
 def test_a_post_half_under_a_fitted_disc_is_found_by_the_far_partner():
     # post B 0.68 b from post A and under two more; the discs fitted without B: A's
     # symmetric split trials (0.25 R each way) do not reach B, a partner 0.7 R away does

@@ -199,13 +199,36 @@ def _addition_gain(coverage, model, radius, sigma, profile=None) -> np.ndarray:
     """Squared-misfit drop of one more disc at each pixel, the others held: a disc ``K``
     (the exact model of one disc) changes the model by about ``(1 - M) K``, so the gain is
     ``2 K * [r (1 - M)] - K^2 * (1 - M)^2`` (``*``: convolution, ``K`` symmetric)."""
+    kernel = _addition_kernel(radius, sigma, profile)
+    free = 1.0 - model
+    return gain_convolution((coverage - model) * free, free * free, kernel)
+
+
+def _addition_gain_window(coverage, model, radius, sigma, profile, rows, cols) -> np.ndarray:
+    """:func:`_addition_gain` on the rows ``rows[0]..rows[1] - 1`` and columns
+    ``cols[0]..cols[1] - 1`` only (the same values but for the FFT's rounding): the
+    calibration asks for the gain near a few dozen posts, not over the whole picture."""
+    kernel = _addition_kernel(radius, sigma, profile)
+    half = kernel.shape[0] // 2
+    height, width = coverage.shape
+    a0, a1, b0, b1 = rows[0] - half, rows[1] + half, cols[0] - half, cols[1] + half
+    i0, i1, j0, j1 = max(a0, 0), min(a1, height), max(b0, 0), min(b1, width)
+    free = 1.0 - model[i0:i1, j0:j1]
+    first, second = np.zeros((2, a1 - a0, b1 - b0))  # zero beyond the picture, as the FFT's
+    first[i0 - a0 : i1 - a0, j0 - b0 : j1 - b0] = (
+        coverage[i0:i1, j0:j1] - model[i0:i1, j0:j1]
+    ) * free
+    second[i0 - a0 : i1 - a0, j0 - b0 : j1 - b0] = free * free
+    return gain_convolution(first, second, kernel)[half:-half, half:-half]
+
+
+def _addition_kernel(radius, sigma, profile=None) -> np.ndarray:
+    """The exact model of one disc at the centre of a square reaching its blur and halo."""
     half = math.ceil(radius + 4.0 * sigma + 1.0)
     if profile is not None:
         half = max(half, math.ceil(profile.reach))
     one = np.zeros((1, 2))
-    kernel = picture_model(one, radius, sigma, (2 * half + 1,) * 2, (-half, -half), profile)
-    free = 1.0 - model
-    return gain_convolution((coverage - model) * free, free * free, kernel)
+    return picture_model(one, radius, sigma, (2 * half + 1,) * 2, (-half, -half), profile)
 
 
 def _edge_residual(coverage, centres, radius, sigma, profile):
@@ -496,7 +519,6 @@ def single_post_gains(
         chosen = chosen[np.linspace(0, len(chosen) - 1, max_posts).round().astype(int)]
     model, residual = _edge_residual(coverage, centres, radius, sigma, profile)
     z = residual_structure(residual, centres[chosen], radius, variance)
-    gain = _addition_gain(coverage, model, radius, sigma, profile)
     split_gains, add_gains = [], []
     every = ExactRules(**{**rules.__dict__, "far_partner_step": rules.far_partner_step})
     for k in chosen:
@@ -505,7 +527,7 @@ def single_post_gains(
         )
         split_gains.append(0.0 if best is None else max(best[0], 0.0) / variance)
         add_gains.append(
-            _best_nearby_addition(coverage, centres, tree, k, gain, radius, sigma, profile)
+            _best_nearby_addition(coverage, centres, tree, k, model, radius, sigma, profile)
         )
     return {
         "split": np.array(split_gains),
@@ -514,15 +536,15 @@ def single_post_gains(
     }
 
 
-def _best_nearby_addition(coverage, centres, tree, k, gain, radius, sigma, profile) -> float:
+def _best_nearby_addition(coverage, centres, tree, k, model, radius, sigma, profile) -> float:
     """Misfit drop of one more disc at the gain map's peak within ``2 R`` of disc ``k``
-    (the disc and the new one refitted)."""
+    (the disc and the new one refitted; ``model``: the picture model of ``centres``)."""
     height, width = coverage.shape
     cx, cy = centres[k]
     reach = int(2.0 * radius)
     i0, i1 = max(0, int(cy) - reach), min(height, int(cy) + reach + 1)
     j0, j1 = max(0, int(cx) - reach), min(width, int(cx) + reach + 1)
-    window = gain[i0:i1, j0:j1]
+    window = _addition_gain_window(coverage, model, radius, sigma, profile, (i0, i1), (j0, j1))
     i, j = np.unravel_index(int(np.argmax(window)), window.shape)
     q = np.array([j0 + j, i0 + i], dtype=np.float64)
     crop = Crop(coverage, centres, tree, np.vstack([centres[k], q]), radius, sigma, profile)
