@@ -7,8 +7,9 @@ and times
 
 * *ours*: the working tree's ``rollers.lattice.segmentation``;
 * *reference*: the code of ``--reference-commit`` (default 14002d7, the last commit before
-  the namespace rename: its imports are ``lattice.segment`` and ``rollers_core``),
-  extracted with ``git archive`` into a temporary folder and imported from there alone.
+  the namespace rename: its imports are ``lattice.segment`` and ``rollers_core``; a later
+  commit is laid out as installed, ``rollers.lattice.segmentation``), extracted with
+  ``git archive`` into a temporary folder and imported from there alone (checked).
 
 Each side runs in its own subprocess with every engine held to one thread
 (``NUMBA_NUM_THREADS``, ``OMP_NUM_THREADS``, ``OPENBLAS_NUM_THREADS``, ``MKL_NUM_THREADS`` = 1,
@@ -51,7 +52,8 @@ try:
 except ImportError:
     pass
 module, path, pixel, b = sys.argv[1], sys.argv[2], float(sys.argv[3]), float(sys.argv[4])
-segment_posts = __import__(module, fromlist=["segment_posts"]).segment_posts
+imported = __import__(module, fromlist=["segment_posts"])
+segment_posts = imported.segment_posts
 image = np.load(path)
 segment_posts(image[:256, :256].copy(), pixel, b)  # warm-up: numba compile or cache load
 cpu, wall = time.process_time(), time.perf_counter()
@@ -60,21 +62,44 @@ result = segment_posts(image, pixel, b, progress=False) if "rollers" in module e
 )
 cpu, wall = time.process_time() - cpu, time.perf_counter() - wall
 print(json.dumps({"cpu": cpu, "wall": wall, "n": int(result.lattice.n),
-                  "centres": np.asarray(result.centers_px).tolist()}))
+                  "centres": np.asarray(result.centers_px).tolist(), "file": imported.__file__}))
 """
 
 
-def _extract(commit: str, folder: Path) -> Path:
-    """The ``lattice`` and ``rollers_core`` folders of ``commit`` under ``folder``."""
+# the folders that ``pyproject.toml``'s package-dir installs as ``rollers.<name>``
+NAMESPACE_FOLDERS = ("analysis", "lattice", "simulate", "tracking", "data")
+
+
+def _extract(commit: str, folder: Path) -> tuple[Path, str]:
+    """The code of ``commit`` under ``folder`` and the module to import from there.
+
+    Before the namespace rename (14002d7 and older): the ``lattice`` and ``rollers_core``
+    folders, module ``lattice.segment``. After it: the repository's top-level packages laid
+    out as installed (``rollers/lattice`` for ``lattice``, ...), module
+    ``rollers.lattice.segmentation``, so that a later commit can be timed against an earlier
+    one in the same run."""
+    names = subprocess.run(
+        ["git", "ls-tree", "--name-only", commit],
+        cwd=ROOT,
+        check=True,
+        capture_output=True,
+        text=True,
+    ).stdout.split()
+    renamed = "rollers_core" not in names  # the rename moved it to rollers/core
+    wanted = ["rollers", *NAMESPACE_FOLDERS] if renamed else ["lattice", "rollers_core"]
     archive = subprocess.run(
-        ["git", "archive", "--format=tar", commit, "lattice", "rollers_core"],
+        ["git", "archive", "--format=tar", commit, *wanted],
         cwd=ROOT,
         check=True,
         capture_output=True,
     ).stdout
     with tarfile.open(fileobj=BytesIO(archive)) as tar:
         tar.extractall(folder, filter="data")
-    return folder
+    if not renamed:
+        return folder, "lattice.segment"
+    for name in NAMESPACE_FOLDERS:
+        (folder / name).rename(folder / "rollers" / name)
+    return folder, "rollers.lattice.segmentation"
 
 
 def _time(module: str, picture: Path, python_path: str | None) -> dict:
@@ -84,11 +109,12 @@ def _time(module: str, picture: Path, python_path: str | None) -> dict:
     done = subprocess.run(
         [sys.executable, "-c", WORKER, module, str(picture), "1.15", "10.0"],
         env=env,
-        check=True,
         capture_output=True,
         text=True,
         cwd=python_path or ROOT,
     )
+    if done.returncode != 0:
+        raise SystemExit(f"{module} failed on {picture.name}:\n{done.stderr[-3000:]}")
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
@@ -108,9 +134,10 @@ def main(argv: list[str] | None = None) -> int:
     from rollers.core.reference import PIXEL_SIZE_UM as PIXEL_UM
 
     with tempfile.TemporaryDirectory() as folder:
-        reference = None
+        reference, reference_module = None, None
         if not args.no_reference:
-            reference = str(_extract(args.reference_commit, Path(folder) / "reference"))
+            path, reference_module = _extract(args.reference_commit, Path(folder) / "reference")
+            reference = str(path)
         print(
             "size  rho pi b^2 | ours cpu s (wall) | reference cpu s (wall) | ratio | "
             "posts ours / reference / true (matched ours / reference) | threads 1 / 1",
@@ -131,7 +158,9 @@ def main(argv: list[str] | None = None) -> int:
                 if reference is None:
                     print(f"{line}| - | - | {ours['n']} / - / {n_true} ({matched})", flush=True)
                     continue
-                old = _time("lattice.segment", path, reference)
+                old = _time(reference_module, path, reference)
+                if not old["file"].startswith(reference):
+                    raise SystemExit(f"the reference side imported {old['file']}, not {reference}")
                 old_matched = len(match(picture.centers_px, np.array(old["centres"]), radius / 2))
                 print(
                     f"{line}| {old['cpu']:7.1f} ({old['wall']:6.1f}) | "
