@@ -29,9 +29,9 @@ import numpy as np
 from rollers.lattice.segmentation.fast_kernels import _norm
 from rollers.lattice.segmentation.profile import (
     Profile,
-    delta_columns,
+    delta_columns_onto,
     delta_map,
-    delta_onto,
+    delta_onto_window,
     nearest_fixed,
 )
 from scipy import ndimage
@@ -306,10 +306,12 @@ def _blur_row(image, kernel, i, ja, jb, rows):  # pragma: no cover - numba
 
 
 @numba.njit(cache=True)
-def _blurred_columns(jac, boxes, kernel, pad):  # pragma: no cover - numba
+def _blurred_columns(jac, origins, boxes, kernel, pad, height, width):  # pragma: no cover
     """The blurred derivatives of :meth:`Crop._blurred_columns` as a matrix over the crop's
-    inner pixels (row-major), column ``2 q + t`` for coordinate ``t`` of disc ``q``."""
-    m, _, height, width = jac.shape
+    inner pixels (row-major), column ``2 q + t`` for coordinate ``t`` of disc ``q``, from
+    :func:`_moving_jacobian`'s boxes (disc ``q``'s starting at row and column
+    ``origins[q]`` of the ``height`` x ``width`` crop, zeros beyond them)."""
+    m, _, side_i, side_j = jac.shape
     inner_h, inner_w = max(height - 2 * pad, 0), max(width - 2 * pad, 0)
     out = np.zeros((inner_h * inner_w, 2 * m))
     for q in range(m):
@@ -319,8 +321,15 @@ def _blurred_columns(jac, boxes, kernel, pad):  # pragma: no cover - numba
         # the box's blur is read only inside the crop's margin
         wi0, wi1 = max(i0, pad) - i0, min(i1, height - pad) - i0
         wj0, wj1 = max(j0, pad) - j0, min(j1, width - pad) - j0
+        # the derivative's box within the blur's box (the same values as the whole crop's)
+        oi, oj = origins[q, 0], origins[q, 1]
+        ci0, ci1 = max(i0, oi), min(i1, oi + side_i)
+        cj0, cj1 = max(j0, oj), min(j1, oj + side_j)
         for t in range(2):
-            source = np.ascontiguousarray(jac[q, t, i0:i1, j0:j1])
+            source = np.zeros((i1 - i0, j1 - j0))
+            for i in range(ci0, ci1):
+                for j in range(cj0, cj1):
+                    source[i - i0, j - j0] = jac[q, t, i - oi, j - oj]
             box = _blur_window(source, kernel, wi0, wi1, wj0, wj1)
             for i in range(max(i0, pad), min(i1, height - pad)):
                 for j in range(max(j0, pad), min(j1, width - pad)):
@@ -342,11 +351,24 @@ def _profile_term(
     """The learned profile's term on a ``height`` x ``width`` crop, the nearest disc of each
     pixel and its slope, with the discs ``moving`` added to the held discs' distance map
     (zeros when ``values`` is empty: no profile term, and the held maps are placeholders)."""
+    return _voting_profile_term(
+        centres, moving, values, step, fixed_distance, fixed_nearest, height, width, x0, y0, 0
+    )
+
+
+@numba.njit(cache=True)
+def _voting_profile_term(
+    centres, moving, values, step, fixed_distance, fixed_nearest, height, width, x0, y0, pad
+):  # pragma: no cover - numba
+    """:func:`_profile_term` inside the margin ``pad`` only (:func:`delta_onto_window`),
+    where the misfit and the Jacobian read it."""
     if values.shape[0] == 0:
         delta = np.zeros((height, width))
         nearest = np.full((height, width), -1, dtype=np.int64)
         return delta, nearest, np.zeros((height, width))
-    return delta_onto(centres, moving, values, step, fixed_distance, fixed_nearest, x0, y0)
+    return delta_onto_window(
+        centres, moving, values, step, fixed_distance, fixed_nearest, x0, y0, pad
+    )
 
 
 @numba.njit(cache=True)
@@ -418,6 +440,7 @@ def _normal_equations(columns, band, resid):  # pragma: no cover - numba
     n = columns.shape[1]
     normal = np.zeros((n, n))
     rhs = np.zeros(n)
+    used = np.empty(n, dtype=np.int64)
     q = 0
     for r in range(columns.shape[0]):
         if not band[r]:
@@ -425,11 +448,18 @@ def _normal_equations(columns, band, resid):  # pragma: no cover - numba
         row = columns[r]
         value = resid[q]
         q += 1
+        # the non-zero entries only (a pixel meets few discs' blurred edges): the terms
+        # left out are exact zeros, the others summed in the same order
+        n_used = 0
         for a in range(n):
-            if row[a] == 0.0:
-                continue
+            if row[a] != 0.0:
+                used[n_used] = a
+                n_used += 1
+        for u in range(n_used):
+            a = used[u]
             rhs[a] += row[a] * value
-            for b in range(n):
+            for w in range(n_used):
+                b = used[w]
                 normal[a, b] += row[a] * row[b]
     return normal, rhs
 
@@ -548,14 +578,29 @@ def _window_area(best, full, wi0, wi1, wj0, wj1):  # pragma: no cover - numba
 
 
 @numba.njit(cache=True)
-def _moving_jacobian(centres, movable, best, arg, full, wi0, wi1, wj0, wj1, x0, y0):
+def _moving_jacobian(centres, movable, radius, best, arg, full, wi0, wi1, wj0, wj1, x0, y0):
     """``dA / d(x_k, y_k)`` of the discs ``movable`` from :func:`stamp_area`'s buffers,
     over the moving discs' boxes (rows ``wi0..wi1``, columns
     ``wj0..wj1``; no movable disc sets a sub-sample outside them), saturated pixels
-    skipped (where :func:`_finish_area` clears ``arg``)."""  # pragma: no cover - numba
+    skipped (where :func:`_finish_area` clears ``arg``). Disc ``q``'s derivative is kept
+    on its own stamp box only (it is zero elsewhere), from row and column ``origins[q]``:
+    a whole crop per disc and coordinate, zeroed at every accepted step, cost half of the
+    Jacobian's time."""  # pragma: no cover - numba
     height, width, n_sub = best.shape
     m = movable.shape[0]
-    out = np.zeros((m, 2, height, width))
+    origins = np.zeros((m, 2), dtype=np.int64)
+    side_i, side_j = 1, 1
+    for q in range(m):
+        # the box of _stamp_discs / _stamp_logged, by the same arithmetic
+        cx = centres[movable[q], 0] - x0
+        cy = centres[movable[q], 1] - y0
+        j0 = max(0, math.floor(cx - radius - 1))
+        j1 = min(width - 1, math.ceil(cx + radius + 1))
+        i0 = max(0, math.floor(cy - radius - 1))
+        i1 = min(height - 1, math.ceil(cy + radius + 1))
+        origins[q, 0], origins[q, 1] = i0, j0
+        side_i, side_j = max(side_i, i1 - i0 + 1), max(side_j, j1 - j0 + 1)
+    out = np.zeros((m, 2, side_i, side_j))
     slot = np.full(centres.shape[0], -1, dtype=np.int64)
     for q in range(m):
         slot[movable[q]] = q
@@ -573,9 +618,11 @@ def _moving_jacobian(centres, movable, best, arg, full, wi0, wi1, wj0, wj1, x0, 
                 dx = x0 + j - 0.5 + (b + 0.5) * h - centres[k, 0]
                 dy = y0 + i - 0.5 + (a + 0.5) * h - centres[k, 1]
                 d = _norm(dx, dy) + 1e-12
-                out[slot[k], 0, i, j] += dx / (d * h) / n_sub
-                out[slot[k], 1, i, j] += dy / (d * h) / n_sub
-    return out
+                s = slot[k]
+                u, v = i - origins[s, 0], j - origins[s, 1]
+                out[s, 0, u, v] += dx / (d * h) / n_sub
+                out[s, 1, u, v] += dy / (d * h) / n_sub
+    return out, origins
 
 
 @numba.njit(cache=True)
@@ -603,24 +650,29 @@ def _evaluate_moving(
     Jacobian of the discs ``movable`` (in that order) when the misfit is below ``beat`` by
     more than ``gain * beat`` (``beat`` inf: always), i.e. when :func:`crop_refit` will
     take another step from it. Each value is computed as in :func:`crop_misfit`: the same
-    misfits to the last bit."""
-    best, arg, full, fixed_distance, fixed_nearest = fixed
+    misfits to the last bit. ``fixed`` holds the held discs' buffers and their ``A``:
+    outside the moving discs' boxes no stamp changes it, and it is copied from there."""
+    best, arg, full, fixed_distance, fixed_nearest, fixed_area = fixed
     height, width = data.shape
     wi0, wi1, wj0, wj1 = _discs_box(centres, moving, radius, 1, height, width, x0, y0)
     _stamp_logged(centres, moving, radius, best, arg, full, x0, y0, log)
+    area = fixed_area.copy()
+    if wi1 >= wi0:
+        area[wi0 : wi1 + 1, wj0 : wj1 + 1] = _window_area(best, full, wi0, wi1, wj0, wj1)
     # the misfit reads the blurred model only inside the margin ``pad``
-    area = _window_area(best, full, 0, height - 1, 0, width - 1)
     plain = _blur_window(area, kernel, pad, height - pad, pad, width - pad)
-    delta, nearest, slope = _profile_term(
-        centres, moving, values, step, fixed_distance, fixed_nearest, height, width, x0, y0
+    delta, nearest, slope = _voting_profile_term(
+        centres, moving, values, step, fixed_distance, fixed_nearest, height, width, x0, y0, pad
     )
     cost, resid, band = _band_residual(data, plain, delta, band0, pad)
     if cost < beat and (beat == np.inf or abs(beat - cost) > gain * beat):
-        jac = _moving_jacobian(centres, movable, best, arg, full, wi0, wi1, wj0, wj1, x0, y0)
+        jac, origins = _moving_jacobian(
+            centres, movable, radius, best, arg, full, wi0, wi1, wj0, wj1, x0, y0
+        )
     else:
-        jac = np.zeros((0, 2, height, width))
+        jac, origins = np.zeros((0, 2, 1, 1)), np.zeros((0, 2), dtype=np.int64)
     _unstamp(best, arg, full, log)
-    return cost, resid, band, jac, nearest, slope
+    return cost, resid, band, jac, origins, nearest, slope
 
 
 @numba.njit(cache=True)
@@ -644,7 +696,8 @@ def crop_refit(
     else:
         fixed_distance = np.full((1, 1), np.inf)
         fixed_nearest = np.full((1, 1), -1, dtype=np.int64)
-    fixed = (fixed_best, fixed_arg, fixed_full, fixed_distance, fixed_nearest)
+    fixed_area = _window_area(fixed_best, fixed_full, 0, height - 1, 0, width - 1)
+    fixed = (fixed_best, fixed_arg, fixed_full, fixed_distance, fixed_nearest, fixed_area)
     log = _stamp_log(moving.shape[0], radius)
     state = _evaluate_moving(
         data,
@@ -674,7 +727,7 @@ def crop_refit(
     damping = 1e-3
     limit = 0.3 * radius
     for iteration in range(iterations):
-        _, resid, band, jac, nearest, slope = state
+        _, resid, band, jac, origins, nearest, slope = state
         # an accepted step's Jacobian serves only a next step: none after the last
         # iteration, nor after a gain below the stop test's (same stop test as below)
         last = iteration == iterations - 1
@@ -685,9 +738,9 @@ def crop_refit(
             boxes[q, 1] = min(height, math.ceil(y + reach) + 1)
             boxes[q, 2] = max(0, math.floor(x - reach))
             boxes[q, 3] = min(width, math.ceil(x + reach) + 1)
-        columns = _blurred_columns(jac, boxes, kernel, pad)
+        columns = _blurred_columns(jac, origins, boxes, kernel, pad, height, width)
         if values.shape[0] > 0:
-            columns += delta_columns(nearest, slope, centres, slots, pad, x0, y0)
+            delta_columns_onto(columns, nearest, slope, centres, slots, pad, x0, y0)
         normal, rhs = _normal_equations(columns, band, resid)
         improved = False
         for _trial in range(4):

@@ -136,18 +136,29 @@ def learn_profile(
 def _nearest_discs(
     centres, which, reach, distance, nearest, x_offset, y_offset
 ):  # pragma: no cover
-    """Lower ``distance`` (and set ``nearest``) with the discs ``which`` within ``reach``.
+    """Lower ``distance`` (and set ``nearest``) with the discs ``which`` within ``reach``."""
+    height, width = distance.shape
+    _nearest_window(
+        centres, which, reach, distance, nearest, x_offset, y_offset, 0, height, 0, width
+    )
+
+
+@numba.njit(cache=True)
+def _nearest_window(
+    centres, which, reach, distance, nearest, x_offset, y_offset, ia, ib, ja, jb
+):  # pragma: no cover
+    """:func:`_nearest_discs` on the rows ``ia..ib - 1`` and columns ``ja..jb - 1`` only
+    (each of those pixels as there: the exact refit reads them inside the crop's margin).
 
     The loops run on row views indexed from 0, which the compiler then vectorises without
     negative-index checks: this term was a third of an exact refit's trial."""
-    height, width = distance.shape
     for k in which:
         cx = centres[k, 0] - x_offset
         cy = centres[k, 1] - y_offset
-        j0 = max(0, math.floor(cx - reach))
-        j1 = min(width - 1, math.ceil(cx + reach))
-        i0 = max(0, math.floor(cy - reach))
-        i1 = min(height - 1, math.ceil(cy + reach))
+        j0 = max(ja, math.floor(cx - reach))
+        j1 = min(jb - 1, math.ceil(cx + reach))
+        i0 = max(ia, math.floor(cy - reach))
+        i1 = min(ib - 1, math.ceil(cy + reach))
         if j1 < j0:
             continue
         for i in range(i0, i1 + 1):
@@ -166,12 +177,21 @@ def _finish_delta(distance, nearest, values, step):  # pragma: no cover - numba
     """``Delta`` and its slope at each pixel's distance to its nearest disc (``nearest`` set
     to -1 beyond the profile's reach), row by row on views."""
     height, width = distance.shape
+    return _finish_window(distance, nearest, values, step, 0, height, 0, width)
+
+
+@numba.njit(cache=True)
+def _finish_window(distance, nearest, values, step, ia, ib, ja, jb):  # pragma: no cover
+    """:func:`_finish_delta` on the rows ``ia..ib - 1`` and columns ``ja..jb - 1`` only
+    (zeros elsewhere, ``nearest`` left as given there)."""
+    height, width = distance.shape
     out = np.zeros((height, width))
     slope = np.zeros((height, width))
     n_values = values.shape[0]
-    for i in range(height):
-        owner, at, value, rate = nearest[i], distance[i], out[i], slope[i]
-        for j in range(width):
+    for i in range(ia, ib):
+        owner, at = nearest[i, ja:jb], distance[i, ja:jb]
+        value, rate = out[i, ja:jb], slope[i, ja:jb]
+        for j in range(jb - ja):
             if owner[j] < 0:
                 continue
             position = at[j] / step
@@ -212,11 +232,25 @@ def nearest_fixed(centres, fixed, values, step, height, width, x_offset, y_offse
 def delta_onto(centres, moving, values, step, fixed_distance, fixed_nearest, x_offset, y_offset):
     """:func:`delta_map` of ``centres`` from :func:`nearest_fixed`'s maps (every disc not
     in ``moving``), measuring only the discs ``moving``."""  # pragma: no cover
+    return delta_onto_window(
+        centres, moving, values, step, fixed_distance, fixed_nearest, x_offset, y_offset, 0
+    )
+
+
+@numba.njit(cache=True)
+def delta_onto_window(
+    centres, moving, values, step, fixed_distance, fixed_nearest, x_offset, y_offset, pad
+):  # pragma: no cover
+    """:func:`delta_onto` inside the margin ``pad`` only (zeros there, ``nearest`` the
+    held discs'): an exact refit reads the term on the pixels that vote, a quarter fewer
+    than the crop's."""
+    height, width = fixed_distance.shape
     distance = fixed_distance.copy()
     nearest = fixed_nearest.copy()
     reach = step * (values.shape[0] - 1)
-    _nearest_discs(centres, moving, reach, distance, nearest, x_offset, y_offset)
-    return _finish_delta(distance, nearest, values, step)
+    ia, ib, ja, jb = pad, max(height - pad, pad), pad, max(width - pad, pad)
+    _nearest_window(centres, moving, reach, distance, nearest, x_offset, y_offset, ia, ib, ja, jb)
+    return _finish_window(distance, nearest, values, step, ia, ib, ja, jb)
 
 
 @numba.njit(cache=True)
@@ -230,6 +264,16 @@ def delta_columns(nearest, slope, centres, slots, pad, x_offset, y_offset):  # p
         if slots[k] >= 0:
             n_movable += 1
     out = np.zeros((inner_h * inner_w, 2 * n_movable))
+    delta_columns_onto(out, nearest, slope, centres, slots, pad, x_offset, y_offset)
+    return out
+
+
+@numba.njit(cache=True)
+def delta_columns_onto(out, nearest, slope, centres, slots, pad, x_offset, y_offset):
+    """:func:`delta_columns` added onto ``out`` in place (the exact refit's blurred area
+    columns: the same sums as adding the matrix, without it)."""  # pragma: no cover
+    height, width = nearest.shape
+    inner_w = max(width - 2 * pad, 0)
     for i in range(pad, height - pad):
         for j in range(pad, width - pad):
             k = nearest[i, j]
@@ -240,9 +284,8 @@ def delta_columns(nearest, slope, centres, slots, pad, x_offset, y_offset):  # p
             d = _norm(dx, dy) + 1e-12
             row = (i - pad) * inner_w + (j - pad)
             # d/dx_k of Delta(|p - x_k|) = -Delta'(d) (p_x - x_k) / d
-            out[row, 2 * slots[k]] = -slope[i, j] * dx / d
-            out[row, 2 * slots[k] + 1] = -slope[i, j] * dy / d
-    return out
+            out[row, 2 * slots[k]] += -slope[i, j] * dx / d
+            out[row, 2 * slots[k] + 1] += -slope[i, j] * dy / d
 
 
 @numba.njit(cache=True)
