@@ -676,17 +676,14 @@ def _evaluate_moving(
 
 
 @numba.njit(cache=True)
-def crop_refit(
-    data, centres, movable, radius, sigma, kernel, values, step, x0, y0, pad, band0, iterations
-):  # pragma: no cover - numba
-    """:meth:`Crop.refit` in one call: damped Gauss-Newton on the rows ``movable`` of
-    ``centres`` (in place), the other discs stamped once; returns the misfit."""
-    height, width = data.shape
-    n = centres.shape[0]
-    is_moving = np.zeros(n, dtype=np.bool_)
+def held_buffers(centres, movable, radius, values, step, height, width, x0, y0):
+    """What :func:`crop_refit` holds fixed: the buffers of :func:`stamp_fixed`, the maps of
+    :func:`nearest_fixed` and the ``A`` of every disc not in ``movable``. A refit leaves
+    them as it found them, so that the refits of one crop with the same discs held share
+    them (two thirds of the exact stage's refits)."""  # pragma: no cover - numba
+    is_moving = np.zeros(centres.shape[0], dtype=np.bool_)
     for k in movable:
         is_moving[k] = True
-    moving = np.flatnonzero(is_moving)
     held = np.flatnonzero(~is_moving)
     fixed_best, fixed_arg, fixed_full = stamp_fixed(centres, held, radius, height, width, x0, y0)
     if values.shape[0] > 0:
@@ -697,7 +694,59 @@ def crop_refit(
         fixed_distance = np.full((1, 1), np.inf)
         fixed_nearest = np.full((1, 1), -1, dtype=np.int64)
     fixed_area = _window_area(fixed_best, fixed_full, 0, height - 1, 0, width - 1)
-    fixed = (fixed_best, fixed_arg, fixed_full, fixed_distance, fixed_nearest, fixed_area)
+    return fixed_best, fixed_arg, fixed_full, fixed_distance, fixed_nearest, fixed_area
+
+
+@numba.njit(cache=True)
+def crop_refit(
+    data, centres, movable, radius, sigma, kernel, values, step, x0, y0, pad, band0, iterations
+):  # pragma: no cover - numba
+    """:meth:`Crop.refit` in one call: damped Gauss-Newton on the rows ``movable`` of
+    ``centres`` (in place), the other discs stamped once; returns the misfit."""
+    height, width = data.shape
+    fixed = held_buffers(centres, movable, radius, values, step, height, width, x0, y0)
+    return refit_held(
+        fixed,
+        data,
+        centres,
+        movable,
+        radius,
+        sigma,
+        kernel,
+        values,
+        step,
+        x0,
+        y0,
+        pad,
+        band0,
+        iterations,
+    )
+
+
+@numba.njit(cache=True)
+def refit_held(
+    fixed,
+    data,
+    centres,
+    movable,
+    radius,
+    sigma,
+    kernel,
+    values,
+    step,
+    x0,
+    y0,
+    pad,
+    band0,
+    iterations,
+):  # pragma: no cover - numba
+    """:func:`crop_refit` with the held discs' :func:`held_buffers` given (left unchanged)."""
+    height, width = data.shape
+    n = centres.shape[0]
+    is_moving = np.zeros(n, dtype=np.bool_)
+    for k in movable:
+        is_moving[k] = True
+    moving = np.flatnonzero(is_moving)
     log = _stamp_log(moving.shape[0], radius)
     state = _evaluate_moving(
         data,
@@ -973,6 +1022,7 @@ class Crop:
         misfit, plain = self._misfit(self.centres, np.zeros(n_inner, dtype=np.bool_))
         self._initial_band = (plain[self._inner_rect] < DEEP_INTERIOR).ravel()
         self._initial_misfit = misfit  # every caller asks for it first
+        self._held = None  # the last refit's held_buffers and what they hold
 
     def _misfit(self, centres: np.ndarray, band: np.ndarray):
         """The misfit over the pixels ``band`` and those off the deep interior, and the
@@ -999,7 +1049,8 @@ class Crop:
         """Damped Gauss-Newton on the ``movable`` rows of ``centres`` (in place), the other
         discs held; the misfit (:func:`crop_refit`: one compiled call)."""
         work = _c(centres).copy()
-        cost = crop_refit(
+        cost = refit_held(
+            self._held_buffers(work, movable),
             self._data,
             work,
             np.ascontiguousarray(movable, dtype=np.int64),
@@ -1016,6 +1067,28 @@ class Crop:
         )
         centres[...] = work.reshape(np.shape(centres))
         return float(cost)
+
+    def _held_buffers(self, work: np.ndarray, movable: np.ndarray):
+        """:func:`held_buffers` of ``work``, kept for the next refit that holds the same
+        discs at the same places (a split's trials and nulls do: ~45 us per refit)."""
+        held = np.ones(len(work), dtype=np.bool_)
+        held[movable] = False
+        key = (held.tobytes(), work[held].tobytes())
+        if self._held is None or self._held[0] != key:
+            height, width = self._data.shape
+            buffers = held_buffers(
+                work,
+                np.ascontiguousarray(movable, dtype=np.int64),
+                float(self.radius),
+                self._values,
+                self._step,
+                height,
+                width,
+                float(self.j0),
+                float(self.i0),
+            )
+            self._held = (key, buffers)
+        return self._held[1]
 
 
 @numba.njit(cache=True)
