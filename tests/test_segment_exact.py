@@ -131,6 +131,30 @@ def test_refit_brings_displaced_discs_back():
     np.testing.assert_allclose(moved, centres[order], atol=0.02)
 
 
+def test_refits_that_share_the_held_discs_equal_fresh_ones_to_the_last_bit():
+    """A Crop keeps the held discs' buffers for its next refit holding the same discs
+    (a refit unstamps what it stamped): the refits then equal crop_refit's from scratch."""
+    from rollers.lattice.segmentation.profile import Profile
+
+    rng = np.random.default_rng(3)
+    centres = np.array([[40.0, 40.0], [47.0, 43.0], [33.0, 49.0], [52.0, 30.0], [30.0, 28.0]])
+    profile = Profile(rng.normal(0.0, 0.03, 50), 0.3, 5, np.zeros(50))
+    picture = exact.picture_model(centres, R_PX, 1.0, (90, 90), profile=profile)
+    picture = picture + rng.normal(0.0, 0.05, picture.shape)
+    crop = exact.Crop(picture, centres, cKDTree(centres), centres[:2], R_PX, 1.0, profile)
+    movable = np.array([int(np.flatnonzero(crop.members == k)[0]) for k in (0, 1)])
+    for shift in (0.0, 0.6, -0.4):  # the second and third refits reuse the buffers
+        start = crop.centres.copy()
+        start[movable] += shift
+        ours, fresh = start.copy(), start.copy()
+        cost = crop.refit(ours, movable)
+        args = (crop._kernel, crop._values, crop._step, float(crop.j0), float(crop.i0))
+        expected = exact.crop_refit(
+            crop._data, fresh, movable, R_PX, 1.0, *args, crop._pad, crop._initial_band, 5
+        )
+        assert cost == expected and np.array_equal(ours, fresh)
+
+
 def test_close_pairs_beside_a_third_post_are_resolved():
     # pairs 0.2-0.35 b apart, each touching a third post (a regression test: the fast
     # model's rounds resolve these isolated groups too; the exact stage must keep them)
