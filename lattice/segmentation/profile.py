@@ -220,7 +220,7 @@ def delta_map(centres, values, step, height, width, x_offset, y_offset):  # prag
 @numba.njit(cache=True)
 def nearest_fixed(centres, fixed, values, step, height, width, x_offset, y_offset):
     """The distance and nearest-disc maps of :func:`delta_map` over the discs ``fixed``
-    alone (a refit computes them once; :func:`delta_onto` adds the moving discs)."""
+    alone (a refit computes them once; :func:`delta_onto_window` adds the moving discs)."""
     nearest = np.full((height, width), -1, dtype=np.int64)
     distance = np.full((height, width), np.inf)
     reach = step * (values.shape[0] - 1)
@@ -229,21 +229,13 @@ def nearest_fixed(centres, fixed, values, step, height, width, x_offset, y_offse
 
 
 @numba.njit(cache=True)
-def delta_onto(centres, moving, values, step, fixed_distance, fixed_nearest, x_offset, y_offset):
-    """:func:`delta_map` of ``centres`` from :func:`nearest_fixed`'s maps (every disc not
-    in ``moving``), measuring only the discs ``moving``."""  # pragma: no cover
-    return delta_onto_window(
-        centres, moving, values, step, fixed_distance, fixed_nearest, x_offset, y_offset, 0
-    )
-
-
-@numba.njit(cache=True)
 def delta_onto_window(
     centres, moving, values, step, fixed_distance, fixed_nearest, x_offset, y_offset, pad
 ):  # pragma: no cover
-    """:func:`delta_onto` inside the margin ``pad`` only (zeros there, ``nearest`` the
-    held discs'): an exact refit reads the term on the pixels that vote, a quarter fewer
-    than the crop's."""
+    """:func:`delta_map` of ``centres`` from :func:`nearest_fixed`'s maps (every disc not
+    in ``moving``), measuring only the discs ``moving``, inside the margin ``pad`` only
+    (zeros there, ``nearest`` the held discs'): an exact refit reads the term on the pixels
+    that vote, a quarter fewer than the crop's."""
     height, width = fixed_distance.shape
     distance = fixed_distance.copy()
     nearest = fixed_nearest.copy()
@@ -254,24 +246,10 @@ def delta_onto_window(
 
 
 @numba.njit(cache=True)
-def delta_columns(nearest, slope, centres, slots, pad, x_offset, y_offset):  # pragma: no cover
-    """``d Delta(d_nearest) / d(x_k, y_k)`` over a crop's inner pixels (row-major), column
-    ``2 q + t`` for coordinate ``t`` of the disc in slot ``q`` (``slots[k]``, -1: fixed)."""
-    height, width = nearest.shape
-    inner_h, inner_w = max(height - 2 * pad, 0), max(width - 2 * pad, 0)
-    n_movable = 0
-    for k in range(slots.shape[0]):
-        if slots[k] >= 0:
-            n_movable += 1
-    out = np.zeros((inner_h * inner_w, 2 * n_movable))
-    delta_columns_onto(out, nearest, slope, centres, slots, pad, x_offset, y_offset)
-    return out
-
-
-@numba.njit(cache=True)
 def delta_columns_onto(out, nearest, slope, centres, slots, pad, x_offset, y_offset):
-    """:func:`delta_columns` added onto ``out`` in place (the exact refit's blurred area
-    columns: the same sums as adding the matrix, without it)."""  # pragma: no cover
+    """``d Delta(d_nearest) / d(x_k, y_k)`` over a crop's inner pixels (row-major), added
+    onto ``out`` (the exact refit's blurred area columns) in place: column ``2 q + t`` for
+    coordinate ``t`` of the disc in slot ``q`` (``slots[k]``, -1: fixed)."""  # pragma: no cover
     height, width = nearest.shape
     inner_w = max(width - 2 * pad, 0)
     for i in range(pad, height - pad):
