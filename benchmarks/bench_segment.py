@@ -19,7 +19,7 @@ prints CPU seconds and wall seconds of both, the ratio of CPU seconds, and the n
 posts each found against the truth, so that a speed-up bought by finding fewer posts shows.
 
 Run: ``.venv/bin/python benchmarks/bench_segment.py [--sizes 1024 2048]
-[--densities 0.45 1.1] [--reference-commit 14002d7] [--no-reference]``.
+[--densities 0.45 1.1] [--reference-commit 14002d7] [--no-reference] [--repeat N]``.
 """
 
 from __future__ import annotations
@@ -125,19 +125,25 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--densities", type=float, nargs="+", default=[0.45, 1.1])
     parser.add_argument("--reference-commit", default="14002d7")
     parser.add_argument("--no-reference", action="store_true", help="time only our code")
+    parser.add_argument(
+        "--repeat",
+        type=int,
+        default=1,
+        help="time each picture this many times, the two sides alternating which goes first "
+        "(the machine's speed drifts: the median ratio of the pairs is printed too)",
+    )
     args = parser.parse_args(argv)
+    if args.repeat < 1:
+        parser.error(f"--repeat must be >= 1, got {args.repeat}")
 
     import numpy as np
-    from rollers.lattice.segmentation.evaluate import match_posts as match
     from rollers.simulate.post_image import poisson_post_picture as post_picture
 
-    from rollers.core.reference import PIXEL_SIZE_UM as PIXEL_UM
-
     with tempfile.TemporaryDirectory() as folder:
-        reference, reference_module = None, None
+        reference = None
         if not args.no_reference:
-            path, reference_module = _extract(args.reference_commit, Path(folder) / "reference")
-            reference = str(path)
+            path, module = _extract(args.reference_commit, Path(folder) / "reference")
+            reference = (module, str(path))
         print(
             "size  rho pi b^2 | ours cpu s (wall) | reference cpu s (wall) | ratio | "
             "posts ours / reference / true (matched ours / reference) | threads 1 / 1",
@@ -148,27 +154,50 @@ def main(argv: list[str] | None = None) -> int:
                 picture = post_picture(rho_pi_b2, size, seed=int(100 * rho_pi_b2))
                 path = Path(folder) / f"picture_{size}_{rho_pi_b2}.npy"
                 np.save(path, picture.image)
-                n_true = int(picture.inside.sum())
-                radius = 10.0 / PIXEL_UM
-                ours = _time("rollers.lattice.segmentation", path, None)
-                matched = len(match(picture.centers_px, np.array(ours["centres"]), radius / 2))
-                line = (
-                    f"{size:5d} {rho_pi_b2:5.2f}      | {ours['cpu']:7.1f} ({ours['wall']:6.1f}) "
-                )
-                if reference is None:
-                    print(f"{line}| - | - | {ours['n']} / - / {n_true} ({matched})", flush=True)
-                    continue
-                old = _time(reference_module, path, reference)
-                if not old["file"].startswith(reference):
-                    raise SystemExit(f"the reference side imported {old['file']}, not {reference}")
-                old_matched = len(match(picture.centers_px, np.array(old["centres"]), radius / 2))
-                print(
-                    f"{line}| {old['cpu']:7.1f} ({old['wall']:6.1f}) | "
-                    f"{old['cpu'] / ours['cpu']:5.2f} | {ours['n']} / {old['n']} / {n_true} "
-                    f"({matched} / {old_matched})",
-                    flush=True,
-                )
+                ratios = [
+                    _pair(picture, path, size, rho_pi_b2, reference, reference_first=run % 2 == 1)
+                    for run in range(args.repeat)
+                ]
+                if args.repeat > 1 and reference is not None:
+                    median = float(np.median(ratios))
+                    pairs = f"median ratio of {args.repeat} alternated pairs {median:5.2f}"
+                    print(f"{size:5d} {rho_pi_b2:5.2f}      | {pairs}", flush=True)
     return 0
+
+
+def _pair(picture, path: Path, size: int, rho_pi_b2: float, reference, reference_first: bool):
+    """Time ours (and the reference, first when asked) on one picture; print the line and
+    return the ratio of CPU seconds (None without a reference)."""
+    import numpy as np
+    from rollers.lattice.segmentation.evaluate import match_posts as match
+
+    from rollers.core.reference import PIXEL_SIZE_UM as PIXEL_UM
+
+    def reference_side() -> dict:
+        old = _time(reference[0], path, reference[1])
+        if not old["file"].startswith(reference[1]):
+            raise SystemExit(f"the reference side imported {old['file']}, not {reference[1]}")
+        return old
+
+    old = reference_side() if reference is not None and reference_first else None
+    ours = _time("rollers.lattice.segmentation", path, None)
+    if reference is not None and old is None:
+        old = reference_side()
+    radius = 10.0 / PIXEL_UM
+    n_true = int(picture.inside.sum())
+    matched = len(match(picture.centers_px, np.array(ours["centres"]), radius / 2))
+    line = f"{size:5d} {rho_pi_b2:5.2f}      | {ours['cpu']:7.1f} ({ours['wall']:6.1f}) "
+    if old is None:
+        print(f"{line}| - | - | {ours['n']} / - / {n_true} ({matched})", flush=True)
+        return None
+    old_matched = len(match(picture.centers_px, np.array(old["centres"]), radius / 2))
+    print(
+        f"{line}| {old['cpu']:7.1f} ({old['wall']:6.1f}) | "
+        f"{old['cpu'] / ours['cpu']:5.2f} | {ours['n']} / {old['n']} / {n_true} "
+        f"({matched} / {old_matched})",
+        flush=True,
+    )
+    return old["cpu"] / ours["cpu"]
 
 
 if __name__ == "__main__":
