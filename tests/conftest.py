@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import re
 import shutil
 import subprocess
@@ -90,3 +91,17 @@ def _strict_json_files(folder: Path) -> int:
 def strict_json_files():
     """``check(folder) -> count``: every JSON document under ``folder`` parses strictly."""
     return _strict_json_files
+
+
+@pytest.fixture(scope="session")
+def load_script():
+    """A loader of a repository script (``benchmarks/``, ``scripts/``) as a module, without
+    making those folders packages: ``load_script(path)``."""
+
+    def load(path: Path):
+        spec = importlib.util.spec_from_file_location(path.stem, path)
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+        return module
+
+    return load

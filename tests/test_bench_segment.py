@@ -1,6 +1,5 @@
 """The segmentation bench's reference side: a commit's code, imported from its own folder."""
 
-import importlib.util
 import os
 import shutil
 import subprocess
@@ -14,11 +13,8 @@ SCRIPT = ROOT / "benchmarks" / "bench_segment.py"
 
 
 @pytest.fixture(scope="module")
-def bench():
-    spec = importlib.util.spec_from_file_location("bench_segment", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+def bench(load_script):
+    return load_script(SCRIPT)
 
 
 @pytest.mark.skipif(

@@ -1,6 +1,5 @@
 """scripts/segment_seed_sweep.py: the multi-seed judge of segmentation path changes."""
 
-import importlib.util
 import json
 import math
 from pathlib import Path
@@ -11,11 +10,8 @@ SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "segment_seed_sweep.p
 
 
 @pytest.fixture(scope="module")
-def sweep():
-    spec = importlib.util.spec_from_file_location("segment_seed_sweep", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+def sweep(load_script):
+    return load_script(SCRIPT)
 
 
 def test_cases_are_the_grid_and_the_extra_seed_sets(sweep):
