@@ -133,7 +133,7 @@ def test_refit_brings_displaced_discs_back():
 
 def test_refits_that_share_the_held_discs_equal_fresh_ones_to_the_last_bit():
     """A Crop keeps the held discs' buffers for its next refit holding the same discs
-    (a refit unstamps what it stamped): the refits then equal crop_refit's from scratch."""
+    (a refit unstamps what it stamped): the refits then equal refits on buffers made afresh."""
     from rollers.lattice.segmentation.profile import Profile
 
     rng = np.random.default_rng(3)
@@ -149,8 +149,12 @@ def test_refits_that_share_the_held_discs_equal_fresh_ones_to_the_last_bit():
         ours, fresh = start.copy(), start.copy()
         cost = crop.refit(ours, movable)
         args = (crop._kernel, crop._values, crop._step, float(crop.j0), float(crop.i0))
-        expected = exact.crop_refit(
-            crop._data, fresh, movable, R_PX, 1.0, *args, crop._pad, crop._initial_band, 5
+        height, width = crop._data.shape
+        held = exact.held_buffers(
+            fresh, movable, R_PX, crop._values, crop._step, height, width, *args[3:]
+        )
+        expected = exact.refit_held(
+            held, crop._data, fresh, movable, R_PX, 1.0, *args, crop._pad, crop._initial_band, 5
         )
         assert cost == expected and np.array_equal(ours, fresh)
 

@@ -648,7 +648,7 @@ def _evaluate_moving(
     discs' buffers in place and unstamped after (no copy of the buffers per trial); with
     the exact-model
     Jacobian of the discs ``movable`` (in that order) when the misfit is below ``beat`` by
-    more than ``gain * beat`` (``beat`` inf: always), i.e. when :func:`crop_refit` will
+    more than ``gain * beat`` (``beat`` inf: always), i.e. when :func:`refit_held` will
     take another step from it. Each value is computed as in :func:`crop_misfit`: the same
     misfits to the last bit. ``fixed`` holds the held discs' buffers and their ``A``:
     outside the moving discs' boxes no stamp changes it, and it is copied from there."""
@@ -677,7 +677,7 @@ def _evaluate_moving(
 
 @numba.njit(cache=True)
 def held_buffers(centres, movable, radius, values, step, height, width, x0, y0):
-    """What :func:`crop_refit` holds fixed: the buffers of :func:`stamp_fixed`, the maps of
+    """What :func:`refit_held` holds fixed: the buffers of :func:`stamp_fixed`, the maps of
     :func:`nearest_fixed` and the ``A`` of every disc not in ``movable``. A refit leaves
     them as it found them, so that the refits of one crop with the same discs held share
     them (two thirds of the exact stage's refits)."""  # pragma: no cover - numba
@@ -698,32 +698,6 @@ def held_buffers(centres, movable, radius, values, step, height, width, x0, y0):
 
 
 @numba.njit(cache=True)
-def crop_refit(
-    data, centres, movable, radius, sigma, kernel, values, step, x0, y0, pad, band0, iterations
-):  # pragma: no cover - numba
-    """:meth:`Crop.refit` in one call: damped Gauss-Newton on the rows ``movable`` of
-    ``centres`` (in place), the other discs stamped once; returns the misfit."""
-    height, width = data.shape
-    fixed = held_buffers(centres, movable, radius, values, step, height, width, x0, y0)
-    return refit_held(
-        fixed,
-        data,
-        centres,
-        movable,
-        radius,
-        sigma,
-        kernel,
-        values,
-        step,
-        x0,
-        y0,
-        pad,
-        band0,
-        iterations,
-    )
-
-
-@numba.njit(cache=True)
 def refit_held(
     fixed,
     data,
@@ -740,7 +714,9 @@ def refit_held(
     band0,
     iterations,
 ):  # pragma: no cover - numba
-    """:func:`crop_refit` with the held discs' :func:`held_buffers` given (left unchanged)."""
+    """:meth:`Crop.refit` in one compiled call: damped Gauss-Newton on the rows ``movable``
+    of ``centres`` (in place), the held discs' :func:`held_buffers` given (``fixed``, left as
+    found); returns the misfit."""
     height, width = data.shape
     n = centres.shape[0]
     is_moving = np.zeros(n, dtype=np.bool_)
@@ -1047,7 +1023,7 @@ class Crop:
 
     def refit(self, centres: np.ndarray, movable: np.ndarray, iterations: int = 5) -> float:
         """Damped Gauss-Newton on the ``movable`` rows of ``centres`` (in place), the other
-        discs held; the misfit (:func:`crop_refit`: one compiled call)."""
+        discs held; the misfit (:func:`refit_held`: one compiled call)."""
         work = _c(centres).copy()
         cost = refit_held(
             self._held_buffers(work, movable),
