@@ -8,6 +8,7 @@ from rollers.lattice.core import load_lattice
 from rollers.lattice.segmentation import background_from_frames, flatten_illumination, segment_posts
 from rollers.lattice.segmentation.evaluate import segmentation_score as score
 from rollers.simulate.post_image import poisson_post_picture as post_picture
+from scipy import ndimage
 
 from rollers.cli import main
 from rollers.core import InputError
@@ -252,3 +253,48 @@ def test_small_dense_pictures_are_not_taken_for_empty_ones(rho_pi_b2, seed):
     flat = flatten_illumination(picture.image, R_PX)
     assert flat is not None and flat[1] == "dark"
     assert np.mean(flat[0] > 0.5) == pytest.approx(picture.covered_fraction, abs=0.02)
+
+
+@pytest.mark.parametrize(("rho_pi_b2", "radius"), [(0.75, 5.0), (1.1, 5.0), (1.1, 3.5)])
+def test_small_blurred_posts_are_not_taken_for_an_empty_picture(rho_pi_b2, radius):
+    # posts of 3.5-5 px with an erf edge of 1.7 px (another renderer than ours): most
+    # pixels are edge pixels, the Otsu classes only 2.7-3.3 spreads apart (noise: ~2.3),
+    # and these pictures were declared empty; their classes' cores are 8-11 spreads apart
+    import independent_posts as ip
+
+    truth = ip.render("erf-wide", rho_pi_b2, 320, seed=7075, radius=radius)
+    flat = flatten_illumination(truth.image, radius)
+    assert flat is not None and flat[1] == "dark"
+    assert np.mean(flat[0] > 0.5) == pytest.approx(truth.covered_fraction, abs=0.03)
+
+
+def _noise_picture(kind: str, size: int) -> np.ndarray:
+    rng = np.random.default_rng(size)
+    image = 100 + 10 * rng.normal(size=(size, size))
+    if kind == "gradient":
+        y, x = np.mgrid[:size, :size] / size
+        image *= (1 + 0.6 * x) * (1 - 0.35 * ((x - 0.5) ** 2 + (y - 0.5) ** 2))
+    elif kind == "blurred":  # correlated noise, as an interpolating camera or viewer gives
+        image = 100 + ndimage.gaussian_filter(10 * rng.normal(size=(size, size)), 1.5)
+    elif kind.startswith("jpeg"):
+        quality = int(kind[4:])
+        encoded = cv2.imencode(
+            ".jpg", image.clip(0, 255).astype(np.uint8), [cv2.IMWRITE_JPEG_QUALITY, quality]
+        )[1]
+        image = cv2.imdecode(encoded, cv2.IMREAD_GRAYSCALE).astype(np.float64)
+    return image
+
+
+@pytest.mark.parametrize("size", [128, 512])
+@pytest.mark.parametrize("kind", ["white", "gradient", "blurred", "jpeg80", "jpeg30"])
+def test_noise_holds_no_two_levels(kind, size):
+    # the cores of the Otsu classes of noise are 3.4-4.2 spreads apart (posts: >= 8)
+    from rollers.lattice.segmentation.flatten import CORE_LEVELS_RATIO, _core_levels
+
+    image = _noise_picture(kind, size)
+    assert flatten_illumination(image) is None
+    smooth = ndimage.gaussian_filter(image, 1.0)
+    assert (
+        _core_levels(smooth / smooth.mean(), float(np.median(smooth / smooth.mean())))
+        < CORE_LEVELS_RATIO
+    )

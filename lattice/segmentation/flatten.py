@@ -14,6 +14,7 @@ from skimage.filters import threshold_otsu
 from skimage.morphology import disk
 
 TWO_LEVELS_RATIO = 4.0  # a picture holds posts: Otsu levels this many spreads apart
+CORE_LEVELS_RATIO = 6.0  # or their cores, 2 px inside each class, this many spreads apart
 CUSP_LOSS_PER_EDGE_PX = 0.3  # polarity: opening loss of a free space with cusps (above ~0.16)
 
 
@@ -121,7 +122,8 @@ def _poly_level(image, post_core, free_core, free_level, degree) -> np.ndarray:
 
 
 def _has_two_levels(values: np.ndarray) -> bool:
-    """True when an Otsu split gives two levels far apart compared with their spread."""
+    """True when an Otsu split gives two levels far apart compared with their spread, or
+    when the cores of the two classes (their pixels 2 px inside) do (:func:`_core_levels`)."""
     flat = values.ravel()
     if flat.max() - flat.min() <= 1e-9 * max(abs(flat).max(), 1e-300):
         return False  # a uniform picture (up to rounding)
@@ -136,7 +138,28 @@ def _has_two_levels(values: np.ndarray) -> bool:
     # gives up to the contrast-to-noise ratio, but less where the blurred edges widen both
     # classes: 4.6-5.7 on dense 256^2 pictures (rho pi b^2 = 1.1-1.6, SNR 20), which a
     # limit of 6 declared empty.
-    return (np.median(high) - np.median(low)) / spread > TWO_LEVELS_RATIO
+    if (np.median(high) - np.median(low)) / spread > TWO_LEVELS_RATIO:
+        return True
+    return _core_levels(values, cut) > CORE_LEVELS_RATIO
+
+
+def _core_levels(values: np.ndarray, cut: float) -> float:
+    """How many spreads apart the medians of the two classes' cores are (0 if a core is
+    nearly empty): the pixels at least 2 px inside each class of the split at ``cut``.
+
+    Small posts with blurred edges make most pixels edge pixels, which widen both classes:
+    the whole-class ratio was 2.7-3.3 for posts of R = 3.5-5 px with an erf edge of 1.7
+    px (independent renderer, rho pi b^2 0.75-1.1, SNR 20), against ~2.3 for noise, and
+    such pictures were declared empty. Their cores are 8-11 spreads apart; white, 8-bit,
+    JPEG and blurred noise give 3.4-4.2 (128^2 and 512^2 pictures, tests/test_segment_posts.py).
+    """
+    low = values < cut
+    low_core = values[_binary_erosion(low, 2)]
+    high_core = values[_binary_erosion(~low, 2)]
+    if low_core.size < 20 or high_core.size < 20:
+        return 0.0
+    spread = math.sqrt(0.5 * (_robust_std(low_core) ** 2 + _robust_std(high_core) ** 2))
+    return float((np.median(high_core) - np.median(low_core)) / (spread + 1e-12))
 
 
 def _choose_polarity(low: np.ndarray, radius_px: float | None) -> str:
