@@ -298,3 +298,18 @@ def test_noise_holds_no_two_levels(kind, size):
         _core_levels(smooth / smooth.mean(), float(np.median(smooth / smooth.mean())))
         < CORE_LEVELS_RATIO
     )
+
+
+def test_profile_bins_with_few_pixels_borrow_their_neighbours():
+    from rollers.lattice.segmentation.profile import MIN_PIXELS_PER_BIN, _filled_window
+
+    # bins 0..9; bin 5 holds 10 pixels of one post, its neighbours 15 each of other posts
+    counts = np.array([100, 0, 0, 15, 15, 10, 15, 15, 0, 100])
+    edges = np.concatenate([[0], np.cumsum(counts)])
+    owners = np.concatenate([np.full(c, b) for b, c in enumerate(counts)])
+    assert MIN_PIXELS_PER_BIN == 40
+    assert _filled_window(edges, owners, 0) == (0, 1)  # full: alone
+    assert _filled_window(edges, owners, 5) == (3, 8)  # 70 pixels of 5 posts
+    assert _filled_window(edges, owners, 5, widen=0) == (5, 5)  # not widened: none
+    one_post = np.zeros_like(owners)  # the same pixels, all of one post: no profile there
+    assert _filled_window(edges, one_post, 5) == (5, 5)

@@ -97,6 +97,19 @@ def test_posts_of_other_appearances(name, rho_pi_b2, seed):
     _check(_scored(name, rho_pi_b2, 320, seed), rho_pi_b2, "area_error_vs_union")
 
 
+def test_small_posts_learn_their_own_profile():
+    # posts of R = 5 px (b = 10 um at 2 um/px) with an erf edge of 1.7 px: on 320^2 the
+    # clean pixels per 0.25 px bin of the edge were fewer than 40, the learned profile was
+    # zero there, and the exact stage split 260 of 560 posts (precision 0.745, count +33 %)
+    truth = ip.render("erf-wide", 0.45, 320, seed=7075, radius=5.0)
+    result = segment_posts(truth.image, ip.PIXEL_UM, 5.0 * ip.PIXEL_UM, progress=False)
+    numbers = ip.score(truth, result)
+    print(numbers)
+    assert numbers["precision"] >= 0.99, numbers
+    assert result.info["exact_split"] < 0.1 * numbers["n_true"], result.info
+    assert result.densities_agree, result.density_check
+
+
 GRID_SIZE = 512
 GRID_DENSITIES = (0.1, 0.3, 0.45, 0.75, 1.1)
 GRID_APPEARANCES = (*ip.APPEARANCES, "movie-median")

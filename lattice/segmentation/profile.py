@@ -35,6 +35,9 @@ from rollers.lattice.segmentation.fast_kernels import _norm
 PROFILE_STEP = 0.25  # px per bin of the distance to the centre
 PROFILE_REACH = 6.0  # px beyond the radius (halo rings within it)
 MIN_PIXELS_PER_BIN = 40  # fewer clean pixels at a distance: no correction there
+MAX_WIDEN = 4  # ... unless the bins within this many on each side hold them (1 px)
+MIN_WINDOW_POSTS = 5  # ... and they come from this many posts at least
+WIDEN_INSIDE = 2.0  # px: bins nearer the centre than R - this are not widened
 MIN_POSTS = 20  # fewer posts with clean pixels: no profile (the median of a few is not one)
 
 
@@ -114,11 +117,14 @@ def learn_profile(
     values = np.zeros(n_bins)
     scatter = np.full(n_bins, noise)
     order = np.argsort(bins, kind="stable")
-    bins, residual = bins[order], residual[order]
+    bins, residual, owners = bins[order], residual[order], owners[order]
     edges = np.searchsorted(bins, np.arange(n_bins + 1))
     for b in range(n_bins):
-        chunk = residual[edges[b] : edges[b + 1]]
-        if len(chunk) >= MIN_PIXELS_PER_BIN:
+        # the interior keeps its own bins: no decision reads it (Crop's deep interior)
+        widen = MAX_WIDEN if b * PROFILE_STEP >= radius - WIDEN_INSIDE else 0
+        low, high = _filled_window(edges, owners, b, widen)
+        if high > low:
+            chunk = residual[edges[low] : edges[high]]
             values[b] = np.median(chunk)
             scatter[b] = 1.4826 * np.median(np.abs(chunk - values[b]))
     # light smoothing over ~1 px, and a taper to 0 over the last px of the reach
@@ -130,6 +136,28 @@ def learn_profile(
         n_posts=len(np.unique(owners)),
         scatter=scatter,
     )
+
+
+def _filled_window(
+    edges: np.ndarray, owners: np.ndarray, b: int, widen: int = MAX_WIDEN
+) -> tuple[int, int]:
+    """The bins ``low..high - 1`` whose pixels give bin ``b``'s median: ``b`` alone when it
+    holds ``MIN_PIXELS_PER_BIN``, else ``b`` and up to ``MAX_WIDEN`` bins on each side
+    until they hold as many pixels of ``MIN_WINDOW_POSTS`` posts or more (``owners``: each
+    pixel's post, in bin order); none: ``(b, b)``, no correction.
+
+    Small posts have few clean pixels at each distance: on a 320^2 picture of posts of
+    R = 5 px (rho pi b^2 = 0.45, an erf edge of 1.7 px; 44 posts with clean pixels) every
+    bin of the edge held fewer than 40, the profile was zero there and the exact stage split
+    260 of 560 posts (precision 0.74); 640^2 of the same, 139 posts, learned it."""
+    n_bins = len(edges) - 1
+    for half in range(widen + 1):
+        low, high = max(b - half, 0), min(b + half + 1, n_bins)
+        if edges[high] - edges[low] < MIN_PIXELS_PER_BIN:
+            continue
+        if half == 0 or len(np.unique(owners[edges[low] : edges[high]])) >= MIN_WINDOW_POSTS:
+            return low, high
+    return b, b
 
 
 @numba.njit(cache=True)
