@@ -1,0 +1,98 @@
+"""The robustness grid at other magnifications: posts of other radii in pixels (issue 16).
+
+The grid of ``tests/test_segment_robustness.py`` draws posts of R = 8.7 px (b = 10 um at
+1.15 um/px). A lab's objective may give 5 px (2 um/px) or 20 px (0.5 um/px). This script
+renders the grid's appearances (``tests/independent_posts.py``, which shares no code with
+the fitter) with posts of each ``--radii`` on a square picture holding about as many posts
+as the grid's 512^2 (at least 256^2), segments them with ``b`` given, and prints one
+markdown row per case with the issue's targets checked (the cases short of one name it)
+and, last, how many cases meet every target per radius and density.
+
+Run::
+
+    .venv/bin/python scripts/segment_magnification_sweep.py --radii 5 16 24
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+TESTS = Path(__file__).resolve().parents[1] / "tests"
+DENSITIES = (0.1, 0.3, 0.45, 0.75, 1.1)
+
+
+def shortfalls(numbers: dict, rho_pi_b2: float) -> list[str]:
+    """The issue's targets that ``numbers`` (of ``independent_posts.score``) miss."""
+    missed = []
+    if numbers["precision"] < 0.99:
+        missed.append(f"precision {numbers['precision']:.4f}")
+    if numbers["recall_findable"] < (0.99 if rho_pi_b2 <= 0.45 else 0.95):
+        missed.append(f"recall {numbers['recall_findable']:.4f}")
+    if not numbers["rms_isolated"] <= 0.15:
+        missed.append(f"RMS isolated {numbers['rms_isolated']:.3f} px")
+    if not numbers["rms_neighboured"] <= 0.75:
+        missed.append(f"RMS with a neighbour {numbers['rms_neighboured']:.3f} px")
+    if not abs(numbers["count_error"]) <= 0.03:
+        missed.append(f"corrected count {100 * numbers['count_error']:+.1f}%")
+    if not abs(numbers["area_error_vs_union"]) <= 0.02:
+        missed.append(f"area {100 * numbers['area_error_vs_union']:+.1f}%")
+    return missed
+
+
+def picture_size(radius_px: float, grid_radius_px: float) -> int:
+    """The side (a multiple of 64, >= 256) holding about the posts of a 512^2 grid picture."""
+    return max(256, round(512 * radius_px / grid_radius_px / 64) * 64)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--radii", type=float, nargs="+", default=[5.0, 16.0, 24.0])
+    parser.add_argument("--densities", type=float, nargs="+", default=list(DENSITIES))
+    parser.add_argument("--appearances", nargs="+", default=None, help="default: all")
+    args = parser.parse_args(argv)
+    sys.path.insert(0, str(TESTS))
+    import independent_posts as ip
+    from rollers.lattice.segmentation import segment_posts
+
+    names = args.appearances or list(ip.APPEARANCES)
+    tally: dict[tuple[float, float], list[bool]] = {}
+    print(
+        "| R px | appearance | rho pi b^2 | true posts | recall of findable | precision | "
+        "RMS px isolated / neighbour | corrected count | area vs union | CPU s | short |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    for radius in args.radii:
+        size = picture_size(radius, ip.R_PX)
+        for name in names:
+            for rho in args.densities:
+                seed = 7000 + int(radius) * 10 + int(rho * 100)
+                truth = ip.render(name, rho, size, seed, radius=radius)
+                cpu = time.process_time()
+                result = segment_posts(
+                    truth.image, ip.PIXEL_UM, radius * ip.PIXEL_UM, progress=False
+                )
+                cpu = time.process_time() - cpu
+                numbers = ip.score(truth, result)
+                missed = shortfalls(numbers, rho)
+                tally.setdefault((radius, rho), []).append(not missed)
+                print(
+                    f"| {radius:g} | {name} | {rho} | {numbers['n_true']} | "
+                    f"{numbers['recall_findable']:.4f} | {numbers['precision']:.4f} | "
+                    f"{numbers['rms_isolated']:.3f} / {numbers['rms_neighboured']:.3f} | "
+                    f"{100 * numbers['count_error']:+.1f}% | "
+                    f"{100 * numbers['area_error_vs_union']:+.1f}% | {cpu:.1f} | "
+                    f"{'; '.join(missed) or '-'} |",
+                    flush=True,
+                )
+    for (radius, rho), passed in sorted(tally.items()):
+        print(
+            f"R {radius:g} px, rho pi b^2 {rho}: {sum(passed)} of {len(passed)} meet every target"
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,47 @@
+"""scripts/segment_magnification_sweep.py: the robustness grid at other post radii."""
+
+from pathlib import Path
+
+import pytest
+
+SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "segment_magnification_sweep.py"
+
+
+@pytest.fixture(scope="module")
+def sweep(load_script):
+    return load_script(SCRIPT)
+
+
+def test_pictures_hold_about_the_grid_s_posts(sweep):
+    assert sweep.picture_size(8.7, 8.7) == 512
+    assert sweep.picture_size(5.0, 8.7) == 320  # (512 * 5 / 8.7 = 294) to a multiple of 64
+    assert sweep.picture_size(2.0, 8.7) == 256  # never below 256^2
+    assert sweep.picture_size(24.0, 8.7) == 1408
+
+
+def test_shortfalls_name_each_missed_target(sweep):
+    good = {
+        "precision": 0.995,
+        "recall_findable": 0.992,
+        "rms_isolated": 0.05,
+        "rms_neighboured": 0.4,
+        "count_error": -0.01,
+        "area_error_vs_union": 0.005,
+    }
+    assert sweep.shortfalls(good, 0.45) == []
+    assert sweep.shortfalls({**good, "recall_findable": 0.96}, 1.1) == []  # 0.95 above 0.45
+    bad = {**good, "precision": 0.98, "recall_findable": 0.96, "count_error": 0.05}
+    assert sweep.shortfalls(bad, 0.45) == [
+        "precision 0.9800",
+        "recall 0.9600",
+        "corrected count +5.0%",
+    ]
+    assert sweep.shortfalls({**good, "rms_isolated": float("nan")}, 0.1) == ["RMS isolated nan px"]
+
+
+def test_one_case_prints_its_row_and_the_tally(sweep, capsys):
+    argv = ["--radii", "5", "--densities", "0.1", "--appearances", "tanh-sharp"]
+    assert sweep.main(argv) == 0
+    printed = capsys.readouterr().out
+    assert "| 5 | tanh-sharp | 0.1 |" in printed
+    assert "R 5 px, rho pi b^2 0.1: 1 of 1 meet every target" in printed
