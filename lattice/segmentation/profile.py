@@ -56,12 +56,16 @@ class Profile:
     scatter : ndarray
         Robust spread of the clean pixels about ``Delta`` per bin (noise and post-to-post
         differences together).
+    halo_margin : float
+        How far (px) beyond the other posts' blurred edges the clean pixels were:
+        ``PROFILE_REACH``, or 0 when too few posts stood that far from all others.
     """
 
     values: np.ndarray
     step: float
     n_posts: int
     scatter: np.ndarray
+    halo_margin: float = PROFILE_REACH
 
     @property
     def reach(self) -> float:
@@ -103,13 +107,17 @@ def learn_profile(
         width,
     )
     d1, d2 = distance[:, 0], distance[:, 1]
-    # clean: within the profile's reach of one post, beyond every other post's edge, halo
-    # and blur
-    clean = (d1 < outer) & (d2 > outer + 4.0 * sigma + 1.0)
-    if clean.sum() == 0:
-        return None
-    owners = index[clean, 0]
-    if len(np.unique(owners)) < MIN_POSTS:
+    for margin in (PROFILE_REACH, 0.0):
+        # clean: within the profile's reach of one post, beyond every other post's edge,
+        # blur and (margin) halo
+        clean = (d1 < outer) & (d2 > radius + margin + 4.0 * sigma + 1.0)
+        owners = index[clean, 0]
+        if len(np.unique(owners)) >= MIN_POSTS:
+            break
+        # too few posts stand that far from all others (posts of R = 5 px at rho pi b^2 =
+        # 0.75 on 320^2: none, and the exact stage split 146 of 908 posts): the pixels
+        # beyond the others' blurred edges, their halos let in
+    else:
         return None
     residual = (coverage - model)[rows.ravel()[clean], cols.ravel()[clean]]
     bins = np.floor(d1[clean] / PROFILE_STEP + 0.5).astype(np.int64)
@@ -135,6 +143,7 @@ def learn_profile(
         step=PROFILE_STEP,
         n_posts=len(np.unique(owners)),
         scatter=scatter,
+        halo_margin=margin,
     )
 
 

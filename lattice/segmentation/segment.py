@@ -346,6 +346,8 @@ def _fit_discs(
         )
         info.update(calibration)
         info["profile_posts"] = 0 if profile is None else profile.n_posts
+        if profile is not None:
+            info["profile_halo_margin"] = profile.halo_margin
     for _ in range(exact_rounds):
         # close pairs and buried posts decided on the exact picture model (its docstring)
         bar.set_postfix(discs=len(centres), stage="exact model")
