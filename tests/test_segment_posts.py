@@ -313,3 +313,37 @@ def test_profile_bins_with_few_pixels_borrow_their_neighbours():
     assert _filled_window(edges, owners, 5, widen=0) == (5, 5)  # not widened: none
     one_post = np.zeros_like(owners)  # the same pixels, all of one post: no profile there
     assert _filled_window(edges, one_post, 5) == (5, 5)
+
+
+@pytest.mark.parametrize("radius", [5.0, 8.7, 16.0])
+@pytest.mark.parametrize("rho_pi_b2", [0.3, 1.1])
+def test_boolean_model_radius_of_a_union_of_discs(radius, rho_pi_b2):
+    from rollers.lattice.segmentation.flatten import boolean_model_radius
+
+    size = int(60 * radius)
+    rng = np.random.default_rng(int(10 * radius + 100 * rho_pi_b2))
+    n = rng.poisson(rho_pi_b2 * (size + 2 * radius) ** 2 / (np.pi * radius**2))
+    centres = rng.uniform(-radius, size + radius, (n, 2))
+    rows, cols = np.mgrid[:size, :size] + 0.5
+    mask = np.zeros((size, size), bool)
+    for x, y in centres:  # the union of the discs, sampled at pixel centres
+        i0, i1 = max(0, int(y - radius)), min(size, int(y + radius) + 2)
+        j0, j1 = max(0, int(x - radius)), min(size, int(x + radius) + 2)
+        inside = (cols[i0:i1, j0:j1] - x) ** 2 + (rows[i0:i1, j0:j1] - y) ** 2 < radius**2
+        mask[i0:i1, j0:j1] |= inside
+    assert boolean_model_radius(mask) == pytest.approx(radius, rel=0.08)
+
+
+def test_small_dense_posts_radius_and_polarity_without_b():
+    # posts of R = 5 px at rho pi b^2 = 0.75 (independent renderer), b not given: the
+    # distance peaks guessed R = 2.5 px and the polarity took the free space for posts
+    import independent_posts as ip
+    from rollers.lattice.segmentation.flatten import gaussian_blur, radius_guess
+
+    truth = ip.render("gaussian-blur", 0.75, 320, seed=7125, radius=5.0)
+    flat = flatten_illumination(truth.image, None)
+    assert flat is not None and flat[1] == "dark"
+    assert radius_guess(gaussian_blur(flat[0], 0.7) > 0.5) == pytest.approx(5.0, rel=0.1)
+    result = segment_posts(truth.image, ip.PIXEL_UM, progress=False)
+    assert result.b_um / ip.PIXEL_UM == pytest.approx(5.0, rel=0.03)
+    assert ip.score(truth, result)["precision"] >= 0.98

@@ -11,10 +11,13 @@ import numpy as np
 from scipy import ndimage
 from skimage.feature import peak_local_max
 from skimage.filters import threshold_otsu
+from skimage.measure import perimeter_crofton
 from skimage.morphology import disk
 
 TWO_LEVELS_RATIO = 4.0  # a picture holds posts: Otsu levels this many spreads apart
+BOOLEAN_GUARD = 0.75  # a radius guess below this fraction of the Boolean model's is refused
 CORE_LEVELS_RATIO = 6.0  # or their cores, 2 px inside each class, this many spreads apart
+CUSP_OPENING_PX = 5  # ... with an opening disc of this radius (0.6 R, R = 8.7 px)
 CUSP_LOSS_PER_EDGE_PX = 0.3  # polarity: opening loss of a free space with cusps (above ~0.16)
 
 
@@ -185,14 +188,19 @@ def _choose_polarity(low: np.ndarray, radius_px: float | None) -> str:
     radius = radius_px if radius_px is not None else radius_guess(~minority_mask)
     if radius is None or radius < 2:
         return minority
-    footprint = disk(max(1, int(0.6 * radius)))
+    opening = max(1, int(0.6 * radius))
+    footprint = disk(opening)
     boundary = max(int((low & ~_binary_erosion(low, 1)).sum()), 1)
     lost = {}
     for name, mask in ((minority, minority_mask), (majority, ~minority_mask)):
         lost[name] = int((mask & ~_binary_opening(mask, footprint)).sum())
     cusps = lost[minority] / boundary
     whole = lost[minority] / max(int(minority_mask.sum()), 1)
-    if cusps > CUSP_LOSS_PER_EDGE_PX and cusps > 2.0 * lost[majority] / boundary and whole < 0.9:
+    # the cusps' loss grows with the opening disc: the limit was set for R = 8.7 px (an
+    # opening of 5 px); posts of R = 5 px at rho pi b^2 = 0.75 lose 0.27 px per edge pixel
+    # with an opening of 2 px (their discs 0.06) and the free space was taken for posts
+    limit = CUSP_LOSS_PER_EDGE_PX * opening / CUSP_OPENING_PX
+    if cusps > limit and cusps > 2.0 * lost[majority] / boundary and whole < 0.9:
         return majority
     return minority
 
@@ -213,7 +221,33 @@ def radius_guess(posts: np.ndarray) -> float | None:
     peaks = peak_local_max(distance, min_distance=2, threshold_abs=2.0, exclude_border=False)
     if len(peaks) == 0:
         return None
-    return float(np.quantile(distance[tuple(peaks.T)], 0.2)) - 0.5
+    guess = float(np.quantile(distance[tuple(peaks.T)], 0.2)) - 0.5
+    boolean = boolean_model_radius(posts)
+    if boolean is not None and guess < BOOLEAN_GUARD * boolean:
+        # small posts: the distance peaks of a dense union of discs of R = 5 px gave 2.2-2.5
+        # px (20 % quantile), and the fitted radius then fell to 1.7 with a disc in every
+        # corner (independent renderer, rho pi b^2 = 0.75, 320^2)
+        return boolean
+    return guess
+
+
+def boolean_model_radius(posts: np.ndarray) -> float | None:
+    """The disc radius of a Poisson union of discs (a Boolean model) with ``posts``' area
+    fraction ``A`` and boundary length per area ``L``: ``R = 2 A' (1 - A) / L`` with
+    ``A' = -ln(1 - A)`` (Miles' formulas: ``A' = rho pi R^2``, ``L = 2 rho pi R (1 - A)``).
+
+    The posts' boundary is measured by Crofton's formula (scikit-image, 4 directions), the
+    picture's border continued outward so that it is no boundary. Within 10 % of the true
+    radius on the independent renderer's pictures of R = 5-16 px at rho pi b^2 0.1-1.1
+    (5.75 px for 5 at 1.1); None when the mask is empty, full or without boundary.
+    """
+    covered = float(np.mean(posts))
+    if not 0.0 < covered < 1.0:
+        return None
+    length = perimeter_crofton(np.pad(posts, 3, mode="edge"), directions=4) / posts.size
+    if not length > 0.0:
+        return None
+    return 2.0 * -math.log1p(-covered) * (1.0 - covered) / length
 
 
 def _disc_like_areas(mask: np.ndarray) -> tuple[np.ndarray | None, int]:
