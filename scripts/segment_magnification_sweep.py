@@ -4,13 +4,14 @@ The grid of ``tests/test_segment_robustness.py`` draws posts of R = 8.7 px (b = 
 1.15 um/px). A lab's objective may give 5 px (2 um/px) or 20 px (0.5 um/px). This script
 renders the grid's appearances (``tests/independent_posts.py``, which shares no code with
 the fitter) with posts of each ``--radii`` on a square picture holding about as many posts
-as the grid's 512^2 (at least 256^2), segments them with ``b`` given, and prints one
-markdown row per case with the issue's targets checked (the cases short of one name it)
-and, last, how many cases meet every target per radius and density.
+as the grid's 512^2 (at least 256^2), segments them with ``b`` given (``--fit-radius``:
+fitted, as ``rollers lattice`` does without ``--post-radius-um``), and prints one markdown
+row per case with the issue's targets checked (the cases short of one name it) and, last,
+how many cases meet every target per radius and density.
 
 Run::
 
-    .venv/bin/python scripts/segment_magnification_sweep.py --radii 5 16 24
+    .venv/bin/python scripts/segment_magnification_sweep.py --radii 5 16 24 [--fit-radius]
 """
 
 from __future__ import annotations
@@ -52,6 +53,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--radii", type=float, nargs="+", default=[5.0, 16.0, 24.0])
     parser.add_argument("--densities", type=float, nargs="+", default=list(DENSITIES))
     parser.add_argument("--appearances", nargs="+", default=None, help="default: all")
+    parser.add_argument("--fit-radius", action="store_true", help="b not given: fitted")
     args = parser.parse_args(argv)
     sys.path.insert(0, str(TESTS))
     import independent_posts as ip
@@ -61,9 +63,9 @@ def main(argv: list[str] | None = None) -> int:
     tally: dict[tuple[float, float], list[bool]] = {}
     print(
         "| R px | appearance | rho pi b^2 | true posts | recall of findable | precision | "
-        "RMS px isolated / neighbour | corrected count | area vs union | CPU s | short |"
+        "RMS px isolated / neighbour | corrected count | area vs union | b px | CPU s | short |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for radius in args.radii:
         size = picture_size(radius, ip.R_PX)
         for name in names:
@@ -71,9 +73,8 @@ def main(argv: list[str] | None = None) -> int:
                 seed = 7000 + int(radius) * 10 + int(rho * 100)
                 truth = ip.render(name, rho, size, seed, radius=radius)
                 cpu = time.process_time()
-                result = segment_posts(
-                    truth.image, ip.PIXEL_UM, radius * ip.PIXEL_UM, progress=False
-                )
+                b_um = None if args.fit_radius else radius * ip.PIXEL_UM
+                result = segment_posts(truth.image, ip.PIXEL_UM, b_um, progress=False)
                 cpu = time.process_time() - cpu
                 numbers = ip.score(truth, result)
                 missed = shortfalls(numbers, rho)
@@ -83,7 +84,8 @@ def main(argv: list[str] | None = None) -> int:
                     f"{numbers['recall_findable']:.4f} | {numbers['precision']:.4f} | "
                     f"{numbers['rms_isolated']:.3f} / {numbers['rms_neighboured']:.3f} | "
                     f"{100 * numbers['count_error']:+.1f}% | "
-                    f"{100 * numbers['area_error_vs_union']:+.1f}% | {cpu:.1f} | "
+                    f"{100 * numbers['area_error_vs_union']:+.1f}% | "
+                    f"{result.b_um / ip.PIXEL_UM:.2f} | {cpu:.1f} | "
                     f"{'; '.join(missed) or '-'} |",
                     flush=True,
                 )

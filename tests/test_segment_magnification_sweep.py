@@ -40,7 +40,7 @@ def test_shortfalls_name_each_missed_target(sweep):
 
 
 def test_one_case_prints_its_row_and_the_tally(sweep, capsys):
-    argv = ["--radii", "5", "--densities", "0.1", "--appearances", "tanh-sharp"]
+    argv = ["--radii", "5", "--densities", "0.1", "--appearances", "tanh-sharp", "--fit-radius"]
     assert sweep.main(argv) == 0
     printed = capsys.readouterr().out
     assert "| 5 | tanh-sharp | 0.1 |" in printed
