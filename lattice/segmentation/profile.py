@@ -128,7 +128,8 @@ def learn_profile(
     bins, residual, owners = bins[order], residual[order], owners[order]
     edges = np.searchsorted(bins, np.arange(n_bins + 1))
     for b in range(n_bins):
-        # the interior keeps its own bins: no decision reads it (Crop's deep interior)
+        # the interior (nearer than R - 2 px) keeps its own bins: widened, they moved the
+        # decisions on 512^2 grid pictures of R = 8.7 px whose edge bins hold enough
         widen = MAX_WIDEN if b * PROFILE_STEP >= radius - WIDEN_INSIDE else 0
         low, high = _filled_window(edges, owners, b, widen)
         if high > low:
@@ -151,7 +152,7 @@ def _filled_window(
     edges: np.ndarray, owners: np.ndarray, b: int, widen: int = MAX_WIDEN
 ) -> tuple[int, int]:
     """The bins ``low..high - 1`` whose pixels give bin ``b``'s median: ``b`` alone when it
-    holds ``MIN_PIXELS_PER_BIN``, else ``b`` and up to ``MAX_WIDEN`` bins on each side
+    holds ``MIN_PIXELS_PER_BIN``, else ``b`` and up to ``widen`` bins on each side
     until they hold as many pixels of ``MIN_WINDOW_POSTS`` posts or more (``owners``: each
     pixel's post, in bin order); none: ``(b, b)``, no correction.
 
