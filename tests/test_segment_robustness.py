@@ -123,6 +123,19 @@ def test_small_dense_posts_learn_a_profile_beside_their_neighbours(name):
     assert abs(numbers["count_error"]) <= 0.03, numbers
 
 
+@pytest.mark.parametrize("name", ["halo", "erf-wide"])
+def test_fitted_radius_is_read_on_the_edges(name):
+    # b not given (rollers lattice without --post-radius-um): the blurred-disc fit gave
+    # 9.02 / 8.94 px for 8.70 (halo, erf-wide at rho pi b^2 = 0.1), and the area estimate,
+    # read at that radius, +7.7 / +5.7 %; read on the edges, 8.72 / 8.78 px
+    truth = ip.render(name, 0.1, 512, seed=7090, radius=8.7)
+    result = segment_posts(truth.image, ip.PIXEL_UM, progress=False)
+    numbers = ip.score(truth, result)
+    assert result.b_um / ip.PIXEL_UM == pytest.approx(8.7, rel=0.015), result.info
+    assert abs(result.info["radius_model_px"] - 8.7) > 0.2  # the model's own radius was off
+    assert abs(numbers["area_error_vs_union"]) <= 0.02, numbers
+
+
 GRID_SIZE = 512
 GRID_DENSITIES = (0.1, 0.3, 0.45, 0.75, 1.1)
 GRID_APPEARANCES = (*ip.APPEARANCES, "movie-median")

@@ -100,7 +100,8 @@ def measured_edge_level(
     sigma: float,
     plain: np.ndarray | None = None,
     pixels=None,
-) -> tuple[float, int]:
+    with_slope: bool = False,
+) -> tuple:
     """The coverage the picture's posts show at distance ``radius`` from their centres,
     read on the picture (NaN and 0 pixels where fewer than ``MIN_LEVEL_PIXELS`` show it).
 
@@ -117,7 +118,7 @@ def measured_edge_level(
     0.4645, for 0.4904 on the true discs; 0.4914 here).
     """
     if len(centres) < 2:
-        return math.nan, 0
+        return (math.nan, math.nan, 0) if with_slope else (math.nan, 0)
     if plain is None:
         plain = exact_model.picture_model(centres, radius, sigma, coverage.shape)
     if pixels is None:
@@ -125,7 +126,9 @@ def measured_edge_level(
     offset = pixels.nearest - radius
     alone = (np.abs(offset) < 1.0) & (pixels.second > radius + 3.0 * sigma + 2.0)
     if alone.sum() < MIN_LEVEL_PIXELS:
-        return math.nan, int(alone.sum())
+        return (
+            (math.nan, math.nan, int(alone.sum())) if with_slope else (math.nan, int(alone.sum()))
+        )
     offset, owner, towards = offset[alone], pixels.owner[alone], pixels.towards[alone]
     values = coverage[pixels.rows[alone], pixels.cols[alone]]
     cubic = np.column_stack([np.ones_like(offset), offset, offset**2, offset**3])
@@ -137,8 +140,39 @@ def measured_edge_level(
     values, cubic = _level_fit_arrays(
         offset[kept], owner[kept], towards[kept], values[kept], cubic[kept], len(centres)
     )
-    level = float(np.linalg.lstsq(cubic, values, rcond=None)[0][0])
-    return level, int(alone.sum())
+    coefficients = np.linalg.lstsq(cubic, values, rcond=None)[0]
+    if with_slope:
+        return float(coefficients[0]), float(coefficients[1]), int(alone.sum())
+    return float(coefficients[0]), int(alone.sum())
+
+
+def edge_radius(
+    coverage: np.ndarray,
+    centres: np.ndarray,
+    radius: float,
+    sigma: float,
+    convolved_fraction: float,
+) -> float:
+    """The post radius read on the picture's lone edges, for a radius that was fitted.
+
+    The radius where the edges show the level of a post's edge: 0.5 for an edge drawn from
+    the distance to the post (a resist wall, an erf or tanh profile), the blurred disc's
+    own level at its radius (:func:`edge_level`, below 0.5 by the curvature) for a
+    convolved one, mixed by ``convolved_fraction`` (``f`` of :func:`threshold_bias`). One
+    Newton step from ``radius`` on the cubic of :func:`measured_edge_level` (at most 1 px);
+    ``radius`` where too few pixels show the level or ``f`` is unknown.
+
+    The blurred-disc fit's radius takes up the posts' departure from that model: on the
+    independent renderer at R = 8.7 px, b fitted, halo 8.63-9.02 px, erf-wide 8.59-8.94,
+    two-blur-rim 8.64-8.86 over rho pi b^2 0.1-1.1; read on the edges 8.61-8.72, 8.70-8.78,
+    8.68-8.75 (domed 8.44-8.54 -> 8.50), and the covered fraction, thresholded at the level
+    the picture shows at the radius, follows (halo 0.1: area +7.7 % -> within 2 %).
+    """
+    level, slope, _ = measured_edge_level(coverage, centres, radius, sigma, with_slope=True)
+    if not (math.isfinite(level) and slope < 0.0 and math.isfinite(convolved_fraction)):
+        return radius
+    target = 0.5 + convolved_fraction * (edge_level(radius, sigma, None) - 0.5)
+    return radius + float(np.clip((level - target) / -slope, -1.0, 1.0))
 
 
 def _level_fit_arrays(offset, owner, towards, values, cubic, n_discs):

@@ -44,7 +44,7 @@ import numpy as np
 from rollers.lattice.segmentation import exact_model, exact_stage
 from rollers.lattice.segmentation import fast_kernels as model
 from rollers.lattice.segmentation import hidden as hidden_posts
-from rollers.lattice.segmentation.area import covered_area
+from rollers.lattice.segmentation.area import covered_area, edge_radius
 from rollers.lattice.segmentation.fast_fit import (
     ADD_FRACTION,
     proposals,
@@ -385,6 +385,11 @@ def _fit_discs(
     info["noise"] = noise
     sigma = info.get("psf_sigma") or exact_model.fit_psf_sigma(coverage, centres, radius)
     covered = covered_area(coverage, centres, radius, sigma, profile)
+    if estimate_radius and len(centres) >= 2:
+        # b fitted: the blurred-disc model's radius reads the posts' departure from it
+        info["radius_model_px"] = radius
+        radius = edge_radius(coverage, centres, radius, sigma, covered.convolved_fraction)
+        covered = covered_area(coverage, centres, radius, sigma, profile)
     level = covered.level
     info["edge_level"] = level
     info["edge_level_model"] = covered.model_level
