@@ -115,7 +115,8 @@ def measured_edge_level(
     was 0.483 on the found discs for 0.4767 on the true ones; 0.480 here). The model's
     level (:func:`edge_level`) needs the posts that only one post reaches to learn the
     profile, which a dense picture lacks (512^2 at rho pi b^2 = 1.1, an erf edge of 1.7 px:
-    0.4645, for 0.4904 on the true discs; 0.4914 here).
+    0.4645, for 0.4904 on the true discs; 0.4914 here). ``with_slope``: ``(level, slope,
+    pixels)``, the cubic's slope at ``radius`` (coverage per px) too (:func:`edge_radius`).
     """
     if len(centres) < 2:
         return (math.nan, math.nan, 0) if with_slope else (math.nan, 0)
