@@ -100,8 +100,7 @@ def measured_edge_level(
     sigma: float,
     plain: np.ndarray | None = None,
     pixels=None,
-    with_slope: bool = False,
-) -> tuple:
+) -> tuple[float, int]:
     """The coverage the picture's posts show at distance ``radius`` from their centres,
     read on the picture (NaN and 0 pixels where fewer than ``MIN_LEVEL_PIXELS`` show it).
 
@@ -115,11 +114,17 @@ def measured_edge_level(
     was 0.483 on the found discs for 0.4767 on the true ones; 0.480 here). The model's
     level (:func:`edge_level`) needs the posts that only one post reaches to learn the
     profile, which a dense picture lacks (512^2 at rho pi b^2 = 1.1, an erf edge of 1.7 px:
-    0.4645, for 0.4904 on the true discs; 0.4914 here). ``with_slope``: ``(level, slope,
-    pixels)``, the cubic's slope at ``radius`` (coverage per px) too (:func:`edge_radius`).
+    0.4645, for 0.4904 on the true discs; 0.4914 here).
     """
+    cubic, n_pixels = _edge_cubic(coverage, centres, radius, sigma, plain, pixels)
+    return (math.nan if cubic is None else float(cubic[0])), n_pixels
+
+
+def _edge_cubic(coverage, centres, radius, sigma, plain=None, pixels=None):
+    """The coefficients of :func:`measured_edge_level`'s cubic in ``d - R`` (None where
+    too few pixels show the edge) and the number of lone edge pixels."""
     if len(centres) < 2:
-        return (math.nan, math.nan, 0) if with_slope else (math.nan, 0)
+        return None, 0
     if plain is None:
         plain = exact_model.picture_model(centres, radius, sigma, coverage.shape)
     if pixels is None:
@@ -127,9 +132,7 @@ def measured_edge_level(
     offset = pixels.nearest - radius
     alone = (np.abs(offset) < 1.0) & (pixels.second > radius + 3.0 * sigma + 2.0)
     if alone.sum() < MIN_LEVEL_PIXELS:
-        return (
-            (math.nan, math.nan, int(alone.sum())) if with_slope else (math.nan, int(alone.sum()))
-        )
+        return None, int(alone.sum())
     offset, owner, towards = offset[alone], pixels.owner[alone], pixels.towards[alone]
     values = coverage[pixels.rows[alone], pixels.cols[alone]]
     cubic = np.column_stack([np.ones_like(offset), offset, offset**2, offset**3])
@@ -141,10 +144,7 @@ def measured_edge_level(
     values, cubic = _level_fit_arrays(
         offset[kept], owner[kept], towards[kept], values[kept], cubic[kept], len(centres)
     )
-    coefficients = np.linalg.lstsq(cubic, values, rcond=None)[0]
-    if with_slope:
-        return float(coefficients[0]), float(coefficients[1]), int(alone.sum())
-    return float(coefficients[0]), int(alone.sum())
+    return np.linalg.lstsq(cubic, values, rcond=None)[0], int(alone.sum())
 
 
 def edge_radius(
@@ -169,9 +169,10 @@ def edge_radius(
     8.68-8.75 (domed 8.44-8.54 -> 8.50), and the covered fraction, thresholded at the level
     the picture shows at the radius, follows (halo 0.1: area +7.7 % -> within 2 %).
     """
-    level, slope, _ = measured_edge_level(coverage, centres, radius, sigma, with_slope=True)
-    if not (math.isfinite(level) and slope < 0.0 and math.isfinite(convolved_fraction)):
+    cubic, _ = _edge_cubic(coverage, centres, radius, sigma)
+    if cubic is None or not (cubic[1] < 0.0 and math.isfinite(convolved_fraction)):
         return radius
+    level, slope = float(cubic[0]), float(cubic[1])
     target = 0.5 + convolved_fraction * (edge_level(radius, sigma, None) - 0.5)
     return radius + float(np.clip((level - target) / -slope, -1.0, 1.0))
 
