@@ -25,24 +25,6 @@ TESTS = Path(__file__).resolve().parents[1] / "tests"
 DENSITIES = (0.1, 0.3, 0.45, 0.75, 1.1)
 
 
-def shortfalls(numbers: dict, rho_pi_b2: float) -> list[str]:
-    """The issue's targets that ``numbers`` (of ``independent_posts.score``) miss."""
-    missed = []
-    if numbers["precision"] < 0.99:
-        missed.append(f"precision {numbers['precision']:.4f}")
-    if numbers["recall_findable"] < (0.99 if rho_pi_b2 <= 0.45 else 0.95):
-        missed.append(f"recall {numbers['recall_findable']:.4f}")
-    if not numbers["rms_isolated"] <= 0.15:
-        missed.append(f"RMS isolated {numbers['rms_isolated']:.3f} px")
-    if not numbers["rms_neighboured"] <= 0.75:
-        missed.append(f"RMS with a neighbour {numbers['rms_neighboured']:.3f} px")
-    if not abs(numbers["count_error"]) <= 0.03:
-        missed.append(f"corrected count {100 * numbers['count_error']:+.1f}%")
-    if not abs(numbers["area_error_vs_union"]) <= 0.02:
-        missed.append(f"area {100 * numbers['area_error_vs_union']:+.1f}%")
-    return missed
-
-
 def picture_size(radius_px: float, grid_radius_px: float) -> int:
     """The side (a multiple of 64, >= 256) holding about the posts of a 512^2 grid picture."""
     return max(256, round(512 * radius_px / grid_radius_px / 64) * 64)
@@ -77,7 +59,7 @@ def main(argv: list[str] | None = None) -> int:
                 result = segment_posts(truth.image, ip.PIXEL_UM, b_um, progress=False)
                 cpu = time.process_time() - cpu
                 numbers = ip.score(truth, result)
-                missed = shortfalls(numbers, rho)
+                missed = ip.shortfalls(numbers, rho)
                 tally.setdefault((radius, rho), []).append(not missed)
                 print(
                     f"| {radius:g} | {name} | {rho} | {numbers['n_true']} | "

@@ -402,6 +402,28 @@ def score(truth: Truth, segmentation) -> dict:
     }
 
 
+def shortfalls(numbers: dict, rho_pi_b2: float, area_key: str = "area_error_vs_union") -> list:
+    """The targets of issue 16 that ``numbers`` (of :func:`score`) miss, each named with
+    its figure: precision >= 0.99; recall of the findable posts >= 0.99 up to
+    rho pi b^2 = 0.45, >= 0.95 above; centre RMS <= 0.15 px for isolated posts (none: not
+    judged) and <= 0.75 px with a neighbour within 2b; corrected count within 3 % and
+    ``area_key`` within 2 % of the truth."""
+    missed = []
+    if not numbers["precision"] >= 0.99:
+        missed.append(f"precision {numbers['precision']:.4f}")
+    if not numbers["recall_findable"] >= (0.99 if rho_pi_b2 <= 0.45 else 0.95):
+        missed.append(f"recall {numbers['recall_findable']:.4f}")
+    if not (math.isnan(numbers["rms_isolated"]) or numbers["rms_isolated"] <= 0.15):
+        missed.append(f"RMS isolated {numbers['rms_isolated']:.3f} px")
+    if not numbers["rms_neighboured"] <= 0.75:
+        missed.append(f"RMS with a neighbour {numbers['rms_neighboured']:.3f} px")
+    if not abs(numbers["count_error"]) <= 0.03:
+        missed.append(f"corrected count {100 * numbers['count_error']:+.1f}%")
+    if not abs(numbers[area_key]) <= 0.02:
+        missed.append(f"area {100 * numbers[area_key]:+.1f}%")
+    return missed
+
+
 def with_settings(appearance: Appearance | str, **changes) -> Appearance:
     """An appearance with other renderer settings (fresh pictures of the same kind)."""
     if isinstance(appearance, str):

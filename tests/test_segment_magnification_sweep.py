@@ -19,7 +19,9 @@ def test_pictures_hold_about_the_grid_s_posts(sweep):
     assert sweep.picture_size(24.0, 8.7) == 1408
 
 
-def test_shortfalls_name_each_missed_target(sweep):
+def test_shortfalls_name_each_missed_target():
+    import independent_posts as ip
+
     good = {
         "precision": 0.995,
         "recall_findable": 0.992,
@@ -28,15 +30,20 @@ def test_shortfalls_name_each_missed_target(sweep):
         "count_error": -0.01,
         "area_error_vs_union": 0.005,
     }
-    assert sweep.shortfalls(good, 0.45) == []
-    assert sweep.shortfalls({**good, "recall_findable": 0.96}, 1.1) == []  # 0.95 above 0.45
+    assert ip.shortfalls(good, 0.45) == []
+    assert ip.shortfalls({**good, "recall_findable": 0.96}, 1.1) == []  # 0.95 above 0.45
     bad = {**good, "precision": 0.98, "recall_findable": 0.96, "count_error": 0.05}
-    assert sweep.shortfalls(bad, 0.45) == [
+    assert ip.shortfalls(bad, 0.45) == [
         "precision 0.9800",
         "recall 0.9600",
         "corrected count +5.0%",
     ]
-    assert sweep.shortfalls({**good, "rms_isolated": float("nan")}, 0.1) == ["RMS isolated nan px"]
+    # no isolated post (a dense picture): that RMS is not judged, as in the grid test
+    assert ip.shortfalls({**good, "rms_isolated": float("nan")}, 0.1) == []
+    assert ip.shortfalls({**good, "rms_isolated": 0.2, "area_error_vs_union": 0.03}, 0.1) == [
+        "RMS isolated 0.200 px",
+        "area +3.0%",
+    ]
 
 
 def test_one_case_prints_its_row_and_the_tally(sweep, capsys):

@@ -21,8 +21,6 @@ docs/segmentation_robustness.md).
 
 from __future__ import annotations
 
-import math
-
 import independent_posts as ip
 import pytest
 from rollers.lattice.segmentation import segment_posts
@@ -81,15 +79,10 @@ def _print(key, numbers: dict) -> None:
 
 
 def _check(numbers: dict, rho_pi_b2: float, area_key: str) -> None:
-    assert numbers["precision"] >= 0.99, numbers
-    # recall of the posts a picture shows (>= 3% of their edge; the raw recall, printed,
+    # recall is of the posts a picture shows (>= 3% of their edge; the raw recall, printed,
     # cannot pass the ceiling set by the posts hidden whole)
-    assert numbers["recall_findable"] >= (0.99 if rho_pi_b2 <= 0.45 else 0.95), numbers
-    if not math.isnan(numbers["rms_isolated"]):
-        assert numbers["rms_isolated"] <= 0.15, numbers
-    assert numbers["rms_neighboured"] <= 0.75, numbers
-    assert abs(numbers["count_error"]) <= 0.03, numbers
-    assert abs(numbers[area_key]) <= 0.02, numbers
+    missed = ip.shortfalls(numbers, rho_pi_b2, area_key)
+    assert not missed, (missed, numbers)
 
 
 @pytest.mark.parametrize(("name", "rho_pi_b2", "seed"), FAST_CASES)
