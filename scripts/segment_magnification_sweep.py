@@ -7,16 +7,20 @@ the fitter) with posts of each ``--radii`` on a square picture holding about as 
 as the grid's 512^2 (at least 256^2), segments them with ``b`` given (``--fit-radius``:
 fitted, as ``rollers lattice`` does without ``--post-radius-um``), and prints one markdown
 row per case with the issue's targets checked (the cases short of one name it) and, last,
-how many cases meet every target per radius and density.
+how many cases meet every target per radius and density. ``--snr`` draws every appearance
+with that post step over the noise sigma instead of its own (20): the posts and the noise
+pattern stay those of the default run, only the noise amplitude changes.
 
 Run::
 
     .venv/bin/python scripts/segment_magnification_sweep.py --radii 5 16 24 [--fit-radius]
+    .venv/bin/python scripts/segment_magnification_sweep.py --radii 8.7 --snr 10
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 import time
 from pathlib import Path
@@ -36,7 +40,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--densities", type=float, nargs="+", default=list(DENSITIES))
     parser.add_argument("--appearances", nargs="+", default=None, help="default: all")
     parser.add_argument("--fit-radius", action="store_true", help="b not given: fitted")
+    parser.add_argument(
+        "--snr", type=float, default=None, help="post step / noise sigma (default: 20)"
+    )
     args = parser.parse_args(argv)
+    if args.snr is not None and not args.snr > 0:
+        parser.error(f"--snr must be > 0, got {args.snr}")
     sys.path.insert(0, str(TESTS))
     import independent_posts as ip
     from rollers.lattice.segmentation import segment_posts
@@ -53,7 +62,10 @@ def main(argv: list[str] | None = None) -> int:
         for name in names:
             for rho in args.densities:
                 seed = 7000 + int(radius) * 10 + int(rho * 100)
-                truth = ip.render(name, rho, size, seed, radius=radius)
+                appearance = ip.APPEARANCES[name]
+                if args.snr is not None:
+                    appearance = dataclasses.replace(appearance, snr=args.snr)
+                truth = ip.render(appearance, rho, size, seed, radius=radius)
                 cpu = time.process_time()
                 b_um = None if args.fit_radius else radius * ip.PIXEL_UM
                 result = segment_posts(truth.image, ip.PIXEL_UM, b_um, progress=False)

@@ -52,3 +52,27 @@ def test_one_case_prints_its_row_and_the_tally(sweep, capsys):
     printed = capsys.readouterr().out
     assert "| 5 | tanh-sharp | 0.1 |" in printed
     assert "R 5 px, rho pi b^2 0.1: 1 of 1 meet every target" in printed
+
+
+def test_snr_changes_only_the_noise_amplitude():
+    """``--snr`` keeps the posts and the noise pattern of the default run (the docstring)."""
+    import dataclasses
+
+    import independent_posts as ip
+    import numpy as np
+
+    base = ip.APPEARANCES["gaussian-blur"]
+
+    def picture(snr):
+        return ip.render(dataclasses.replace(base, snr=snr), 0.1, 256, seed=11).image
+
+    clean = picture(1e12)
+    np.testing.assert_allclose(picture(10.0) - clean, 2.0 * (picture(20.0) - clean), atol=1e-9)
+    assert np.std(picture(20.0) - clean) > 0.1  # there is noise to scale
+
+
+def test_snr_must_be_positive(sweep, capsys):
+    with pytest.raises(SystemExit) as stop:
+        sweep.main(["--snr", "0"])
+    assert stop.value.code == 2
+    assert "--snr must be > 0, got 0.0" in capsys.readouterr().err
