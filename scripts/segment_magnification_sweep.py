@@ -6,7 +6,8 @@ renders the grid's appearances (``tests/independent_posts.py``, which shares no 
 the fitter) with posts of each ``--radii`` on a square picture holding about as many posts
 as the grid's 512^2 (at least 256^2), segments them with ``b`` given (``--fit-radius``:
 fitted, as ``rollers lattice`` does without ``--post-radius-um``), and prints one markdown
-row per case with the issue's targets checked (the cases short of one name it) and, last,
+row per case with the issue's targets checked (the cases short of one name it), the
+self-check's verdict on count against area (``densities_agree``), and, last,
 how many cases meet every target per radius and density. ``--snr`` draws every appearance
 with that post step over the noise sigma instead of its own (20): the posts and the noise
 pattern stay those of the default run, only the noise amplitude changes.
@@ -51,12 +52,14 @@ def main(argv: list[str] | None = None) -> int:
     from rollers.lattice.segmentation import segment_posts
 
     names = args.appearances or list(ip.APPEARANCES)
-    tally: dict[tuple[float, float], list[bool]] = {}
+    # per radius and density: (every target met, count short, self-check disagreed)
+    tally: dict[tuple[float, float], list[tuple[bool, bool, bool]]] = {}
     print(
         "| R px | appearance | rho pi b^2 | true posts | recall of findable | precision | "
-        "RMS px isolated / neighbour | corrected count | area vs union | b px | CPU s | short |"
+        "RMS px isolated / neighbour | corrected count | area vs union | self-check | b px | "
+        "CPU s | short |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for radius in args.radii:
         size = picture_size(radius, ip.R_PX)
         for name in names:
@@ -72,20 +75,29 @@ def main(argv: list[str] | None = None) -> int:
                 cpu = time.process_time() - cpu
                 numbers = ip.score(truth, result)
                 missed = ip.shortfalls(numbers, rho)
-                tally.setdefault((radius, rho), []).append(not missed)
+                count_short = any(m.startswith("corrected count") for m in missed)
+                tally.setdefault((radius, rho), []).append(
+                    (not missed, count_short, not result.densities_agree)
+                )
                 print(
                     f"| {radius:g} | {name} | {rho} | {numbers['n_true']} | "
                     f"{numbers['recall_findable']:.4f} | {numbers['precision']:.4f} | "
                     f"{numbers['rms_isolated']:.3f} / {numbers['rms_neighboured']:.3f} | "
                     f"{100 * numbers['count_error']:+.1f}% | "
                     f"{100 * numbers['area_error_vs_union']:+.1f}% | "
+                    f"{'agree' if result.densities_agree else 'DISAGREE'} | "
                     f"{result.b_um / ip.PIXEL_UM:.2f} | {cpu:.1f} | "
                     f"{'; '.join(missed) or '-'} |",
                     flush=True,
                 )
-    for (radius, rho), passed in sorted(tally.items()):
+    for (radius, rho), cases in sorted(tally.items()):
+        passed = sum(case[0] for case in cases)
+        short = [case[2] for case in cases if case[1]]
+        others = [case[2] for case in cases if not case[1]]
         print(
-            f"R {radius:g} px, rho pi b^2 {rho}: {sum(passed)} of {len(passed)} meet every target"
+            f"R {radius:g} px, rho pi b^2 {rho}: {passed} of {len(cases)} meet every target; "
+            f"corrected count short in {len(short)}, the self-check disagreeing in "
+            f"{sum(short)} of them and in {sum(others)} of the others"
         )
     return 0
 

@@ -50,8 +50,12 @@ def test_one_case_prints_its_row_and_the_tally(sweep, capsys):
     argv = ["--radii", "5", "--densities", "0.1", "--appearances", "tanh-sharp", "--fit-radius"]
     assert sweep.main(argv) == 0
     printed = capsys.readouterr().out
-    assert "| 5 | tanh-sharp | 0.1 |" in printed
-    assert "R 5 px, rho pi b^2 0.1: 1 of 1 meet every target" in printed
+    row = next(line for line in printed.splitlines() if line.startswith("| 5 | tanh-sharp |"))
+    assert row.split(" | ")[9] == "agree"  # count and area agree on a case meeting every target
+    assert (
+        "R 5 px, rho pi b^2 0.1: 1 of 1 meet every target; corrected count short in 0, "
+        "the self-check disagreeing in 0 of them and in 0 of the others"
+    ) in printed
 
 
 def test_snr_changes_only_the_noise_amplitude():
