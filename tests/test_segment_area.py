@@ -3,13 +3,18 @@ on pictures with a known union: a convolution fills the corners where posts over
 distance-drawn edge does not; the estimator must tell them apart on the true discs, on
 discs with centre errors, and on the discs that ``segment_posts`` fits."""
 
+import dataclasses
 import math
 
 import independent_posts as ip
 import numpy as np
 import pytest
 from rollers.lattice.segmentation import segment_posts
-from rollers.lattice.segmentation.area import measured_edge_level, threshold_bias
+from rollers.lattice.segmentation.area import (
+    measured_edge_level,
+    noise_crossing_bias,
+    threshold_bias,
+)
 from rollers.simulate.post_image import poisson_post_picture
 from scipy import ndimage
 
@@ -197,3 +202,34 @@ def test_area_table(kind, rho_pi_b2, size, seed):
     )
     if rho_pi_b2 == 1.1:
         assert after == pytest.approx(truth_union, rel=0.01)
+
+
+def test_noise_crossing_bias_is_the_expected_excess():
+    """Free pixels at 0, posts at 1, noise of 0.2 on the free and 0.25 on the posts: the
+    excess is Phi(-0.5 / 0.2) (1 - c) - Phi(-0.5 / 0.25) c, and what the picture shows."""
+    model = np.zeros((256, 256))
+    model[:64, :128] = 1.0  # covered fraction c = 1/8
+    rng = np.random.default_rng(5)
+    noise = np.where(model > 0.5, 0.25, 0.2) * rng.standard_normal(model.shape)
+    picture = model + noise
+    c = 0.125
+    expected = (
+        0.5 * math.erfc(2.5 / math.sqrt(2)) * (1 - c) - 0.5 * math.erfc(2.0 / math.sqrt(2)) * c
+    )
+    measured = noise_crossing_bias(picture, model, 0.5)
+    assert measured == pytest.approx(expected, abs=5e-4)
+    shown = np.mean(picture > 0.5) - np.mean(model > 0.5)
+    assert measured == pytest.approx(shown, abs=1.5e-3)  # 3 binomial sigmas of 65536 pixels
+    assert noise_crossing_bias(model, model, 0.5) == 0.0  # no noise, no excess
+
+
+@pytest.mark.parametrize("kind", ["gaussian-blur", "halo"])
+def test_noisy_sparse_picture_gives_the_union(kind):
+    """A post step of 5 noise sigmas at rho pi b^2 = 0.1: without the noise term the area
+    estimate was +6.6 to +9.9 % on these pictures (seeds 41, 42; the noise term ~0.007)."""
+    appearance = dataclasses.replace(ip.APPEARANCES[kind], snr=5.0)
+    truth = ip.render(appearance, 0.1, 384, seed=41)
+    result = segment_posts(truth.image, ip.PIXEL_UM, ip.B_UM, progress=False)
+    union = -math.log1p(-truth.covered_fraction)
+    assert result.info["covered_noise_bias"] > 0.004
+    assert result.rho_pi_b2_covered == pytest.approx(union, rel=0.02)

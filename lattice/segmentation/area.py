@@ -63,6 +63,9 @@ class CoveredArea:
     unfreed_fraction : float
         ``f`` by the plain regression, before the disc errors are taken out (the first
         estimator, for comparison: biased towards 1 on fitted discs).
+    noise_bias : float
+        Covered fraction that the picture's noise adds to the level set
+        (:func:`noise_crossing_bias`), to subtract as well.
     """
 
     level: float
@@ -72,6 +75,7 @@ class CoveredArea:
     level_pixels: int
     blur_excess: float = math.nan
     unfreed_fraction: float = math.nan
+    noise_bias: float = 0.0
 
 
 def covered_area(
@@ -85,12 +89,49 @@ def covered_area(
     area, plain = _union_maps(centres, radius, sigma, coverage.shape)
     pixels = _EdgePixels.of(plain, centres, _edge_reach(radius, sigma))
     level, n_pixels = measured_edge_level(coverage, centres, radius, sigma, plain, pixels)
+    blurred = _with_profile(plain, centres, profile)
     bias, fraction, excess, unfreed = _threshold_bias(
-        coverage, centres, radius, sigma, profile, model_level, area, plain, pixels
+        coverage, centres, radius, sigma, blurred, model_level, area, plain, pixels
     )
     if not math.isfinite(level):
         level = model_level
-    return CoveredArea(level, model_level, bias, fraction, n_pixels, excess, unfreed)
+    noise = noise_crossing_bias(coverage, blurred, level)
+    return CoveredArea(level, model_level, bias, fraction, n_pixels, excess, unfreed, noise)
+
+
+def noise_crossing_bias(coverage: np.ndarray, model: np.ndarray, level: float) -> float:
+    """The covered fraction that noise adds to the level set of a picture at ``level``.
+
+    A free pixel reads above the level, or a covered one below it, when its noise crosses
+    the gap; on a picture mostly free the first wins: at a post step of 5 noise sigmas
+    and rho pi b^2 = 0.1, 0.7 % of the free pixels read covered, +7 to +13 % on
+    ``-ln(1 - covered)`` (independent renderer, 13 appearances; at 20 sigmas nothing). The
+    expected excess is ``mean(Phi((m - level) / s(m))) - mean(m > level)`` over the noise-free
+    ``model`` ``m`` (the found discs' blurred union and learned profile), with the noise
+    ``s`` read on the picture's residual from it (1.4826 MAD where ``m < 0.02`` and where
+    ``m > 0.98``; between them linear in ``m``: shot noise differs on posts and free
+    space). 0 where neither region has ``MIN_LEVEL_PIXELS`` pixels.
+    """
+    from scipy.special import ndtr
+
+    residual = coverage - model
+    spreads = []
+    for region in (model < 0.02, model > 0.98):
+        if region.sum() >= MIN_LEVEL_PIXELS:
+            values = residual[region]
+            spreads.append(1.4826 * float(np.median(np.abs(values - np.median(values)))))
+        else:
+            spreads.append(math.nan)
+    free_spread, post_spread = spreads
+    if not math.isfinite(free_spread):
+        free_spread = post_spread
+    if not math.isfinite(post_spread):
+        post_spread = free_spread
+    if not math.isfinite(free_spread):
+        return 0.0
+    spread = free_spread + (post_spread - free_spread) * np.clip(model, 0.0, 1.0)
+    expected = ndtr((model - level) / np.maximum(spread, 1e-12))
+    return float(np.mean(expected) - np.mean(model > level))
 
 
 def measured_edge_level(
@@ -223,8 +264,9 @@ def threshold_bias(
         return 0.0, math.nan
     area, plain = _union_maps(centres, radius, sigma, coverage.shape)
     pixels = _EdgePixels.of(plain, centres, _edge_reach(radius, sigma))
+    blurred = _with_profile(plain, centres, profile)
     bias, fraction, _, _ = _threshold_bias(
-        coverage, centres, radius, sigma, profile, level, area, plain, pixels
+        coverage, centres, radius, sigma, blurred, level, area, plain, pixels
     )
     return bias, fraction
 
@@ -279,16 +321,19 @@ class _EdgePixels:
         return _EdgePixels(*(getattr(self, name)[keep] for name in self.__dataclass_fields__))
 
 
-def _threshold_bias(coverage, centres, radius, sigma, profile, level, area, plain, pixels):
-    height, width = coverage.shape
-    blurred = plain
-    if profile is not None:
-        blurred = (
-            plain
-            + delta_map(
-                exact_model._c(centres), profile.values, profile.step, height, width, 0.0, 0.0
-            )[0]
-        )
+def _with_profile(plain: np.ndarray, centres: np.ndarray, profile) -> np.ndarray:
+    """The blurred union plus the picture's learned profile of its nearest disc."""
+    if profile is None:
+        return plain
+    height, width = plain.shape
+    return (
+        plain
+        + delta_map(exact_model._c(centres), profile.values, profile.step, height, width, 0, 0)[0]
+    )
+
+
+def _threshold_bias(coverage, centres, radius, sigma, blurred, level, area, plain, pixels):
+    """:func:`threshold_bias` on its maps, ``blurred`` holding the learned profile."""
     # outside every disc only: inside, the picture's own interior (domed, dark-centred,
     # the higher of two overlapping posts) departs from both models
     out = pixels.subset(pixels.nearest > radius)

@@ -136,7 +136,8 @@ def build_result(
     rho = float(inside.sum()) / area
     thresholded = float(np.mean(coverage > fit.get("edge_level", 0.5)))
     blur_bias = float(fit.get("info", {}).get("covered_blur_bias", 0.0))
-    covered = min(max(thresholded - blur_bias, 0.0), 1.0)
+    noise_bias = float(fit.get("info", {}).get("covered_noise_bias", 0.0))
+    covered = min(max(thresholded - blur_bias - noise_bias, 0.0), 1.0)
     keep = np.ones(len(centres), bool) if keep_outside else inside
     rho_pi_b2 = rho * math.pi * b_um**2
     # the picture's border hides posts too (their edge shown beyond it): k(phi) R P / A

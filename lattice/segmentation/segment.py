@@ -395,6 +395,7 @@ def _fit_discs(
     info["edge_level_model"] = covered.model_level
     info["edge_level_pixels"] = covered.level_pixels
     info["covered_blur_bias"] = covered.bias
+    info["covered_noise_bias"] = covered.noise_bias
     info["convolved_fraction"] = covered.convolved_fraction
     info["convolved_fraction_unfreed"] = covered.unfreed_fraction
     info["covered_blur_excess"] = covered.blur_excess
