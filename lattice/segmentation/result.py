@@ -31,9 +31,11 @@ class Segmentation:
         level that a single post of this picture shows at its radius ``b`` (read on the
         picture's lone edges, :func:`~.area.measured_edge_level`; ~0.5 for a blurred disc),
         less the excess that blur gives such a level set where posts overlap, measured on
-        the model of the found discs (:func:`~.area.threshold_bias`; the fraction
-        before it is ``lattice.meta["covered_fraction_thresholded"]``). The level set of a
-        post is then its disc, whatever its interior (domed, dark-centred) or its halo.
+        the model of the found discs (:func:`~.area.threshold_bias`), and less the pixels
+        that noise carries across the level (:func:`~.area.noise_crossing_bias`; the
+        fraction before both is ``lattice.meta["covered_fraction_thresholded"]``). The
+        level set of a post is then its disc, whatever its interior (domed, dark-centred)
+        or its halo.
     rho_pi_b2_covered : float
         ``-ln(1 - covered_fraction)``: the second estimate of ``rho pi b^2``, exact on
         average for Poisson posts (paper: posts placed uniformly at random).
