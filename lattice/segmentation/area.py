@@ -21,6 +21,7 @@ from rollers.lattice.segmentation import exact_model
 from rollers.lattice.segmentation.flatten import gaussian_blur
 from rollers.lattice.segmentation.profile import delta_map, two_nearest_discs
 from scipy import ndimage
+from scipy.special import ndtr
 
 KINK_REACH = 1.5  # px: pixels where the two nearest posts are this close in distance
 KINK_SUB = 4  # sub-samples per pixel side there
@@ -105,15 +106,13 @@ def noise_crossing_bias(coverage: np.ndarray, model: np.ndarray, level: float) -
     A free pixel reads above the level, or a covered one below it, when its noise crosses
     the gap; on a picture mostly free the first wins: at a post step of 5 noise sigmas
     and rho pi b^2 = 0.1, 0.7 % of the free pixels read covered, +7 to +13 % on
-    ``-ln(1 - covered)`` (independent renderer, 13 appearances; at 20 sigmas nothing). The
+    ``-ln(1 - covered)`` (independent renderer, 13 appearances; at 20 sigmas <= 0.2 %). The
     expected excess is ``mean(Phi((m - level) / s(m))) - mean(m > level)`` over the noise-free
     ``model`` ``m`` (the found discs' blurred union and learned profile), with the noise
     ``s`` read on the picture's residual from it (1.4826 MAD where ``m < 0.02`` and where
     ``m > 0.98``; between them linear in ``m``: shot noise differs on posts and free
     space). 0 where neither region has ``MIN_LEVEL_PIXELS`` pixels.
     """
-    from scipy.special import ndtr
-
     residual = coverage - model
     spreads = []
     for region in (model < 0.02, model > 0.98):
