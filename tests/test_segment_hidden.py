@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from rollers.lattice.segmentation import segment_posts
 from rollers.lattice.segmentation.hidden import (
+    COUNT_VISIBLE_EDGE,
     MIN_VISIBLE_EDGE,
     TABLE_FRAME,
     TABLE_HIDDEN,
@@ -49,7 +50,9 @@ def test_buried_post_is_hidden():
 
 @pytest.mark.parametrize("rho_pi_b2", [0.45, 1.1])
 def test_table_is_reproduced_by_an_independent_monte_carlo(rho_pi_b2):
-    measured = hidden_fraction_monte_carlo(rho_pi_b2, MIN_VISIBLE_EDGE, n_posts=30_000, seed=7)
+    measured = hidden_fraction_monte_carlo(
+        rho_pi_b2, MIN_VISIBLE_EDGE, n_posts=30_000, seed=7, count_visible=COUNT_VISIBLE_EDGE
+    )
     tabulated = hidden_fraction(rho_pi_b2)
     sigma = math.sqrt(tabulated * (1 - tabulated) / 30_000)
     assert abs(measured - tabulated) < 4 * sigma + 1e-4
@@ -75,7 +78,14 @@ def test_segmentation_reports_raw_and_corrected_count_side_by_side():
     summary = result.summary()
     frame = frame_ratio(picture.image.shape, result.b_um / PIXEL_UM)
     assert result.lattice.meta["frame_ratio"] == pytest.approx(frame)
-    expected, hidden = corrected_rho_pi_b2(result.rho_pi_b2, frame)
+    # the count: the discs inside that show COUNT_VISIBLE_EDGE among all the discs kept
+    radius = result.b_um / PIXEL_UM
+    shown = visible_edge_fractions(result.centers_px, radius)
+    showing = result.inside & (shown >= COUNT_VISIBLE_EDGE)
+    assert result.lattice.meta["n_showing"] == showing.sum() < result.inside.sum()
+    showing_density = result.rho_pi_b2 * showing.sum() / result.inside.sum()
+    assert result.lattice.meta["rho_pi_b2_count_showing"] == pytest.approx(showing_density)
+    expected, hidden = corrected_rho_pi_b2(showing_density, frame)
     assert result.rho_pi_b2_corrected == pytest.approx(expected)
     assert result.rho_pi_b2_corrected > result.rho_pi_b2 and 0.02 < hidden < 0.1
     assert summary["rho_pi_b2_count"] == result.rho_pi_b2
@@ -87,7 +97,9 @@ def test_segmentation_reports_raw_and_corrected_count_side_by_side():
 
 @pytest.mark.parametrize("rho_pi_b2", [0.45, 1.1])
 def test_frame_table_is_reproduced_by_an_independent_monte_carlo(rho_pi_b2):
-    measured = frame_hidden_monte_carlo(rho_pi_b2, MIN_VISIBLE_EDGE, n_posts=30_000, seed=7)
+    measured = frame_hidden_monte_carlo(
+        rho_pi_b2, MIN_VISIBLE_EDGE, n_posts=30_000, seed=7, count_visible=COUNT_VISIBLE_EDGE
+    )
     tabulated = frame_hidden(rho_pi_b2)
     lost = tabulated * 2.0 * 30_000 / 3.0  # posts counted by the Monte Carlo (its docstring)
     assert abs(measured - tabulated) < 4 * tabulated / math.sqrt(lost) + 1e-4
@@ -124,9 +136,26 @@ def test_a_pictures_border_hides_what_the_frame_table_says():
         n = rng.poisson(phi / math.pi * span**2)
         centres = rng.uniform(-3.0, side + 3.0, (n, 2))
         inside = ((centres >= 0.0) & (centres < side)).all(axis=1)
-        bulk, framed = _shown_in_window(centres, radius, 0.0, side)
-        seen = bulk >= MIN_VISIBLE_EDGE
-        lost += int(np.sum(inside & seen & (framed < MIN_VISIBLE_EDGE)))
+        # kept: what shows MIN_VISIBLE_EDGE among all; counted: COUNT_VISIBLE_EDGE among
+        # the kept, in the bulk; lost: counted in the bulk, not inside the window
+        kept = _shown_in_window(centres, radius, 0.0, side)[0] >= MIN_VISIBLE_EDGE
+        bulk, framed = _shown_in_window(centres[kept], radius, 0.0, side)
+        counted = bulk >= COUNT_VISIBLE_EDGE
+        lost += int(np.sum(inside[kept] & counted & (framed < COUNT_VISIBLE_EDGE)))
         total += int(inside.sum())
     expected = frame_hidden(phi) * frame_ratio((side, side), radius) * total
     assert abs(lost - expected) < 4 * math.sqrt(expected), (lost, expected)
+
+
+def test_counting_from_the_keeping_limit_is_the_one_step_fraction():
+    """Two steps with the same limit count what one does (a disc shows at least as much
+    of its edge among fewer discs); a higher counting limit leaves more out."""
+    one = hidden_fraction_monte_carlo(1.1, MIN_VISIBLE_EDGE, n_posts=20_000, seed=3)
+    same = hidden_fraction_monte_carlo(
+        1.1, MIN_VISIBLE_EDGE, n_posts=20_000, seed=3, count_visible=MIN_VISIBLE_EDGE
+    )
+    assert same == pytest.approx(one, abs=1e-12)
+    higher = hidden_fraction_monte_carlo(
+        1.1, MIN_VISIBLE_EDGE, n_posts=20_000, seed=3, count_visible=COUNT_VISIBLE_EDGE
+    )
+    assert higher > one + 0.01

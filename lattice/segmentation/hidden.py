@@ -5,8 +5,8 @@ docs/design.md section 2), so some are covered almost entirely by their neighbou
 whose circumference lies almost wholly inside other posts leaves no edge in the picture
 and is missed by every segmentation, which biases the count low (~4.5% at
 rho pi b^2 = 0.89, ~8% at 1.1). For Poisson discs the expected fraction ``h(phi)`` of
-posts with less than ``MIN_VISIBLE_EDGE`` of their circumference outside every other post
-depends on ``phi = rho pi b^2`` alone; it is tabulated here from a seeded Monte Carlo
+posts that the count leaves out (below) depends on ``phi = rho pi b^2`` alone; it is
+tabulated here from a seeded Monte Carlo
 (:func:`hidden_fraction_monte_carlo`, 200,000 posts in a periodic box per density, seed
 2026; ``tests/test_segment_hidden.py`` reproduces it with an independent seed).
 
@@ -15,25 +15,37 @@ whose exposed edge lies beyond the border shows nothing in the picture. Per unit
 border their number is ``k(phi) rho b`` (:func:`frame_hidden_monte_carlo`, tabulated the
 same way), so a ``W x H`` picture loses the fraction ``k(phi) F`` of its posts,
 ``F = b 2 (W + H) / (W H)`` (:func:`frame_ratio`; 0.07 for 512^2 px at b = 8.7 px, where
-``k F`` is 0.10% at phi = 0.45, 0.29% at 0.75, 0.50% at 1.1).
+``k F`` is 0.13% at phi = 0.45, 0.40% at 0.75, 0.59% at 1.1, by the count below).
 
 The corrected density solves ``phi = phi_count / (1 - h(phi) - k(phi) F)`` (the posts seen
 are the fraction ``1 - h - k F`` of all of them, at the true density ``phi``) by fixed
 point.
 
+The count counts the posts found that show at least ``COUNT_VISIBLE_EDGE`` = 6% of their
+circumference outside every other post found; ``h(phi)`` is the fraction of Poisson posts
+that such a count leaves out, by the same two steps (:func:`hidden_fraction_monte_carlo`
+with ``count_visible``): a post showing less than ``MIN_VISIBLE_EDGE`` = 3% among all is
+kept by no segmentation, and of those kept the ones showing less than 6% among the kept are
+not counted. Posts showing 3-6% are the ones a segmentation finds least often (recall 0.4-0.7
+at rho pi b^2 = 1.1 on tests/test_segment_robustness.py's pictures, 0.995 above 20%), so
+the count does not depend on how many of them it found. At rho pi b^2 = 1.1 on 13
+appearances (512^2, b given), counting from 3% left the corrected count -5.0 to +0.5% at a
+post step of 20 noise sigmas and -6.1 to -1.9% at 10; from 6%, -2.3 to +1.6% and -4.8 to
+-0.4%; from 10%, -0.2 to +5.4% and -1.3 to +2.0% (the discs a segmentation misses among
+3-20% leave their neighbours' edges more exposed, which the Monte Carlo does not see; at
+0.45-0.75 every limit within 3% at 20 sigmas; docs/segmentation_robustness.md, "The
+count").
+
 Assumptions, to state beside every corrected number:
 
 * the posts are Poisson (uniform, independent) discs of one radius ``b``;
-* the segmentation's count (false posts included: they offset part of the misses) equals
-  the number of posts with at least ``MIN_VISIBLE_EDGE`` = 3% of their circumference
-  exposed (an arc of ~0.19 b). The segmentation keeps no disc that shows less of its own
-  edge among the other discs found (:func:`~rollers.lattice.segmentation.segment_posts`),
-  so the limit is its rule, not a constant tuned to its thresholds: on pictures drawn by
-  another model (tests/test_segment_robustness.py) it finds 94-99% of the posts above the
-  limit at rho pi b^2 = 1.1. The limit was 1%, calibrated on synthetic pictures against
-  an exact stage that kept buried discs (``scripts/calibrate_hidden_edge.py`` checks
-  either on calibration pictures). Whatever else the segmentation misses or adds stays in
-  the corrected count as an error;
+* the segmentation finds every post with at least ``MIN_VISIBLE_EDGE`` = 3% of its
+  circumference exposed (an arc of ~0.19 b) and no other; it keeps no disc that shows
+  less of its own edge among the other discs found
+  (:func:`~rollers.lattice.segmentation.segment_posts`), so that limit is its rule, not a
+  constant tuned to its thresholds. Misses of posts showing over 6% and false posts stay in
+  the corrected count as errors (the limit was 1%, calibrated on synthetic pictures
+  against an exact stage that kept buried discs; ``scripts/calibrate_hidden_edge.py``);
 * a straight border: the corners of the picture (where two borders hide more) are left
   out, a share ~b / W of the border's own correction.
 """
@@ -46,28 +58,31 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 MIN_VISIBLE_EDGE = 0.03  # fraction of a post's circumference below which it counts as unseen
+COUNT_VISIBLE_EDGE = 0.06  # the count: discs kept that show at least this much among them
 TABLE_RHO_PI_B2 = np.round(np.arange(0.0, 1.601, 0.05), 2)
-# h(phi) = hidden_fraction_monte_carlo(phi, MIN_VISIBLE_EDGE, n_posts=200_000, seed=2026)
+# h(phi) = hidden_fraction_monte_carlo(
+#     phi, MIN_VISIBLE_EDGE, n_posts=200_000, seed=2026, count_visible=COUNT_VISIBLE_EDGE)
 # fmt: off
 TABLE_HIDDEN = np.array(
     [
-        0.00000, 0.00000, 0.00002, 0.00013, 0.00037, 0.00076, 0.00147, 0.00250,
-        0.00375, 0.00541, 0.00748, 0.01005, 0.01341, 0.01714, 0.02142, 0.02613,
-        0.03205, 0.03838, 0.04548, 0.05280, 0.06130, 0.07046, 0.08004, 0.09029,
-        0.10104, 0.11288, 0.12485, 0.13773, 0.15100, 0.16479, 0.17900, 0.19390,
-        0.20862,
+        0.00000, 0.00000, 0.00005, 0.00029, 0.00072, 0.00151, 0.00261, 0.00414,
+        0.00641, 0.00918, 0.01233, 0.01649, 0.02118, 0.02688, 0.03301, 0.04034,
+        0.04788, 0.05654, 0.06606, 0.07590, 0.08602, 0.09725, 0.10894, 0.12093,
+        0.13340, 0.14687, 0.16082, 0.17477, 0.18923, 0.20359, 0.21850, 0.23307,
+        0.24824,
     ]
 )
 # fmt: on
-# k(phi) = frame_hidden_monte_carlo(phi, MIN_VISIBLE_EDGE, n_posts=200_000, seed=2026)
+# k(phi) = frame_hidden_monte_carlo(
+#     phi, MIN_VISIBLE_EDGE, n_posts=200_000, seed=2026, count_visible=COUNT_VISIBLE_EDGE)
 # fmt: off
 TABLE_FRAME = np.array(
     [
-        0.00000, 0.00011, 0.00059, 0.00148, 0.00283, 0.00477, 0.00664, 0.00944,
-        0.01273, 0.01540, 0.01885, 0.02379, 0.02786, 0.03284, 0.03643, 0.04219,
-        0.04644, 0.05145, 0.05632, 0.06114, 0.06504, 0.07084, 0.07393, 0.07897,
-        0.08312, 0.08616, 0.09031, 0.09537, 0.09889, 0.09868, 0.10250, 0.10605,
-        0.10531,
+        0.00000, 0.00023, 0.00123, 0.00271, 0.00514, 0.00836, 0.01098, 0.01576,
+        0.01974, 0.02476, 0.02989, 0.03569, 0.04129, 0.04656, 0.05226, 0.05822,
+        0.06286, 0.06784, 0.07294, 0.07785, 0.08175, 0.08658, 0.08898, 0.09228,
+        0.09564, 0.09787, 0.09909, 0.10149, 0.10362, 0.10106, 0.10214, 0.10318,
+        0.10012,
     ]
 )
 # fmt: on
@@ -139,11 +154,19 @@ def _hidden_arcs(first, start, stop, n, n_angles):
 
 
 def hidden_fraction_monte_carlo(
-    rho_pi_b2: float, min_visible: float = MIN_VISIBLE_EDGE, n_posts: int = 200_000, seed: int = 0
+    rho_pi_b2: float,
+    min_visible: float = MIN_VISIBLE_EDGE,
+    n_posts: int = 200_000,
+    seed: int = 0,
+    count_visible: float | None = None,
 ) -> float:
     """Fraction of Poisson posts with less than ``min_visible`` of their edge exposed.
 
     ``n_posts`` Poisson discs of radius 1 in a periodic box at density ``rho_pi_b2 / pi``.
+    With ``count_visible``, the fraction not counted the way :func:`.segment_posts` counts:
+    the posts showing ``min_visible`` among all are the ones kept, and of those the ones
+    showing ``count_visible`` among the kept are counted (a post's neighbours that no
+    segmentation keeps leave more of its edge exposed).
     """
     if rho_pi_b2 <= 0:
         return 0.0
@@ -151,7 +174,10 @@ def hidden_fraction_monte_carlo(
     box = math.sqrt(n_posts * math.pi / rho_pi_b2)
     centres = rng.uniform(0.0, box, (rng.poisson(n_posts), 2))
     visible = visible_edge_fractions(centres, 1.0, box)
-    return float(np.mean(visible < min_visible))
+    if count_visible is None:
+        return float(np.mean(visible < min_visible))
+    shown = visible_edge_fractions(centres[visible >= min_visible], 1.0, box)
+    return 1.0 - float(np.sum(shown >= count_visible)) / len(centres)
 
 
 FRAME_STRIP = 3.0  # radii between the virtual picture borders of the frame Monte Carlo
@@ -163,6 +189,7 @@ def frame_hidden_monte_carlo(
     n_posts: int = 200_000,
     seed: int = 0,
     n_angles: int = 1024,
+    count_visible: float | None = None,
 ) -> float:
     """``k(phi)``: the posts a picture's border hides, per radius of border and density.
 
@@ -175,7 +202,10 @@ def frame_hidden_monte_carlo(
     Measured on ``n_posts`` Poisson discs of radius 1 in a periodic box, with virtual
     borders every ``FRAME_STRIP`` radii, along x and along y in turn (the picture on the
     side of larger coordinates): each post within 1 of the border before it counts when
-    its edge shows ``min_visible`` in the bulk but not on the picture's side.
+    its edge shows ``min_visible`` in the bulk but not on the picture's side. With
+    ``count_visible`` (as :func:`hidden_fraction_monte_carlo`): among the posts showing
+    ``min_visible``, those counted in the bulk (``count_visible`` among them) and not on
+    the picture's side; still per post of all.
     """
     if rho_pi_b2 <= 0:
         return 0.0
@@ -183,11 +213,21 @@ def frame_hidden_monte_carlo(
     box = math.sqrt(n_posts * math.pi / rho_pi_b2)
     centres = rng.uniform(0.0, box, (rng.poisson(n_posts), 2))
     n = len(centres)
+    if count_visible is not None:
+        kept = visible_edge_fractions(centres, 1.0, box, n_angles) >= min_visible
+        centres, min_visible = centres[kept], count_visible
+    lost = _frame_lost(centres, box, min_visible, n_angles)
+    # per border length L and density n / box^2: lost / (2 (box / FRAME_STRIP) box) / n
+    return FRAME_STRIP * lost / (2.0 * n)
+
+
+def _frame_lost(centres, box, min_visible, n_angles) -> int:
+    """The posts of :func:`frame_hidden_monte_carlo` that its virtual borders hide."""
     first, start, stop = _arc_marks(centres, 1.0, box, n_angles)
     angles = (np.arange(n_angles) + 0.5) * (2 * math.pi / n_angles)
     offsets = np.stack([np.cos(angles), np.sin(angles)])  # (axis, angle bin)
     lost = 0
-    for low, hidden in _hidden_arcs(first, start, stop, n, n_angles):
+    for low, hidden in _hidden_arcs(first, start, stop, len(centres), n_angles):
         block = centres[low : low + len(hidden)]
         shown = ~hidden
         bulk = shown.mean(axis=1) >= min_visible
@@ -197,8 +237,7 @@ def frame_hidden_monte_carlo(
             beyond = offsets[axis][None, :] < -t[near, None]  # edge bins past the border
             framed = (shown[near] & ~beyond).mean(axis=1)
             lost += int(np.sum(framed < min_visible))
-    # per border length L and density n / box^2: lost / (2 (box / FRAME_STRIP) box) / n
-    return FRAME_STRIP * lost / (2.0 * n)
+    return lost
 
 
 def frame_ratio(shape, radius_px: float) -> float:

@@ -58,14 +58,17 @@ class Segmentation:
         Fit diagnostics: residual rms, rounds, number of seeds, added and removed discs.
     rho_pi_b2_corrected : float
         ``rho pi b^2`` from the count corrected for the posts no picture shows: the
-        solution of ``phi = rho_pi_b2 / (1 - h(phi) - k(phi) F)``, ``h`` the expected
-        fraction of Poisson posts with less than 3% of their circumference outside every
-        other post, ``k(phi) F`` that of posts whose exposed edge lies beyond the picture's
-        border (``F = R 2 (W + H) / (W H)``; seeded Monte Carlo tables,
+        solution of ``phi = phi_showing / (1 - h(phi) - k(phi) F)``, ``phi_showing`` the
+        density of the found posts showing at least ``COUNT_VISIBLE_EDGE`` (6 %) of their
+        circumference outside every other found post (``lattice.meta
+        ["rho_pi_b2_count_showing"]``), ``h`` the expected fraction of Poisson posts that
+        do not (they show under 3 % outside every other post, or under 6 % outside the
+        others that do), ``k(phi) F`` that of posts whose exposed edge lies beyond the
+        picture's border (``F = R 2 (W + H) / (W H)``; seeded Monte Carlo tables,
         :mod:`lattice.segmentation.hidden`, which states the assumptions). ``rho_pi_b2``
-        stays the raw count.
+        stays the raw count of every post found.
     hidden_fraction : float
-        ``h + k F`` at the corrected density: the fraction of posts assumed unseen.
+        ``h + k F`` at the corrected density: the fraction of posts assumed not counted.
     densities_agree : bool
         Whether the corrected count and ``-ln(1 - covered)`` agree within twice their
         combined error (:func:`density_check`).
@@ -142,9 +145,15 @@ def build_result(
     covered = min(max(thresholded - blur_bias - noise_bias, 0.0), 1.0)
     keep = np.ones(len(centres), bool) if keep_outside else inside
     rho_pi_b2 = rho * math.pi * b_um**2
-    # the picture's border hides posts too (their edge shown beyond it): k(phi) R P / A
+    # counted: the discs that show COUNT_VISIBLE_EDGE of their edge among those kept; the
+    # others, found or not, are the Poisson share h (hidden.py); the picture's border hides
+    # posts too (their edge shown beyond it): k(phi) R P / A
+    counted = inside & (
+        hidden_posts.visible_edge_fractions(centres, radius) >= hidden_posts.COUNT_VISIBLE_EDGE
+    )
+    rho_pi_b2_counted = float(counted.sum()) / area * math.pi * b_um**2
     frame = hidden_posts.frame_ratio(coverage.shape, radius)
-    corrected, hidden = hidden_posts.corrected_rho_pi_b2(rho_pi_b2, frame)
+    corrected, hidden = hidden_posts.corrected_rho_pi_b2(rho_pi_b2_counted, frame)
     agree, statement = density_check(corrected, _minus_log_free(covered), int(inside.sum()), hidden)
     meta = {
         "source": "segment_posts",
@@ -157,6 +166,8 @@ def build_result(
         "covered_fraction_thresholded": thresholded,
         "rho_pi_b2_covered": _minus_log_free(covered),
         "rho_pi_b2_count_corrected": corrected,
+        "rho_pi_b2_count_showing": rho_pi_b2_counted,
+        "n_showing": int(counted.sum()),
         "hidden_fraction": hidden,
         "frame_ratio": frame,
         "inside": inside[keep].tolist() if keep_outside else None,
