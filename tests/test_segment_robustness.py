@@ -142,23 +142,24 @@ GRID_APPEARANCES = (*ip.APPEARANCES, "movie-median")
 # when their changes stop falling (precision 0.9908 and 0.9932); gaussian-blur 1.1 was short
 # on that install before this change too (precision 0.9882 on 3269e28; session 6's table had
 # 0.9902). The 1.1 row's figures are session 9's (the profile's edge bins borrow pixels,
-# 6f0fe1b: the same statuses, six rows moved)
+# 6f0fe1b: the same statuses, six rows moved), its counts session 10's (counted from 6 % of
+# the edge, fe6270a: -6.3..+1.2 % -> -4.9..+2.2 %, short in 6 -> 4, the same statuses)
 GRID_SHORT: dict[tuple[str, float], str] = {
     ("dark-centre", 1.1): "precision 0.9836",
     ("defocus", 0.45): "recall of the findable posts 0.9870",
     ("defocus", 0.75): "precision 0.9831",
     ("defocus", 1.1): "precision 0.9816",
-    ("domed", 1.1): "precision 0.9880; corrected count -4.0%",
+    ("domed", 1.1): "precision 0.9880",
     ("erf-wide", 0.45): "recall of the findable posts 0.9829",
     ("erf-wide", 1.1): "recall of the findable posts 0.9309; precision 0.9768; "
-    "RMS with a neighbour 0.889 px; corrected count -6.3%",
+    "RMS with a neighbour 0.889 px; corrected count -4.7%",
     ("fluorescence-rim-halo-dome", 1.1): "recall of the findable posts 0.9380; precision 0.9865; "
-    "RMS with a neighbour 0.774 px; corrected count -3.3%",
+    "RMS with a neighbour 0.774 px",
     ("gaussian-blur", 1.1): "precision 0.9892",
-    ("halo", 1.1): "corrected count -4.2%",
+    ("halo", 1.1): "corrected count -3.4%",
     ("jpeg-8bit", 0.75): "precision 0.9883",
-    ("jpeg-8bit", 1.1): "precision 0.9847; corrected count -4.6%",
-    ("movie-median", 1.1): "corrected count -5.9%",
+    ("jpeg-8bit", 1.1): "precision 0.9847; corrected count -3.3%",
+    ("movie-median", 1.1): "corrected count -4.9%",
     ("tanh-wide", 1.1): "recall of the findable posts 0.9436; precision 0.9897",
     ("two-blur-rim", 0.45): "recall of the findable posts 0.9889",
     ("two-blur-rim", 1.1): "recall of the findable posts 0.9488; precision 0.9815; "
