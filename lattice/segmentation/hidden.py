@@ -255,13 +255,17 @@ def frame_hidden(rho_pi_b2: float) -> float:
 
 
 def hidden_fraction(rho_pi_b2: float) -> float:
-    """``h(phi)``: expected fraction of posts no picture shows, interpolated in the table."""
+    """``h(phi)``: expected fraction of posts the count leaves out (those no picture shows,
+    and those showing less than ``COUNT_VISIBLE_EDGE`` among the posts kept), interpolated
+    in the table."""
     return float(np.interp(rho_pi_b2, TABLE_RHO_PI_B2, TABLE_HIDDEN))
 
 
 def corrected_rho_pi_b2(rho_pi_b2_count: float, frame: float = 0.0) -> tuple[float, float]:
     """Solve ``phi = phi_count / (1 - h(phi) - k(phi) frame)`` by fixed point; returns
-    ``(phi, h(phi) + k(phi) frame)``, the fraction of the posts assumed unseen.
+    ``(phi, h(phi) + k(phi) frame)``, the fraction of the posts assumed not counted.
+    ``phi_count`` is the density of the posts counted: those found that show at least
+    ``COUNT_VISIBLE_EDGE`` of their edge among the others kept (:func:`.segment_posts`).
 
     ``frame`` is :func:`frame_ratio` of the picture counted (0: bulk geometry, an
     unbounded picture): its border hides ``k(phi) frame`` of its posts besides the
