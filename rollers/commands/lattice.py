@@ -133,6 +133,8 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _print_numbers(numbers: dict) -> None:
+    from rollers.lattice.segmentation.hidden import COUNT_VISIBLE_EDGE
+
     b_text = f"{numbers['b_um']:.3f} um"
     if numbers["b_estimated"]:
         b_text += f" (fitted, spread {numbers['b_spread_um']:.3f} um)"
@@ -142,7 +144,8 @@ def _print_numbers(numbers: dict) -> None:
     print(f"rho pi b^2:       {numbers['rho_pi_b2_count']:.4f} from the count")
     print(
         f"                  {numbers['rho_pi_b2_count_corrected']:.4f} from the count corrected "
-        f"for hidden posts ({100 * numbers['hidden_fraction']:.1f}% assumed unseen)"
+        f"for hidden posts (the posts showing >= {100 * COUNT_VISIBLE_EDGE:.0f}% of their edge, "
+        f"{100 * numbers['hidden_fraction']:.1f}% of Poisson posts assumed uncounted)"
     )
     print(
         f"                  {numbers['rho_pi_b2_covered']:.4f} from -ln(1 - covered), "
