@@ -159,3 +159,16 @@ def test_counting_from_the_keeping_limit_is_the_one_step_fraction():
         1.1, MIN_VISIBLE_EDGE, n_posts=20_000, seed=3, count_visible=COUNT_VISIBLE_EDGE
     )
     assert higher > one + 0.01
+
+
+def test_dense_picture_of_another_renderer_is_counted_within_3_percent():
+    """rho pi b^2 = 1.1, halo posts drawn by tests/independent_posts.py (the magnification
+    sweep's picture at 8.7 px): the raw count is 11.6 % low; corrected counting from 3 % of
+    the edge it was -4.4 % (597c547), counting from 6 % -2.2 %."""
+    import independent_posts as ip
+
+    truth = ip.render("halo", 1.1, 512, seed=7190, radius=8.7)
+    result = segment_posts(truth.image, ip.PIXEL_UM, 8.7 * ip.PIXEL_UM, progress=False)
+    true_density = truth.rho_pi_b2_true
+    assert result.rho_pi_b2 < 0.92 * true_density  # the correction has work to do
+    assert result.rho_pi_b2_corrected == pytest.approx(true_density, rel=0.03)
