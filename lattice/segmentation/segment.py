@@ -44,7 +44,12 @@ import numpy as np
 from rollers.lattice.segmentation import exact_model, exact_stage
 from rollers.lattice.segmentation import fast_kernels as model
 from rollers.lattice.segmentation import hidden as hidden_posts
-from rollers.lattice.segmentation.area import covered_area, edge_radius
+from rollers.lattice.segmentation.area import (
+    covered_area,
+    edge_level,
+    edge_radius,
+    threshold_bias,
+)
 from rollers.lattice.segmentation.fast_fit import (
     ADD_FRACTION,
     proposals,
@@ -384,12 +389,15 @@ def _fit_discs(
     info["residual_rms"] = math.sqrt(model.squared_residual(coverage, logfree) / coverage.size)
     info["noise"] = noise
     sigma = info.get("psf_sigma") or exact_model.fit_psf_sigma(coverage, centres, radius)
-    covered = covered_area(coverage, centres, radius, sigma, profile)
     if estimate_radius and len(centres) >= 2:
-        # b fitted: the blurred-disc model's radius reads the posts' departure from it
+        # b fitted: the blurred-disc model's radius reads the posts' departure from it; the
+        # radius on the edges needs only the convolved fraction, the area all at the new one
         info["radius_model_px"] = radius
-        radius = edge_radius(coverage, centres, radius, sigma, covered.convolved_fraction)
-        covered = covered_area(coverage, centres, radius, sigma, profile)
+        _, fraction = threshold_bias(
+            coverage, centres, radius, sigma, profile, edge_level(radius, sigma, profile)
+        )
+        radius = edge_radius(coverage, centres, radius, sigma, fraction)
+    covered = covered_area(coverage, centres, radius, sigma, profile)
     level = covered.level
     info["edge_level"] = level
     info["edge_level_model"] = covered.model_level
