@@ -80,3 +80,12 @@ def test_snr_must_be_positive(sweep, capsys):
         sweep.main(["--snr", "0"])
     assert stop.value.code == 2
     assert "--snr must be > 0, got 0.0" in capsys.readouterr().err
+
+
+def test_count_limit_experiment_prints_each_limit(load_script, capsys):
+    experiment = load_script(SCRIPT.parent / "count_limit_experiment.py")
+    argv = ["--densities", "0.3", "--appearances", "tanh-sharp", "--size", "256"]
+    assert experiment.main([*argv, "--limits", "0.03", "0.06", "--mc-posts", "3000"]) == 0
+    printed = capsys.readouterr().out
+    assert "tanh-sharp 0.3 (snr 20): 0.03: " in printed and " 0.06: " in printed
+    assert "rho pi b^2 0.3, 1 pictures: 0.03: " in printed

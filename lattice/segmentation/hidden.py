@@ -29,12 +29,12 @@ kept by no segmentation, and of those kept the ones showing less than 6% among t
 not counted. Posts showing 3-6% are the ones a segmentation finds least often (recall 0.4-0.7
 at rho pi b^2 = 1.1 on tests/test_segment_robustness.py's pictures, 0.995 above 20%), so
 the count does not depend on how many of them it found. At rho pi b^2 = 1.1 on 13
-appearances (512^2, b given), counting from 3% left the corrected count -5.0 to +0.5% at a
-post step of 20 noise sigmas and -6.1 to -1.9% at 10; from 6%, -2.3 to +1.6% and -4.8 to
--0.4%; from 10%, -0.2 to +5.4% and -1.3 to +2.0% (the discs a segmentation misses among
-3-20% leave their neighbours' edges more exposed, which the Monte Carlo does not see; at
-0.45-0.75 every limit within 3% at 20 sigmas; docs/segmentation_robustness.md, "The
-count").
+appearances (512^2, b given; ``scripts/count_limit_experiment.py``), counting from 3% left
+the corrected count -4.5 to +1.2% at a post step of 20 noise sigmas and -5.5 to -1.6% at
+10; from 6%, -2.3 to +1.7% and -3.7 to -0.5%; from 10%, -0.1 to +5.2% and -1.8 to +2.2%
+(the discs a segmentation misses among 3-20% leave their neighbours' edges more exposed,
+which the Monte Carlo does not see; at 0.45-0.75 every limit within 3% at 20 sigmas;
+docs/segmentation_robustness.md, "The count").
 
 Assumptions, to state beside every corrected number:
 
