@@ -69,7 +69,7 @@ def main(argv: list[str] | None = None) -> int:
 
     for name in STAGES:
         timed(segment, name, name)
-    for name in ("exact_polish", "calibrated_rules"):
+    for name in ("exact_polish", "calibrated_rules", "exact_refit"):
         timed(segment.exact_stage, name, name)
     for name in ("fit_psf_sigma", "fit_radius"):
         timed(segment.exact_model, name, name)

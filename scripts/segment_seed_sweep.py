@@ -123,13 +123,18 @@ def compare(before_path: Path, after_path: Path) -> list[str]:
         f"{sum(before[k]['pass'] for k in grid_keys)}, after "
         f"{sum(after[k]['pass'] for k in grid_keys)}"
     ]
-    for k in grid_keys:
-        if before[k]["pass"] != after[k]["pass"]:
-            was, now = before[k]["precision"], after[k]["precision"]
-            change = "falls short" if before[k]["pass"] else "passes"
-            lines.append(
-                f"  {k[0]} {k[1]} (seed {k[2]}) {change}: precision {was:.4f} -> {now:.4f}"
-            )
+    changed = [k for k in grid_keys if before[k]["pass"] != after[k]["pass"]]
+    shortfalls = _grid_module().ip.shortfalls if changed else None
+    for k in changed:
+        was, now = before[k]["precision"], after[k]["precision"]
+        change = "falls short" if before[k]["pass"] else "passes"
+        # what the short side misses (the recall, say, while the precision stays)
+        short = after[k] if before[k]["pass"] else before[k]
+        missed = "; ".join(shortfalls(short, k[1]))
+        lines.append(
+            f"  {k[0]} {k[1]} (seed {k[2]}) {change} ({'after' if before[k]['pass'] else 'before'}"
+            f": {missed}): precision {was:.4f} -> {now:.4f}"
+        )
     for rho in sorted({k[1] for k in shared}):
         keys = [k for k in shared if k[1] == rho]
         if len(keys) < 2:

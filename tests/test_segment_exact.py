@@ -315,3 +315,34 @@ def test_nearly_coincident_pairs_are_split_when_the_radius_is_known():
     pairs = match(picture.centers_px, result.centers_px, 0.5 * R_PX)
     assert len(pairs) >= 22  # of 24
     assert len(result.centers_px) <= 25
+
+
+@pytest.mark.parametrize(("name", "most_rms"), [("gaussian-blur", 0.45), ("erf-wide", 1.0)])
+def test_exact_refit_places_overlapping_discs_better_than_the_fast_model(name, most_rms):
+    # posts drawn by the independent renderer at rho pi b^2 = 1.1, fitted by the fast model
+    # from their true centres: its placement of overlapping discs is off (0.65 / 1.13 px RMS
+    # on the posts showing > 10 % of their edge), the exact model's sweep moves them back
+    # (0.36 / 0.95 px) and lowers the exact misfit
+    import independent_posts as ip
+    from rollers.lattice.segmentation.fast_fit import refine
+    from rollers.lattice.segmentation.flatten import flatten_illumination
+
+    truth = ip.render(name, 1.1, 192, seed=7301)
+    coverage, _, noise = flatten_illumination(truth.image, truth.radius_px, "auto", 3)
+    true_centres, radius = truth.centers_px, truth.radius_px
+    fast = refine(coverage, true_centres.copy(), radius, 1.0, False, None)[0]
+    sigma = exact.fit_psf_sigma(coverage, fast, radius)
+    placed, largest = exact_stage.exact_refit(coverage, fast, radius, sigma)
+    assert largest == pytest.approx(np.abs(placed - fast).max())
+    shown = ip._interior(true_centres, radius, coverage.shape)
+    shown &= ip.visible_edge(true_centres, radius) > 0.1
+
+    def rms(centres):
+        return math.sqrt(np.mean(np.sum((centres - true_centres)[shown] ** 2, axis=1)))
+
+    def misfit(centres):
+        model = exact.picture_model(centres, radius, sigma, coverage.shape)
+        return np.sum((coverage - model) ** 2) / noise**2
+
+    assert rms(placed) < min(most_rms, 0.9 * rms(fast))
+    assert misfit(placed) < misfit(fast) - 1000.0

@@ -135,35 +135,28 @@ GRID_APPEARANCES = (*ip.APPEARANCES, "movie-median")
 
 
 # grid cases short of the issue's target, as measured (512^2, the grid's seed), kept at the
-# target as strict xfails. First measured 2026-12-17; re-run in session 5 (the count's frame
-# term), session 6 (the exact stage's close-pair decisions) and session 7 (2026-12-24, the
-# figures below: `pytest -m slow tests/test_segment_robustness.py -s -k grid` on a fresh
-# install, 54 passed): erf-wide 0.75 and uneven-light 1.1 pass since the fast rounds stop
-# when their changes stop falling (precision 0.9908 and 0.9932); gaussian-blur 1.1 was short
-# on that install before this change too (precision 0.9882 on 3269e28; session 6's table had
-# 0.9902). The 1.1 row's figures are session 9's (the profile's edge bins borrow pixels,
-# 6f0fe1b: the same statuses, six rows moved), its counts session 10's (counted from 6 % of
-# the edge, fe6270a: -6.3..+1.2 % -> -4.9..+2.2 %, short in 6 -> 4, the same statuses)
+# target as strict xfails. First measured 2026-12-17, re-run after every change of the path
+# (sessions 5-10: 50, 53, 54 passed). Session 11: every disc is placed on the exact model
+# before the exact rounds (exact_stage.exact_refit), 54 -> 58 passed: defocus 0.75 and 1.1,
+# domed 1.1, gaussian-blur 1.1 and halo 1.1 pass (precision 0.9831 / 0.9816 / 0.9880 /
+# 0.9892 -> 0.9915 / 0.9907 / 0.9920 / 0.9931; halo's count -3.4 -> -2.5 %), and one post of
+# fluorescence-rim-halo-dome 0.45 is lost (recall of the findable posts 0.9917 -> 0.9896: a
+# post showing 5 % of its edge, 1 b from a neighbour, held by one disc half-way, lost to
+# every small change since session 4); the figures below are that run's
 GRID_SHORT: dict[tuple[str, float], str] = {
-    ("dark-centre", 1.1): "precision 0.9836",
+    ("dark-centre", 1.1): "precision 0.9826",
     ("defocus", 0.45): "recall of the findable posts 0.9870",
-    ("defocus", 0.75): "precision 0.9831",
-    ("defocus", 1.1): "precision 0.9816",
-    ("domed", 1.1): "precision 0.9880",
-    ("erf-wide", 0.45): "recall of the findable posts 0.9829",
-    ("erf-wide", 1.1): "recall of the findable posts 0.9309; precision 0.9768; "
-    "RMS with a neighbour 0.889 px; corrected count -4.7%",
-    ("fluorescence-rim-halo-dome", 1.1): "recall of the findable posts 0.9380; precision 0.9865; "
-    "RMS with a neighbour 0.774 px",
-    ("gaussian-blur", 1.1): "precision 0.9892",
-    ("halo", 1.1): "corrected count -3.4%",
-    ("jpeg-8bit", 0.75): "precision 0.9883",
-    ("jpeg-8bit", 1.1): "precision 0.9847; corrected count -3.3%",
-    ("movie-median", 1.1): "corrected count -4.9%",
-    ("tanh-wide", 1.1): "recall of the findable posts 0.9436; precision 0.9897",
+    ("erf-wide", 0.45): "recall of the findable posts 0.9808",
+    ("erf-wide", 1.1): "recall of the findable posts 0.9290; precision 0.9797; "
+    "RMS with a neighbour 0.842 px; corrected count -4.8%",
+    ("fluorescence-rim-halo-dome", 0.45): "recall of the findable posts 0.9896",
+    ("fluorescence-rim-halo-dome", 1.1): "recall of the findable posts 0.9417; precision 0.9885",
+    ("jpeg-8bit", 0.75): "corrected count +3.1%",
+    ("jpeg-8bit", 1.1): "corrected count -3.1%",
+    ("movie-median", 1.1): "corrected count -4.8%",
+    ("tanh-wide", 1.1): "recall of the findable posts 0.9386; precision 0.9866",
     ("two-blur-rim", 0.45): "recall of the findable posts 0.9889",
-    ("two-blur-rim", 1.1): "recall of the findable posts 0.9488; precision 0.9815; "
-    "RMS with a neighbour 0.754 px",
+    ("two-blur-rim", 1.1): "precision 0.9873; RMS with a neighbour 0.778 px",
 }
 
 

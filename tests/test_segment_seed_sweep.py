@@ -29,7 +29,8 @@ def _write(path, rows):
 
 
 def _row(name, seed, passes, precision, count_error):
-    figures = {"recall_findable": 0.97, "area_error_vs_union": 0.0, "rms_neighboured": 0.5}
+    figures = {"recall_findable": 0.97, "area_error_vs_union": 0.0, "rms_neighboured": 0.5,
+               "rms_isolated": 0.05}  # fmt: skip
     return {"name": name, "rho": 1.1, "seed": seed, "pass": passes, "precision": precision,
             "count_error": count_error, **figures}  # fmt: skip
 
@@ -40,7 +41,9 @@ def test_compare_names_status_changes_and_pairs_the_differences(sweep, tmp_path)
     _write(after, [_row("a", 1004, False, 0.989, 0.01), _row("b", 3004, False, 0.984, -0.05)])
     lines = sweep.compare(before, after)
     assert lines[0] == "grid cases on both sides: 1; pass before 1, after 0"
-    assert lines[1] == "  a 1.1 (seed 1004) falls short: precision 0.9910 -> 0.9890"
+    assert lines[1] == (
+        "  a 1.1 (seed 1004) falls short (after: precision 0.9890): precision 0.9910 -> 0.9890"
+    )
     # precision: differences -0.002 and +0.004, mean +0.001, SE std(ddof=1) / sqrt(2) = 0.003
     keys = [("a", 1.1, 1), ("b", 1.1, 2)]
     first = dict(

@@ -33,6 +33,7 @@ MIN_PAIR_SEPARATION = 0.05
 FAR_PARTNER_SEPARATION = 0.5  # a far-partner pair must end this far apart (times R)
 FAR_PARTNER_ITERATIONS = 10  # Gauss-Newton steps from the far start (5 from the others)
 SCREEN_VISIBLE_EDGE = 0.25  # removals are judged on discs showing less of their edge
+EXACT_REFIT_ITERATIONS = 3  # Gauss-Newton steps per disc of the sweep before the exact rounds
 
 
 @dataclass(frozen=True)
@@ -154,6 +155,41 @@ def exact_polish(
     info["exact_removed"] = int(removed)
     info["changed"] = np.vstack(changed).reshape(-1, 2)
     return centres[kept], info
+
+
+def exact_refit(
+    coverage: np.ndarray,
+    centres: np.ndarray,
+    radius: float,
+    sigma: float,
+    profile: Profile | None = None,
+    iterations: int = EXACT_REFIT_ITERATIONS,
+) -> tuple[np.ndarray, float]:
+    """Every disc moved to its best place on the exact picture model, one at a time.
+
+    One Gauss-Seidel sweep: each disc in turn is refitted (``iterations`` damped
+    Gauss-Newton steps of :meth:`~.exact_model.Crop.refit`) with every other disc held
+    where it now is. The fast rounds place the discs on their own model (each disc blurred
+    before the union), which misplaces overlapping ones; the exact rounds judge a removal
+    or a far pair against the discs as placed, so that, placed by the fast model, a change
+    was also credited with what merely moving its neighbours gains (on four grid pictures at
+    rho pi b^2 = 1.1 the neighbours' refit gained up to 29,000 noise variances around the
+    false discs left). Placed here first, a change is credited with its own gain: on the
+    robustness grid's 70 pictures and 56 more (``scripts/segment_seed_sweep.py``) precision
+    +0.0025 +- 0.0004 at 0.75 and +0.0024 +- 0.0006 at 1.1, the RMS of posts with a
+    neighbour -0.04 px, recall unchanged. Returns the centres and the largest move (px).
+    """
+    centres = _c(centres).copy()
+    tree = cKDTree(centres)
+    largest = 0.0
+    for k in range(len(centres)):
+        crop = Crop(coverage, centres, tree, centres[k : k + 1], radius, sigma, profile)
+        local = crop.centres.copy()
+        slot = np.flatnonzero(crop.members == k)
+        crop.refit(local, slot, iterations)
+        largest = max(largest, float(np.abs(local[slot[0]] - centres[k]).max()))
+        centres[k] = local[slot[0]]
+    return centres, largest
 
 
 def _try_additions(coverage, centres, touched, radius, sigma, variance, rules, focus, profile=None):

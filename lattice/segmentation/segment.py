@@ -353,6 +353,12 @@ def _fit_discs(
         info["profile_posts"] = 0 if profile is None else profile.n_posts
         if profile is not None:
             info["profile_halo_margin"] = profile.halo_margin
+        # the exact rounds judge each change against the discs as placed: placed by the
+        # exact model first, a change is credited with its own gain only
+        bar.set_postfix(discs=len(centres), stage="exact refit")
+        centres, info["exact_refit_move"] = exact_stage.exact_refit(
+            coverage, centres, radius, sigma, profile
+        )
     for _ in range(exact_rounds):
         # close pairs and buried posts decided on the exact picture model (its docstring)
         bar.set_postfix(discs=len(centres), stage="exact model")
