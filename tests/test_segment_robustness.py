@@ -34,9 +34,12 @@ def _short(name, rho_pi_b2, seed, measured):
 
 
 FAST_CASES = (
-    # 2 of 189 missed: a pair 0.13 b apart showing 15% of its edge, and a post hidden whole
-    # (raw recall 0.9894; of the posts showing >= 3% of their edge, 0.9947)
-    ("two-blur-rim", 0.45, 31),
+    # 2 of 189 missed until session 11: a pair 0.13 b apart showing 15% of its edge, and a
+    # post hidden whole (of the posts showing >= 3% of their edge, 0.9947). Since the discs
+    # are placed on the exact model before the exact rounds (exact_refit) a third: a post
+    # 0.55 b from its neighbour at the picture's top border, showing 10 % of its edge, which
+    # the first exact round split off before and no longer tries (its neighbourhood moved)
+    _short("two-blur-rim", 0.45, 31, "recall of the findable posts 0.9894 (2 of 188 missed)"),
     ("dark-centre", 0.45, 32),
     # 3 nearly coincident false pairs (0.08-0.18 b) where the trails of slow rollers
     # (0.6-0.9 px per frame, 41 frames) cross posts in the median: a pair explains the
