@@ -140,26 +140,24 @@ GRID_APPEARANCES = (*ip.APPEARANCES, "movie-median")
 # grid cases short of the target, as measured (512^2, the grid's seed), kept at the
 # target as strict xfails. First measured 2026-12-17, re-run after every change of the path
 # (sessions 5-10: 50, 53, 54 passed). Session 11: every disc is placed on the exact model
-# before the exact rounds (exact_stage.exact_refit), 54 -> 58 passed: defocus 0.75 and 1.1,
-# domed 1.1, gaussian-blur 1.1 and halo 1.1 pass (precision 0.9831 / 0.9816 / 0.9880 /
-# 0.9892 -> 0.9915 / 0.9907 / 0.9920 / 0.9931; halo's count -3.4 -> -2.5 %), and one post of
-# fluorescence-rim-halo-dome 0.45 is lost (recall of the findable posts 0.9917 -> 0.9896: a
-# post showing 5 % of its edge, 1 b from a neighbour, held by one disc half-way, lost to
-# every small change since session 4); the figures below are that run's
+# before the exact rounds and again after them (exact_stage.exact_refit), 54 -> 60 passed:
+# defocus 0.75, domed 1.1, gaussian-blur 1.1, halo 1.1, jpeg-8bit 0.75 and 1.1, two-blur-rim
+# 1.1 pass, and one post of fluorescence-rim-halo-dome 0.45 is lost (recall of the findable
+# posts 0.9917 -> 0.9896: a post showing 5 % of its edge, 1 b from a neighbour, held by one
+# disc half-way, lost to every small change since session 4); defocus 1.1 passed with the
+# first sweep alone (precision 0.9907). The figures below are that run's
 GRID_SHORT: dict[tuple[str, float], str] = {
     ("dark-centre", 1.1): "precision 0.9826",
     ("defocus", 0.45): "recall of the findable posts 0.9870",
+    ("defocus", 1.1): "precision 0.9887",
     ("erf-wide", 0.45): "recall of the findable posts 0.9808",
-    ("erf-wide", 1.1): "recall of the findable posts 0.9290; precision 0.9797; "
-    "RMS with a neighbour 0.842 px; corrected count -4.8%",
+    ("erf-wide", 1.1): "recall of the findable posts 0.9290; precision 0.9798; "
+    "RMS with a neighbour 0.792 px; corrected count -5.3%",
     ("fluorescence-rim-halo-dome", 0.45): "recall of the findable posts 0.9896",
-    ("fluorescence-rim-halo-dome", 1.1): "recall of the findable posts 0.9417; precision 0.9885",
-    ("jpeg-8bit", 0.75): "corrected count +3.1%",
-    ("jpeg-8bit", 1.1): "corrected count -3.1%",
-    ("movie-median", 1.1): "corrected count -4.8%",
-    ("tanh-wide", 1.1): "recall of the findable posts 0.9386; precision 0.9866",
+    ("fluorescence-rim-halo-dome", 1.1): "recall of the findable posts 0.9426",
+    ("movie-median", 1.1): "corrected count -4.3%",
+    ("tanh-wide", 1.1): "recall of the findable posts 0.9426",
     ("two-blur-rim", 0.45): "recall of the findable posts 0.9889",
-    ("two-blur-rim", 1.1): "precision 0.9873; RMS with a neighbour 0.778 px",
 }
 
 

@@ -174,10 +174,13 @@ def exact_refit(
     or a far pair against the discs as placed, so that, placed by the fast model, a change
     was also credited with what merely moving its neighbours gains (on four grid pictures at
     rho pi b^2 = 1.1 the neighbours' refit gained up to 29,000 noise variances around the
-    false discs left). Placed here first, a change is credited with its own gain: on the
-    robustness grid's 70 pictures and 56 more (``scripts/segment_seed_sweep.py``) precision
-    +0.0025 +- 0.0004 at 0.75 and +0.0024 +- 0.0006 at 1.1, the RMS of posts with a
-    neighbour -0.04 px, recall unchanged. Returns the centres and the largest move (px).
+    false discs left). Placed by this sweep first, a change is credited with its own gain;
+    a second sweep after the exact rounds takes the clusters nearer their best places
+    together. On the robustness grid's 70 pictures and 56 more
+    (``scripts/segment_seed_sweep.py``), against neither: precision +0.0030 +- 0.0005 at
+    rho pi b^2 = 0.75 and +0.0037 +- 0.0007 at 1.1, the RMS of posts with a neighbour
+    -0.06 / -0.08 px, recall unchanged (the first sweep alone: +0.0025, +0.0024, -0.04 px).
+    Returns the centres and the largest move (px).
     """
     centres = _c(centres).copy()
     tree = cKDTree(centres)

@@ -25,7 +25,8 @@ mostly hidden under others. The pipeline:
    judge splits into close pairs, new discs (peaks of the exact model's gain map) and
    removals on the exact picture model (sharp discs averaged over each pixel, then blurred
    by a fitted Gaussian PSF), refitting the discs around each change
-   (:mod:`lattice.segmentation.exact_model`).
+   (:mod:`lattice.segmentation.exact_model`); every disc is placed on that model before the
+   rounds and again after them (:func:`~.exact_stage.exact_refit`).
 6. *Density*: from the count (raw, and corrected for the posts no picture shows,
    :mod:`lattice.segmentation.hidden`) and from the covered area fraction, side by side.
 
@@ -379,6 +380,13 @@ def _fit_discs(
         bar.update()
         if len(focus) == 0:
             break
+    if exact_rounds:
+        # the exact rounds refit only around their changes, and one sweep leaves the discs
+        # of a cluster short of their best places together: a second sweep, as the count
+        # and the area read the final places (126 grid pictures: precision at 1.1 +0.0017
+        # +- 0.0004, RMS with a neighbour -0.045 px)
+        bar.set_postfix(discs=len(centres), stage="exact refit")
+        centres, _ = exact_stage.exact_refit(coverage, centres, radius, info["psf_sigma"], profile)
     bar.update(bar.total - bar.n)
     bar.close()
     # a disc that shows less than MIN_VISIBLE_EDGE of its circle outside the others is no
