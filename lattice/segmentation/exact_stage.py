@@ -33,7 +33,7 @@ MIN_PAIR_SEPARATION = 0.05
 FAR_PARTNER_SEPARATION = 0.5  # a far-partner pair must end this far apart (times R)
 FAR_PARTNER_ITERATIONS = 10  # Gauss-Newton steps from the far start (5 from the others)
 SCREEN_VISIBLE_EDGE = 0.25  # removals are judged on discs showing less of their edge
-EXACT_REFIT_ITERATIONS = 3  # Gauss-Newton steps per disc of the sweep before the exact rounds
+EXACT_REFIT_ITERATIONS = 3  # Gauss-Newton steps per disc in each exact_refit sweep
 
 
 @dataclass(frozen=True)

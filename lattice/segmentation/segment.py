@@ -383,8 +383,8 @@ def _fit_discs(
     if exact_rounds:
         # the exact rounds refit only around their changes, and one sweep leaves the discs
         # of a cluster short of their best places together: a second sweep, as the count
-        # and the area read the final places (126 grid pictures: precision at 1.1 +0.0017
-        # +- 0.0004, RMS with a neighbour -0.045 px)
+        # and the area read the final places (126 grid pictures: precision at 1.1 +0.0014
+        # +- 0.0003, RMS with a neighbour -0.041 px)
         bar.set_postfix(discs=len(centres), stage="exact refit")
         centres, _ = exact_stage.exact_refit(coverage, centres, radius, info["psf_sigma"], profile)
     bar.update(bar.total - bar.n)
