@@ -59,15 +59,13 @@ def correction_tables(limits, phis, n_posts: int, seed: int) -> tuple[np.ndarray
 
 
 def corrected(phi_count: float, phis, h_row, k_row, frame: float) -> float:
-    """``phi = phi_count / (1 - h(phi) - k(phi) frame)`` by fixed point, as hidden.py."""
-    phi = phi_count
-    for _ in range(200):
-        unseen = np.interp(phi, phis, h_row) + np.interp(phi, phis, k_row) * frame
-        new = phi_count / (1.0 - unseen)
-        if abs(new - phi) < 1e-10:
-            break
-        phi = new
-    return float(phi)
+    """``phi = phi_count / (1 - h(phi) - k(phi) frame)`` with these tables, as hidden.py."""
+    from rollers.lattice.segmentation import hidden
+
+    def unseen(phi: float) -> float:
+        return float(np.interp(phi, phis, h_row) + np.interp(phi, phis, k_row) * frame)
+
+    return hidden.solve_uncounted(phi_count, unseen)
 
 
 def main(argv: list[str] | None = None) -> int:

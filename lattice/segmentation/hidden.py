@@ -279,9 +279,17 @@ def corrected_rho_pi_b2(rho_pi_b2_count: float, frame: float = 0.0) -> tuple[flo
     def unseen(value: float) -> float:
         return hidden_fraction(value) + frame_hidden(value) * frame
 
+    phi = solve_uncounted(phi, unseen)
+    return phi, unseen(phi)
+
+
+def solve_uncounted(rho_pi_b2_count: float, unseen) -> float:
+    """``phi = phi_count / (1 - unseen(phi))`` by fixed point (:func:`corrected_rho_pi_b2`
+    with its tables; ``scripts/count_limit_experiment.py`` with tables of other limits)."""
+    phi = float(rho_pi_b2_count)
     for _ in range(100):
         new = rho_pi_b2_count / (1.0 - unseen(phi))
         if abs(new - phi) < 1e-10:
             break
         phi = new
-    return phi, unseen(phi)
+    return phi
